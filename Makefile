@@ -1,0 +1,60 @@
+# Set-up and everyday commands. `make demo` and `make test` create and reuse .venv.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PKGS := ros_ws/src/omni_msgs_util ros_ws/src/omni_sim ros_ws/src/omni_ddpg_agent
+PKG_FILES := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg $(p)/package.xml)
+
+# DDS stays on loopback: nothing these targets start talks beyond this machine.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# The ament index of the plain-machine install lives in the virtualenv.
+export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: all demo test test-slow bench lint colcon lock clean help
+all: test
+
+help:
+	@echo 'make demo       run the closed loop (simulator, reference, controller) and print a table'
+	@echo 'make test       the test suite (about 5 minutes on 2 cores)'
+	@echo 'make test-slow  the slow tests (long runs)'
+	@echo 'make bench      every benchmark; results in bench/results/'
+	@echo 'make colcon     build the workspace with colcon into ros_ws/install'
+	@echo 'make lint       ruff'
+
+$(VENV)/.deps: requirements.txt requirements-dev.txt constraints.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip==26.3 setuptools==79.0.1 wheel
+	$(PY) -m pip install -q -r requirements-dev.txt -c constraints.txt
+	touch $@
+
+$(VENV)/.installed: $(VENV)/.deps $(PKG_FILES) tools/ament_index.py
+	$(PY) -m pip install -q --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
+	$(PY) tools/ament_index.py $(VENV) $(PKGS)
+	touch $@
+
+demo: $(VENV)/.installed
+	$(VENV)/bin/omni-demo $(DEMO_ARGS)
+
+test: $(VENV)/.installed
+	$(PY) -m pytest -q -m 'not slow' tests
+
+test-slow: $(VENV)/.installed
+	$(PY) -m pytest -q -m slow tests
+
+bench: $(VENV)/.installed
+	$(PY) bench/run_all.py
+
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+
+colcon: $(VENV)/.installed
+	cd ros_ws && ../$(VENV)/bin/colcon build --symlink-install
+
+lock: $(VENV)/.deps
+	$(PY) -m pip freeze --exclude-editable | sed 's/^torch==\(.*\)+cpu/torch==\1/' \
+	  | { echo "# Exact versions of every package the project installs (pip -c); regenerate with 'make lock'."; cat; } > constraints.txt
+
+clean:
+	rm -rf $(VENV) ros_ws/build ros_ws/install ros_ws/log .pytest_cache

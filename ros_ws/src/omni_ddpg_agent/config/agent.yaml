@@ -1,0 +1,13 @@
+# agent_node parameters; see the package README.
+agent_node:
+  ros__parameters:
+    policy: pid             # pid
+    rate_hz: 50.0           # control rate, Hz
+    lockstep: false         # the simulator runs in lockstep
+    stale_timeout: 0.2      # s without an odometry/reference pair before zero commands
+    reset_on_start: false   # call reset_service once at start (true in lockstep)
+    reset_service: /sim_node/reset
+    wheel_speed_max: 40.0   # command bound, rad/s
+    pid_kp: 4.0             # 1/s
+    pid_ki: 1.0             # 1/s^2
+    pid_kp_phi: 4.0         # 1/s

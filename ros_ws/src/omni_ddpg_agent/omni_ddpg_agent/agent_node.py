@@ -1,0 +1,136 @@
+"""agent_node: a tracking controller on ROS 2 topics.
+
+Subscribes ``/odom``, ``/reference`` and ``/episode_start``; publishes ``/wheel_cmd``.
+It acts only on an odometry and a reference with the same stamp (and, when the episode
+start is known, a reference of that episode), so it never acts on a reference of another
+time. At a fixed rate a steady-clock watchdog publishes zero wheel speeds and warns when
+no such pair has arrived for ``stale_timeout`` s. In lockstep (``lockstep:=true``) each
+command advances the simulator, so the watchdog is off and, with ``reset_on_start``, the
+agent starts the loop by calling the simulator's reset service.
+
+Policies: ``pid`` (world-frame PID with feedforward, `controllers.WorldPID`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from omni_msgs_util import conversions as conv
+from omni_msgs_util.node_tools import check_no_unknown_parameters, declare, ensure, run_node
+from omni_msgs_util.pairing import StampPairer
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, Header
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from .controllers import WorldPID
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+POLICIES = ('pid',)
+
+
+class AgentNode(Node):
+    """The agent node; see the module docstring."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('agent_node', **kwargs)
+        self.policy_name = declare(self, 'policy', 'pid', f'one of {POLICIES}')
+        ensure(self.policy_name in POLICIES, 'policy', f'must be one of {POLICIES}')
+        rate_hz = declare(self, 'rate_hz', 50.0, 'control rate, Hz')
+        ensure(rate_hz > 0.0, 'rate_hz', 'must be positive')
+        self.lockstep = declare(self, 'lockstep', False, 'the simulator runs in lockstep')
+        self.stale_timeout = declare(self, 'stale_timeout', 0.2,
+                                     's without a fresh odometry/reference pair before zeros')
+        ensure(self.stale_timeout > 0.0, 'stale_timeout', 'must be positive')
+        reset_on_start = declare(self, 'reset_on_start', self.lockstep,
+                                 'call the reset service once at start')
+        reset_service = declare(self, 'reset_service', '/sim_node/reset',
+                                'the simulator reset service (std_srvs/Trigger)')
+        wheel_speed_max = declare(self, 'wheel_speed_max', 40.0, 'command bound, rad/s')
+        kp = declare(self, 'pid_kp', 4.0, 'PID position gain, 1/s')
+        ki = declare(self, 'pid_ki', 1.0, 'PID integral gain, 1/s^2')
+        kp_phi = declare(self, 'pid_kp_phi', 4.0, 'PID heading gain, 1/s')
+        check_no_unknown_parameters(self, ('use_sim_time',))
+        self.controller = WorldPID(kp=kp, ki=ki, kp_phi=kp_phi, dt=1.0 / rate_hz,
+                                   wheel_speed_max=wheel_speed_max)
+
+        self.pairer = StampPairer()
+        self.episode_start_ns: int | None = None
+        self.commands = 0
+        self.stale_zeros = 0
+        self.wrong_episode = 0
+        self.log: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
+        self.keep_log = False
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._last_pair_steady = self._steady.now().nanoseconds
+        self._stale = False
+
+        self.cmd_pub = self.create_publisher(Float64MultiArray, 'wheel_cmd', RELIABLE)
+        self.create_subscription(Header, 'episode_start', self._on_episode_start, LATCHED)
+        self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
+        self.create_subscription(MultiDOFJointTrajectory, 'reference', self._on_reference,
+                                 RELIABLE)
+        if not self.lockstep:
+            self.create_timer(1.0 / rate_hz, self._watchdog, clock=self._steady)
+        self._reset_client = None
+        if reset_on_start:
+            self._reset_client = self.create_client(Trigger, reset_service)
+            self._reset_timer = self.create_timer(0.05, self._try_reset, clock=self._steady)
+
+    def _try_reset(self) -> None:
+        if self._reset_client.service_is_ready():
+            self._reset_timer.cancel()
+            self._reset_client.call_async(Trigger.Request())
+
+    def _on_episode_start(self, msg: Header) -> None:
+        self.episode_start_ns = conv.time_to_ns(msg.stamp)
+        self.controller.reset()
+
+    def _on_odom(self, msg: Odometry) -> None:
+        stamp, state = conv.odometry_state(msg)
+        self._maybe_act(self.pairer.add_first(stamp, state))
+
+    def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
+        try:
+            ref = conv.reference_arrays(msg)
+        except ValueError:
+            return
+        start = ref.stamp_ns - ref.time_from_start_ns
+        if self.episode_start_ns is not None and start != self.episode_start_ns:
+            self.wrong_episode += 1  # a reference of another episode: wait for the right one
+            return
+        self._maybe_act(self.pairer.add_second(ref.stamp_ns, ref))
+
+    def _maybe_act(self, pair) -> None:
+        if pair is None:
+            return
+        stamp, state, ref = pair
+        cmd = self.controller(state, ref.pose, ref.velocity, ref.acceleration)
+        self.cmd_pub.publish(conv.wheel_command(cmd))
+        self.commands += 1
+        self._last_pair_steady = self._steady.now().nanoseconds
+        self._stale = False
+        if self.keep_log:
+            self.log.append((stamp, state, ref.pose, cmd))
+
+    def _watchdog(self) -> None:
+        age = (self._steady.now().nanoseconds - self._last_pair_steady) * 1e-9
+        if age > self.stale_timeout:
+            if not self._stale:
+                self.get_logger().warn(f'no odometry/reference pair for {age:.2f} s: '
+                                       'commanding zero wheel speeds')
+            self._stale = True
+            self.cmd_pub.publish(conv.wheel_command(np.zeros(3)))
+            self.stale_zeros += 1
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(AgentNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,30 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'omni_ddpg_agent'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+    ],
+    install_requires=['setuptools', 'numpy', 'torch', 'pyyaml'],
+    zip_safe=True,
+    maintainer='omni-ddpg maintainers',
+    maintainer_email='maintainers@omni-ddpg.org',
+    description='DDPG and TD3 agents that learn to track trajectories with the omni_sim robot, the trainer and the agent node.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'agent_node = omni_ddpg_agent.agent_node:main',
+            'omni-demo = omni_ddpg_agent.demo:main',
+        ],
+    },
+)

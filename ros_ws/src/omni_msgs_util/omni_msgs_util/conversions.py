@@ -1,0 +1,204 @@
+"""Conversions between numpy arrays and the messages of the system: the one place where
+messages are built or read (nodes call these, they never convert by hand).
+
+Time is carried as integer nanoseconds (``int``), so stamps compare exactly.
+
+Messages:
+
+* ``/odom`` nav_msgs/Odometry: pose ``[x, y, phi]`` in ``header.frame_id`` (odom),
+  twist ``[vx, vy, omega]`` in ``child_frame_id`` (base_link), REP 105.
+* ``/joint_states`` sensor_msgs/JointState: wheel angles (rad), speeds (rad/s), torques
+  (N m).
+* ``/wheel_cmd`` std_msgs/Float64MultiArray: three wheel speeds (rad/s).
+* ``/reference`` trajectory_msgs/MultiDOFJointTrajectory with one joint (``base_link``)
+  and one point: the reference pose (``transforms[0]``, in ``header.frame_id``),
+  velocity and acceleration (``velocities[0]``, ``accelerations[0]``, world frame,
+  linear x, y and angular z), and ``time_from_start`` the time since the episode start.
+  ``header.stamp`` is the time the reference is for (equal to the odometry stamp it
+  answers).
+* ``/reference_path`` nav_msgs/Path, ``/clock`` rosgraph_msgs/Clock, ``/episode_start``
+  std_msgs/Header.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import PoseStamped, Quaternion, Transform, Twist
+from nav_msgs.msg import Odometry, Path
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+NS = 1_000_000_000
+
+
+# --- time -----------------------------------------------------------------------------
+
+def time_to_ns(t: Time | Duration) -> int:
+    """builtin_interfaces Time or Duration to integer nanoseconds."""
+    return int(t.sec) * NS + int(t.nanosec)
+
+
+def ns_to_time(ns: int) -> Time:
+    ns = int(ns)
+    return Time(sec=ns // NS, nanosec=ns % NS)
+
+
+def ns_to_duration(ns: int) -> Duration:
+    ns = int(ns)
+    return Duration(sec=ns // NS, nanosec=ns % NS)
+
+
+def header(stamp_ns: int, frame_id: str) -> Header:
+    return Header(stamp=ns_to_time(stamp_ns), frame_id=frame_id)
+
+
+def clock(stamp_ns: int) -> Clock:
+    return Clock(clock=ns_to_time(stamp_ns))
+
+
+# --- orientation ----------------------------------------------------------------------
+
+def yaw_to_quaternion(yaw: float) -> Quaternion:
+    """Rotation about z by ``yaw`` (rad)."""
+    half = 0.5 * float(yaw)
+    return Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
+
+
+def quaternion_to_yaw(q: Quaternion) -> float:
+    """Yaw (rad, in [-pi, pi]) of a quaternion (any roll and pitch are dropped)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+# --- odometry -------------------------------------------------------------------------
+
+def odometry(stamp_ns: int, state: Sequence[float], frame_id: str = 'odom',
+             child_frame_id: str = 'base_link',
+             pose_covariance: Sequence[float] | None = None,
+             twist_covariance: Sequence[float] | None = None) -> Odometry:
+    """Odometry from ``[x, y, phi, vx, vy, omega]`` (world pose, body twist).
+
+    Covariances are the 6 diagonal entries (x, y, z, roll, pitch, yaw).
+    """
+    x, y, phi, vx, vy, om = (float(v) for v in state[:6])
+    msg = Odometry(header=header(stamp_ns, frame_id), child_frame_id=child_frame_id)
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation = yaw_to_quaternion(phi)
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y = vx, vy
+    msg.twist.twist.angular.z = om
+    if pose_covariance is not None:
+        msg.pose.covariance = _diag6(pose_covariance)
+    if twist_covariance is not None:
+        msg.twist.covariance = _diag6(twist_covariance)
+    return msg
+
+
+def _diag6(d: Sequence[float]) -> np.ndarray:
+    return np.diag(np.asarray(d, dtype=float)).ravel()
+
+
+def odometry_state(msg: Odometry) -> tuple[int, np.ndarray]:
+    """(stamp ns, ``[x, y, phi, vx, vy, omega]``) of an Odometry."""
+    p, t = msg.pose.pose, msg.twist.twist
+    state = np.array([p.position.x, p.position.y, quaternion_to_yaw(p.orientation),
+                      t.linear.x, t.linear.y, t.angular.z])
+    return time_to_ns(msg.header.stamp), state
+
+
+# --- wheels ---------------------------------------------------------------------------
+
+def joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[float],
+                velocity: Sequence[float], effort: Sequence[float]) -> JointState:
+    return JointState(header=header(stamp_ns, ''), name=list(names),
+                      position=[float(v) for v in position],
+                      velocity=[float(v) for v in velocity],
+                      effort=[float(v) for v in effort])
+
+
+def joint_state_arrays(msg: JointState) -> tuple[int, list[str], np.ndarray, np.ndarray,
+                                                 np.ndarray]:
+    return (time_to_ns(msg.header.stamp), list(msg.name), np.asarray(msg.position),
+            np.asarray(msg.velocity), np.asarray(msg.effort))
+
+
+def wheel_command(speeds: Sequence[float]) -> Float64MultiArray:
+    """``/wheel_cmd`` message from three wheel speeds (rad/s)."""
+    msg = Float64MultiArray(data=[float(v) for v in speeds])
+    msg.layout.dim = [MultiArrayDimension(label='wheel', size=len(msg.data), stride=1)]
+    return msg
+
+
+def wheel_command_array(msg: Float64MultiArray) -> np.ndarray:
+    """The data of a ``/wheel_cmd`` as float64 (length and values unchecked)."""
+    return np.asarray(msg.data, dtype=np.float64)
+
+
+# --- reference ------------------------------------------------------------------------
+
+class Reference(NamedTuple):
+    """A decoded ``/reference``: stamp and trajectory time (ns), world-frame arrays."""
+
+    stamp_ns: int
+    time_from_start_ns: int
+    pose: np.ndarray          # x, y, phi
+    velocity: np.ndarray      # dx/dt, dy/dt, dphi/dt
+    acceleration: np.ndarray  # d2x/dt2, d2y/dt2, d2phi/dt2
+
+
+def reference(stamp_ns: int, time_from_start_ns: int, pose: Sequence[float],
+              velocity: Sequence[float], acceleration: Sequence[float],
+              frame_id: str = 'odom', joint: str = 'base_link') -> MultiDOFJointTrajectory:
+    tf = Transform()
+    tf.translation.x, tf.translation.y = float(pose[0]), float(pose[1])
+    tf.rotation = yaw_to_quaternion(pose[2])
+    point = MultiDOFJointTrajectoryPoint(
+        transforms=[tf], velocities=[_twist(velocity)], accelerations=[_twist(acceleration)],
+        time_from_start=ns_to_duration(time_from_start_ns))
+    return MultiDOFJointTrajectory(header=header(stamp_ns, frame_id), joint_names=[joint],
+                                   points=[point])
+
+
+def _twist(v: Sequence[float]) -> Twist:
+    tw = Twist()
+    tw.linear.x, tw.linear.y, tw.angular.z = float(v[0]), float(v[1]), float(v[2])
+    return tw
+
+
+def reference_arrays(msg: MultiDOFJointTrajectory) -> Reference:
+    """Decode a ``/reference``; raises ValueError if it has no point or no transform."""
+    if not msg.points or not msg.points[0].transforms:
+        raise ValueError('reference message has no point with a transform')
+    pt = msg.points[0]
+    tf = pt.transforms[0]
+
+    def vec(tw_list: list[Twist]) -> np.ndarray:
+        if not tw_list:
+            return np.zeros(3)
+        tw = tw_list[0]
+        return np.array([tw.linear.x, tw.linear.y, tw.angular.z])
+
+    pose = np.array([tf.translation.x, tf.translation.y, quaternion_to_yaw(tf.rotation)])
+    return Reference(time_to_ns(msg.header.stamp), time_to_ns(pt.time_from_start), pose,
+                     vec(pt.velocities), vec(pt.accelerations))
+
+
+def path(stamp_ns: int, poses: np.ndarray, frame_id: str = 'odom') -> Path:
+    """nav_msgs/Path through ``poses`` ``(K, 3)`` = x, y, phi."""
+    msg = Path(header=header(stamp_ns, frame_id))
+    for x, y, phi in np.asarray(poses, dtype=float):
+        ps = PoseStamped(header=msg.header)
+        ps.pose.position.x, ps.pose.position.y = float(x), float(y)
+        ps.pose.orientation = yaw_to_quaternion(phi)
+        msg.poses.append(ps)
+    return msg
+
+
+def path_poses(msg: Path) -> np.ndarray:
+    return np.array([[p.pose.position.x, p.pose.position.y, quaternion_to_yaw(p.pose.orientation)]
+                     for p in msg.poses]).reshape(-1, 3)

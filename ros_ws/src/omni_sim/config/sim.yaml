@@ -1,0 +1,32 @@
+# sim_node parameters (ros2 run omni_sim sim_node --ros-args --params-file sim.yaml).
+# Defaults are the paper's Table 1; see the package README for units and meaning.
+sim_node:
+  ros__parameters:
+    # Robot (paper, Table 1)
+    I_v: 11.25          # robot moment of inertia, kg m^2
+    M: 9.4              # robot mass, kg
+    L: 0.178            # centre-to-wheel distance, m
+    k: 0.448            # drive gain, N m per unit of u
+    c: 0.1889           # wheel viscous friction, kg m^2/s
+    I_w: 0.02108        # wheel moment of inertia, kg m^2
+    r: 0.0245           # wheel radius, m
+    u_max: 20.0         # bound on each drive input |u_i|
+    # Integration and drive
+    rate_hz: 50.0       # control rate, Hz
+    physics_dt: 0.005   # RK4 period, s (divides 1 / rate_hz)
+    drive_mode: velocity  # velocity (wheel speeds, rad/s) or voltage (u)
+    wheel_speed_max: 40.0  # command bound, rad/s
+    drive_kp: 1.5       # wheel-speed loop gain, u per rad/s
+    drive_ki: 5.0       # wheel-speed loop integral gain, u per rad
+    drive_feedforward: true
+    # Time and safety
+    lockstep: false     # true: one control period per command, publish /clock
+    publish_clock: false
+    cmd_timeout: 0.5    # s without a valid command before the wheels stop
+    initial_pose: [0.0, 0.0, 0.0]  # reset pose x (m), y (m), phi (rad)
+    # Frames and covariances
+    odom_frame: odom
+    base_frame: base_link
+    wheel_joints: [wheel_1_joint, wheel_2_joint, wheel_3_joint]
+    pose_covariance_diagonal: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]
+    twist_covariance_diagonal: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]

@@ -1,0 +1,239 @@
+"""sim_node: the simulated robot on ROS 2 topics.
+
+Subscribes ``/wheel_cmd`` (std_msgs/Float64MultiArray, 3 wheel speeds, rad/s) and
+``/initialpose`` (geometry_msgs/PoseWithCovarianceStamped: reset at that pose); publishes
+``/odom``, ``/joint_states``, ``/episode_start``, ``/diagnostics`` and, in lockstep or with
+``publish_clock``, ``/clock``. Service ``~/reset`` (std_srvs/Trigger) puts the robot at
+rest at the ``initial_pose`` parameter. Parameters: see ``config/sim.yaml`` and the
+package README.
+
+Time: the node counts control periods (ticks). Stamps are ``epoch + tick * period``:
+in lockstep the epoch is 0 and one valid command advances one tick; at a fixed rate the
+epoch is the start time and a steady-clock timer keeps the tick count locked to wall
+time. A reset starts a new episode at the next tick, announced on ``/episode_start``
+before the odometry of that stamp, so no stamp belongs to two episodes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from omni_msgs_util import conversions as conv
+from omni_msgs_util.node_tools import ParameterError, check_no_unknown_parameters, declare, \
+    ensure, run_node
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Header
+from std_srvs.srv import Trigger
+
+from .command import CommandFilter
+from .dynamics import OmniSim
+from .params import RobotParams, SimConfig
+
+ROBOT_DOCS = {
+    'I_v': 'robot moment of inertia, kg m^2', 'M': 'robot mass, kg',
+    'L': 'centre-to-wheel distance, m', 'k': 'drive gain, N m per unit of u',
+    'c': 'wheel viscous friction, kg m^2/s', 'I_w': 'wheel moment of inertia, kg m^2',
+    'r': 'wheel radius, m', 'u_max': 'bound on each drive input |u_i|',
+}
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+MAX_CATCH_UP_TICKS = 10
+
+
+class SimNode(Node):
+    """The simulator node; see the module docstring."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('sim_node', **kwargs)
+        robot_defaults, sim_defaults = RobotParams(), SimConfig()
+        robot = {f.name: declare(self, f.name, getattr(robot_defaults, f.name),
+                                 ROBOT_DOCS[f.name])
+                 for f in dataclasses.fields(RobotParams)}
+        rate_hz = declare(self, 'rate_hz', 50.0, 'control rate, Hz (1 / control period)')
+        ensure(rate_hz > 0.0, 'rate_hz', 'must be positive')
+        sim_kwargs = {
+            name: declare(self, name, getattr(sim_defaults, name), doc) for name, doc in (
+                ('physics_dt', 'RK4 integration period, s'),
+                ('drive_mode', "'velocity' (wheel speeds, rad/s) or 'voltage' (u)"),
+                ('wheel_speed_max', 'bound on commanded wheel speeds, rad/s'),
+                ('drive_kp', 'wheel-speed loop gain, u per rad/s'),
+                ('drive_ki', 'wheel-speed loop integral gain, u per rad'),
+                ('drive_feedforward', 'add the steady-state input of the setpoint'))}
+        self.lockstep = declare(self, 'lockstep', False,
+                                'advance one control period per command; publish /clock')
+        publish_clock = declare(self, 'publish_clock', False, 'publish /clock at a fixed rate')
+        self.cmd_timeout = declare(self, 'cmd_timeout', 0.5,
+                                   's without a valid command before the wheels are stopped')
+        ensure(self.cmd_timeout > 0.0, 'cmd_timeout', 'must be positive')
+        self._initial_pose = declare(self, 'initial_pose', [0.0, 0.0, 0.0],
+                                     'reset pose [x (m), y (m), phi (rad)]')
+        ensure(len(self._initial_pose) == 3, 'initial_pose', 'must be [x, y, phi]')
+        self.odom_frame = declare(self, 'odom_frame', 'odom', 'world frame id')
+        self.base_frame = declare(self, 'base_frame', 'base_link', 'robot frame id')
+        self.wheel_joints = declare(self, 'wheel_joints',
+                                    ['wheel_1_joint', 'wheel_2_joint', 'wheel_3_joint'],
+                                    'joint names of wheels 1, 2, 3')
+        ensure(len(self.wheel_joints) == 3, 'wheel_joints', 'must name three joints')
+        self.pose_cov = declare(self, 'pose_covariance_diagonal', [1e-6] * 6,
+                                'x, y, z, roll, pitch, yaw variances of the pose')
+        self.twist_cov = declare(self, 'twist_covariance_diagonal', [1e-6] * 6,
+                                 'variances of the twist')
+        for name, cov in (('pose_covariance_diagonal', self.pose_cov),
+                          ('twist_covariance_diagonal', self.twist_cov)):
+            ensure(len(cov) == 6 and min(cov) >= 0.0, name, 'must be 6 values >= 0')
+        check_no_unknown_parameters(self)
+        try:
+            self.params = RobotParams(**robot)
+            self.config = SimConfig(control_dt=1.0 / rate_hz, **sim_kwargs)
+        except ValueError as err:
+            raise ParameterError(f'parameter {err}') from None
+
+        self.sim = OmniSim(self.params, self.config)
+        self.period_ns = int(round(1e9 / rate_hz))
+        bound = self.config.wheel_speed_max if self.config.drive_mode == 'velocity' \
+            else self.params.u_max
+        self.filter = CommandFilter(bound)
+        self.tick = 0
+        self.episode = 0
+        self.episode_start_ns = 0
+        self.nonfinite_states = 0
+        self.timeouts = 0
+        self._cmd = np.zeros(3)
+        self._last_cmd_steady = None
+        self._timed_out = True
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.epoch_ns = 0 if self.lockstep else self.get_clock().now().nanoseconds
+
+        self.odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', RELIABLE)
+        self.episode_pub = self.create_publisher(Header, 'episode_start', LATCHED)
+        self.clock_pub = self.create_publisher(ClockMsg, 'clock', QoSProfile(depth=1)) \
+            if (self.lockstep or publish_clock) else None
+        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(Float64MultiArray, 'wheel_cmd', self._on_cmd, RELIABLE)
+        self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
+                                 RELIABLE)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
+        if not self.lockstep:
+            self._start_steady_ns = self._steady.now().nanoseconds
+            self.create_timer(1.0 / rate_hz, self._on_timer, clock=self._steady)
+        self._start_episode(np.asarray(self._initial_pose, dtype=float), advance=False)
+        self.get_logger().info(
+            f"simulating at {rate_hz:g} Hz ({'lockstep' if self.lockstep else 'fixed rate'}, "
+            f'{self.config.drive_mode} drive, {self.config.substeps} RK4 substeps)')
+
+    # --- time and publishing --------------------------------------------------------
+
+    def stamp_ns(self) -> int:
+        return self.epoch_ns + self.tick * self.period_ns
+
+    def _publish_state(self) -> None:
+        stamp = self.stamp_ns()
+        if self.clock_pub is not None:
+            self.clock_pub.publish(conv.clock(stamp))
+        self.odom_pub.publish(conv.odometry(stamp, self.sim.state, self.odom_frame,
+                                            self.base_frame, self.pose_cov, self.twist_cov))
+        self.joint_pub.publish(conv.joint_state(stamp, self.wheel_joints, self.sim.wheel_angles,
+                                                self.sim.wheel_speeds,
+                                                self.params.k * self.sim.last_input))
+
+    def _advance(self, command: np.ndarray) -> None:
+        self.sim.step(command)
+        self.tick += 1
+        if not np.isfinite(self.sim.state).all():  # cannot happen with finite commands
+            self.nonfinite_states += 1
+            self.get_logger().error('non-finite state; robot reset')
+            self._start_episode(np.asarray(self._initial_pose, dtype=float), advance=False)
+
+    def _start_episode(self, pose: np.ndarray, advance: bool = True) -> None:
+        self.sim.reset(pose)
+        self._cmd = np.zeros(3)
+        self._last_cmd_steady = None
+        if advance:
+            self.tick += 1
+        self.episode += 1
+        self.episode_start_ns = self.stamp_ns()
+        self.episode_pub.publish(conv.header(self.episode_start_ns, self.odom_frame))
+        self._publish_state()
+
+    # --- callbacks ------------------------------------------------------------------
+
+    def _on_cmd(self, msg: Float64MultiArray) -> None:
+        cmd, reason = self.filter.check(conv.wheel_command_array(msg))
+        if cmd is None:
+            self.get_logger().warn(
+                f'rejected /wheel_cmd ({reason}); {self.filter.rejected_total} so far',
+                throttle_duration_sec=1.0)
+            return
+        if self.lockstep:
+            self._advance(cmd)
+            self._publish_state()
+        else:
+            self._cmd = cmd
+            self._last_cmd_steady = self._steady.now().nanoseconds
+
+    def _on_timer(self) -> None:
+        now = self._steady.now().nanoseconds
+        due = (now - self._start_steady_ns) // self.period_ns - self.tick
+        if due <= 0:
+            return
+        if self._last_cmd_steady is None or now - self._last_cmd_steady > self.cmd_timeout * 1e9:
+            if not self._timed_out:
+                self.timeouts += 1
+                self.get_logger().warn(f'no valid /wheel_cmd for {self.cmd_timeout} s: '
+                                       'wheels commanded to zero')
+            self._timed_out = True
+            self._cmd = np.zeros(3)
+        else:
+            self._timed_out = False
+        if due > MAX_CATCH_UP_TICKS:  # far behind (process stalled): drop the backlog
+            self._start_steady_ns += (due - 1) * self.period_ns
+            due = 1
+        for _ in range(due):
+            self._advance(self._cmd)
+        self._publish_state()
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        pose = np.asarray(self.get_parameter('initial_pose').value, dtype=float)
+        if pose.shape != (3,) or not np.isfinite(pose).all():
+            response.success, response.message = False, 'initial_pose must be [x, y, phi]'
+            return response
+        self._start_episode(pose)
+        response.success = True
+        response.message = f'episode_start_ns={self.episode_start_ns}'
+        return response
+
+    def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:
+        p = msg.pose.pose
+        pose = np.array([p.position.x, p.position.y, conv.quaternion_to_yaw(p.orientation)])
+        if np.isfinite(pose).all():
+            self._start_episode(pose)
+
+    def _publish_diagnostics(self) -> None:
+        values = {**self.filter.counts(), 'ticks': self.tick, 'episode': self.episode,
+                  'timeouts': self.timeouts, 'nonfinite_states': self.nonfinite_states}
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK, name='sim_node: wheel commands',
+            message='lockstep' if self.lockstep else 'fixed rate', hardware_id='omni_sim',
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        self.diag_pub.publish(DiagnosticArray(header=conv.header(self.stamp_ns(), ''),
+                                              status=[status]))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SimNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,208 @@
+"""The tracking task on a batch of simulated robots, without Gymnasium (ROS-free).
+
+`TrackingVecEnv` is what the trainer steps; `omni_sim.envs` wraps it as the Gymnasium
+environment ``OmniTrack-v0`` and its vector form. See `omni_sim.envs.OmniTrackEnv` for the
+spaces, rewards and episode rules.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .dynamics import OmniSim
+from .kinematics import wrap_angle
+from .params import RobotParams, SimConfig
+from .rewards import REWARDS, TrackingReward, out_of_bounds, paper_r1, paper_r2, \
+    tracking_reward
+from .trajectories import TASKS, RefSample, make_trajectory
+
+OBSERVATIONS = ('error', 'paper')
+#: Scales that bring each observation to order one: m, rad, m/s, rad/s, m/s^2.
+POS_SCALE, HEADING_SCALE, VEL_SCALE, RATE_SCALE, ACC_SCALE = 0.25, 0.5, 0.5, 1.0, 0.5
+ERROR_OBS_NAMES = (
+    'ex_body', 'ey_body', 'ephi', 'vx_ref_body', 'vy_ref_body', 'omega_ref',
+    'ax_ref_body', 'ay_ref_body', 'vx', 'vy', 'omega', 'prev_a1', 'prev_a2', 'prev_a3')
+PAPER_OBS_NAMES = (
+    'x', 'y', 'theta', 'dx', 'dy', 'dtheta', 'x_e', 'y_e', 'dx_e', 'dy_e',
+    'prev_a1', 'prev_a2', 'prev_a3')
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """What the robot must do and how it is scored.
+
+    :param task: ``'point'`` (to ``point_goal`` along a line) or ``'circle'``.
+    :param reward: ``'tracking'`` (default), ``'r1'`` or ``'r2'`` (the paper's).
+    :param observation: ``'error'`` (default, robot-frame errors) or ``'paper'``.
+    :param episode_length: s; ``None`` takes 8 s for point and 15 s for circle.
+    :param circle_radius: m. :param circle_omega: rad/s.
+    :param point_goal: (x, y), m. :param point_duration: s (0: a step).
+    :param bound: |x| or |y| at or past this ends the episode with -20, m.
+    :param init_pose_noise: standard deviation of the start pose (x, y in m, phi in rad)
+        around the origin; 0 starts every episode at rest at the origin (the paper).
+    :param reward_weights: weights of the ``tracking`` reward.
+    """
+
+    task: str = 'circle'
+    reward: str = 'tracking'
+    observation: str = 'error'
+    episode_length: float | None = None
+    circle_radius: float = 1.0
+    circle_omega: float = 0.5
+    point_goal: tuple[float, float] = (1.0, 1.0)
+    point_duration: float = 3.0
+    bound: float = 5.0
+    init_pose_noise: float = 0.0
+    reward_weights: TrackingReward = field(default_factory=TrackingReward)
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f'task must be one of {TASKS}, got {self.task!r}')
+        if self.reward not in REWARDS:
+            raise ValueError(f'reward must be one of {REWARDS}, got {self.reward!r}')
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(
+                f'observation must be one of {OBSERVATIONS}, got {self.observation!r}')
+        length = self.episode_length
+        if length is not None and (not math.isfinite(length) or length <= 0.0):
+            raise ValueError(f'episode_length must be positive, got {length!r}')
+        if not math.isfinite(self.bound) or self.bound <= 0.0:
+            raise ValueError(f'bound must be positive, got {self.bound!r}')
+        if not math.isfinite(self.init_pose_noise) or self.init_pose_noise < 0.0:
+            raise ValueError(f'init_pose_noise must be >= 0, got {self.init_pose_noise!r}')
+        self.trajectory()  # validates the trajectory parameters
+
+    @property
+    def length_s(self) -> float:
+        if self.episode_length is not None:
+            return float(self.episode_length)
+        return 8.0 if self.task == 'point' else 15.0
+
+    def trajectory(self):
+        if self.task == 'point':
+            return make_trajectory('point', goal=tuple(self.point_goal),
+                                   duration=self.point_duration)
+        return make_trajectory('circle', radius=self.circle_radius, omega=self.circle_omega)
+
+
+def observation_size(kind: str) -> int:
+    return len(ERROR_OBS_NAMES) if kind == 'error' else len(PAPER_OBS_NAMES)
+
+
+def observe(kind: str, state: np.ndarray, ref: RefSample, prev_action: np.ndarray) -> np.ndarray:
+    """Observation vectors (float32) for states ``(N, 6)`` and references ``(N, 3)``."""
+    x, y, phi, vx, vy, om = (state[:, i] for i in range(6))
+    ex, ey = ref.pose[:, 0] - x, ref.pose[:, 1] - y
+    if kind == 'paper':
+        c, s = np.cos(phi), np.sin(phi)
+        dx, dy = c * vx - s * vy, s * vx + c * vy
+        cols = [x, y, phi, dx, dy, om, ex, ey, ref.velocity[:, 0] - dx,
+                ref.velocity[:, 1] - dy]
+    else:
+        c, s = np.cos(phi), np.sin(phi)
+        vr, ar = ref.velocity, ref.acceleration
+        cols = [(c * ex + s * ey) / POS_SCALE, (-s * ex + c * ey) / POS_SCALE,
+                wrap_angle(ref.pose[:, 2] - phi) / HEADING_SCALE,
+                (c * vr[:, 0] + s * vr[:, 1]) / VEL_SCALE,
+                (-s * vr[:, 0] + c * vr[:, 1]) / VEL_SCALE,
+                vr[:, 2] / RATE_SCALE,
+                (c * ar[:, 0] + s * ar[:, 1]) / ACC_SCALE,
+                (-s * ar[:, 0] + c * ar[:, 1]) / ACC_SCALE,
+                vx / VEL_SCALE, vy / VEL_SCALE, om / RATE_SCALE]
+    cols += [prev_action[:, 0], prev_action[:, 1], prev_action[:, 2]]
+    return np.stack(cols, axis=1).astype(np.float32)
+
+
+class TrackingVecEnv:
+    """N robots doing the same task; actions are wheel-speed commands scaled to [-1, 1].
+
+    Episodes end and restart per robot (same-step autoreset: the returned observation of
+    a finished robot is its new episode's first; the last one is in
+    ``info['final_obs']``).
+
+    :param num_envs: N.
+    :param task: the task and its scoring.
+    :param params: the plant's parameters (perturb them for robustness studies).
+    :param sim_config: integration and drive settings.
+    :param drive_params: the model the drive's feedforward uses (default: ``params``).
+    :param seed: seeds the start-pose noise.
+    """
+
+    def __init__(self, num_envs: int = 1, task: TaskConfig | None = None,
+                 params: RobotParams | None = None, sim_config: SimConfig | None = None,
+                 drive_params: RobotParams | None = None, seed: int | None = None) -> None:
+        self.task = task or TaskConfig()
+        self.sim = OmniSim(params, sim_config, num_robots=num_envs, drive_params=drive_params)
+        self.num_envs = num_envs
+        self.trajectory = self.task.trajectory()
+        self.dt = self.sim.config.control_dt
+        self.max_steps = max(1, int(round(self.task.length_s / self.dt)))
+        self.obs_size = observation_size(self.task.observation)
+        self.action_size = 3
+        #: rad/s of wheel speed per unit of normalised action.
+        self.action_scale = self.sim.config.wheel_speed_max \
+            if self.sim.config.drive_mode == 'velocity' else self.sim.params.u_max
+        self.rng = np.random.default_rng(seed)
+        self.prev_action = np.zeros((num_envs, 3))
+        self.episode_return = np.zeros(num_envs)
+
+    def _reset_robots(self, idx: np.ndarray) -> None:
+        pose = np.zeros((len(idx), 3))
+        if self.task.init_pose_noise > 0.0:
+            pose = self.rng.normal(0.0, self.task.init_pose_noise, size=(len(idx), 3))
+        self.sim.reset(pose, indices=idx)
+        self.prev_action[idx] = 0.0
+        self.episode_return[idx] = 0.0
+
+    def reference(self) -> RefSample:
+        return self.trajectory.sample(self.sim.time)
+
+    def _observe(self) -> np.ndarray:
+        return observe(self.task.observation, self.sim.state, self.reference(),
+                       self.prev_action)
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self._reset_robots(np.arange(self.num_envs))
+        return self._observe()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                np.ndarray, dict[str, Any]]:
+        """Apply normalised actions ``(N, 3)`` in [-1, 1] (clipped) for one control period."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.num_envs, 3), -1.0, 1.0)
+        if not np.isfinite(a).all():
+            raise ValueError('action must be finite')
+        state = self.sim.step(a * self.action_scale)
+        ref = self.reference()
+        x, y, phi = state[:, 0], state[:, 1], state[:, 2]
+        ex, ey = ref.pose[:, 0] - x, ref.pose[:, 1] - y
+        ephi = wrap_angle(ref.pose[:, 2] - phi)
+        kind, bound = self.task.reward, self.task.bound
+        if kind == 'tracking':
+            reward = tracking_reward(x, y, ex, ey, ephi, a, self.prev_action,
+                                     self.task.reward_weights, bound)
+        elif kind == 'r1':
+            reward = paper_r1(x, y, phi, ex, ey, bound)
+        else:
+            reward = paper_r2(x, y, ex, ey, bound)
+        self.prev_action = a
+        obs = self._observe()
+        terminated = out_of_bounds(x, y, bound)
+        truncated = (self.sim.steps >= self.max_steps) & ~terminated
+        self.episode_return += reward
+        info: dict[str, Any] = {'pos_error': np.hypot(ex, ey), 'heading_error': ephi,
+                                'saturated': self.sim.last_saturated}
+        done = terminated | truncated
+        if done.any():
+            idx = np.flatnonzero(done)
+            info['final_obs'] = obs[idx].copy()
+            info['done_idx'] = idx
+            info['episode_return'] = self.episode_return[idx].copy()
+            self._reset_robots(idx)
+            obs[idx] = self._observe()[idx]
+        return obs, reward.astype(np.float32), terminated, truncated, info
