@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-import omni_sim.envs  # noqa: F401  (registers OmniTrack-v0)
 import pytest
 from gymnasium.utils.env_checker import check_env
+
+import omni_sim.envs  # noqa: F401  (registers OmniTrack-v0)
 from omni_sim.kinematics import wheel_speeds
 from omni_sim.params import RobotParams
 from omni_sim.rewards import paper_r1, paper_r2, tracking_reward
-from omni_sim.tracking import ERROR_OBS_NAMES, PAPER_OBS_NAMES, TaskConfig, TrackingVecEnv, \
-    observe
+from omni_sim.tracking import ERROR_OBS_NAMES, PAPER_OBS_NAMES, TaskConfig, TrackingVecEnv, observe
 from omni_sim.trajectories import Circle, PointToPoint, make_trajectory
 
 # --- trajectories -------------------------------------------------------------------------
@@ -129,7 +129,7 @@ def test_vector_env_autoresets_in_the_same_step():
                        task='circle', episode_length=0.1)
     obs, _ = env.reset(seed=0)
     first = obs.copy()
-    for k in range(5):
+    for _ in range(5):
         obs, _, term, trunc, info = env.step(np.full((3, 3), 0.5, dtype=np.float32))
     assert trunc.all() and not term.any()
     assert info['_final_obs'].all()

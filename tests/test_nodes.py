@@ -11,6 +11,11 @@ import numpy as np
 import pytest
 import rclpy
 from helpers import Probe, params, spin_for, spin_until
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
 from omni_ddpg_agent.agent_node import AgentNode
 from omni_ddpg_agent.demo import run_loop
 from omni_msgs_util import conversions as conv
@@ -20,10 +25,6 @@ from omni_sim.params import RobotParams
 from omni_sim.reference_node import ReferenceNode
 from omni_sim.sim_node import SimNode
 from omni_sim.trajectories import Circle, PointToPoint
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import Float64MultiArray
-from std_srvs.srv import Trigger
 
 P = RobotParams()
 
@@ -197,7 +198,7 @@ def test_sim_node_executable_exits_with_a_message_on_a_bad_parameter():
         [sys.executable, '-m', 'omni_sim.sim_node', '--ros-args', '-p', 'M:=-9.4'],
         capture_output=True, text=True, timeout=60, env=env)
     assert proc.returncode == 2
-    assert "M must be positive" in proc.stderr
+    assert 'M must be positive' in proc.stderr
 
 
 # --- reference_node -----------------------------------------------------------------------

@@ -12,6 +12,7 @@ import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
 from helpers import params
+
 from omni_ddpg_agent.agent_node import AgentNode
 from omni_sim.reference_node import ReferenceNode
 from omni_sim.sim_node import SimNode

@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+
 from omni_sim.dynamics import OmniSim, plain_numpy_step
 from omni_sim.kinematics import body_matrix, body_velocity, wheel_matrix, wheel_speeds
 from omni_sim.params import RobotParams, SimConfig

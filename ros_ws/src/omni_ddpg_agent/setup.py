@@ -18,7 +18,8 @@ setup(
     zip_safe=True,
     maintainer='omni-ddpg maintainers',
     maintainer_email='maintainers@omni-ddpg.org',
-    description='DDPG and TD3 agents that learn to track trajectories with the omni_sim robot, the trainer and the agent node.',
+    description=('DDPG and TD3 agents that learn to track trajectories with the omni_sim '
+                 'robot, the trainer and the agent node.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

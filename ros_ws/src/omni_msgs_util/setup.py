@@ -18,7 +18,8 @@ setup(
     zip_safe=True,
     maintainer='omni-ddpg maintainers',
     maintainer_email='maintainers@omni-ddpg.org',
-    description='Message conversions, MCAP bag recording in rosbag2 format, replay and bag analysis for the omni-ddpg system.',
+    description=('Message conversions, MCAP bag recording in rosbag2 format, replay and '
+                 'bag analysis for the omni-ddpg system.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

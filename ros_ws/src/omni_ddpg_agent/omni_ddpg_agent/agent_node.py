@@ -15,15 +15,16 @@ from __future__ import annotations
 
 import numpy as np
 from nav_msgs.msg import Odometry
-from omni_msgs_util import conversions as conv
-from omni_msgs_util.node_tools import check_no_unknown_parameters, declare, ensure, run_node
-from omni_msgs_util.pairing import StampPairer
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from omni_msgs_util import conversions as conv
+from omni_msgs_util.node_tools import check_no_unknown_parameters, declare, ensure, run_node
+from omni_msgs_util.pairing import StampPairer
 
 from .controllers import WorldPID
 

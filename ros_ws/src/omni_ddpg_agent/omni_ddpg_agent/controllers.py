@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from omni_sim.kinematics import wheel_matrix, wrap_angle
 from omni_sim.params import RobotParams
 

@@ -15,12 +15,13 @@ import time
 
 import numpy as np
 import rclpy
-from omni_sim.metrics import format_table, tracking_metrics
-from omni_sim.reference_node import ReferenceNode
-from omni_sim.sim_node import SimNode
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+
+from omni_sim.metrics import format_table, tracking_metrics
+from omni_sim.reference_node import ReferenceNode
+from omni_sim.sim_node import SimNode
 
 from .agent_node import AgentNode
 

@@ -23,13 +23,16 @@ Messages:
 from __future__ import annotations
 
 import math
+import re
+import struct
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped, Quaternion, Transform, Twist
 from nav_msgs.msg import Odometry, Path
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension
@@ -63,6 +66,16 @@ def clock(stamp_ns: int) -> Clock:
     return Clock(clock=ns_to_time(stamp_ns))
 
 
+class ClockWriter:
+    """CDR bytes of rosgraph_msgs/Clock at a given time, for ``publish(bytes)``."""
+
+    def __init__(self) -> None:
+        self._template = SerializedTemplate(Clock(), ('clock.sec', 'clock.nanosec'), 'iI')
+
+    def serialized(self, stamp_ns: int) -> bytes:
+        return self._template(*divmod(int(stamp_ns), NS))
+
+
 # --- orientation ----------------------------------------------------------------------
 
 def yaw_to_quaternion(yaw: float) -> Quaternion:
@@ -78,25 +91,120 @@ def quaternion_to_yaw(q: Quaternion) -> float:
 
 # --- odometry -------------------------------------------------------------------------
 
+def set_stamp(t: Time, ns: int) -> None:
+    """Write integer nanoseconds into an existing builtin_interfaces Time."""
+    t.sec, t.nanosec = divmod(int(ns), NS)
+
+
+class SerializedTemplate:
+    """A message serialized once, whose numeric fields are then patched in place.
+
+    For a node that publishes the same layout at a high rate: ``publish(bytes)`` skips
+    rclpy's Python-to-C conversion (about 9 us per Odometry here, against 1 us). Field
+    offsets are found by serializing the prototype with a distinct sentinel in each
+    field, so nothing depends on hand-computed CDR alignment; the output equals
+    ``serialize_message`` of the same message (tested). The prototype's strings and
+    sequence lengths are fixed at construction.
+
+    :param msg: the prototype (its other fields are kept as they are).
+    :param fields: paths of the patched fields, e.g. ``'header.stamp.sec'``,
+        ``'position[2]'``; each an ``int32``/``uint32`` (``'i'``/``'I'``) or ``float64``
+        (``'d'``) given by ``kinds``.
+    """
+
+    def __init__(self, msg: Any, fields: Sequence[str], kinds: Sequence[str]) -> None:
+        self._fmt = '<' + ''.join(kinds)
+        sentinels = []
+        for k, (path, kind) in enumerate(zip(fields, kinds)):
+            value = (0x5A5A0000 + k) if kind in 'iI' else (1.0 + k) * 1.23456789e-299
+            _set_path(msg, path, value)
+            sentinels.append(value)
+        raw = bytes(serialize_message(msg))
+        self._offsets = []
+        for value, kind in zip(sentinels, kinds):
+            packed = struct.pack('<' + kind, value)
+            at = raw.find(packed)
+            if at < 0 or raw.find(packed, at + 1) >= 0:
+                raise RuntimeError(f'cannot locate field {value!r} in {type(msg).__name__}')
+            self._offsets.append(at)
+        self._buf = bytearray(raw)
+        self._structs = [struct.Struct('<' + k) for k in kinds]
+
+    def __call__(self, *values: float) -> bytes:
+        buf = self._buf
+        for st, at, v in zip(self._structs, self._offsets, values):
+            st.pack_into(buf, at, v)
+        return bytes(buf)
+
+
+_INDEX = re.compile(r'^(\w+)\[(\d+)\]$')
+
+
+def _set_path(msg: Any, path: str, value: float) -> None:
+    *parents, last = path.split('.')
+    for name in parents:
+        msg = getattr(msg, name)
+    m = _INDEX.match(last)
+    if m:
+        seq = list(getattr(msg, m.group(1)))
+        seq[int(m.group(2))] = value
+        setattr(msg, m.group(1), seq)
+    else:
+        setattr(msg, last, value)
+
+
+_STAMP_FIELDS = ('header.stamp.sec', 'header.stamp.nanosec')
+_ODOM_FIELDS = _STAMP_FIELDS + (
+    'pose.pose.position.x', 'pose.pose.position.y', 'pose.pose.orientation.z',
+    'pose.pose.orientation.w', 'twist.twist.linear.x', 'twist.twist.linear.y',
+    'twist.twist.angular.z')
+
+
+class OdometryWriter:
+    """Fills one reused Odometry (publishing copies it): the fast path for a node that
+    publishes at a high rate. Covariances are the 6 diagonal entries."""
+
+    def __init__(self, frame_id: str = 'odom', child_frame_id: str = 'base_link',
+                 pose_covariance: Sequence[float] | None = None,
+                 twist_covariance: Sequence[float] | None = None) -> None:
+        self.msg = Odometry(header=Header(frame_id=frame_id), child_frame_id=child_frame_id)
+        if pose_covariance is not None:
+            self.msg.pose.covariance = _diag6(pose_covariance)
+        if twist_covariance is not None:
+            self.msg.twist.covariance = _diag6(twist_covariance)
+        self._pos, self._q = self.msg.pose.pose.position, self.msg.pose.pose.orientation
+        self._lin, self._ang = self.msg.twist.twist.linear, self.msg.twist.twist.angular
+        self._template: SerializedTemplate | None = None
+
+    def serialized(self, stamp_ns: int, state: Sequence[float]) -> bytes:
+        """The CDR bytes of the same message, for ``publish(bytes)``."""
+        if self._template is None:
+            self._template = SerializedTemplate(Odometry(
+                header=Header(frame_id=self.msg.header.frame_id),
+                child_frame_id=self.msg.child_frame_id, pose=self.msg.pose,
+                twist=self.msg.twist), _ODOM_FIELDS, 'iI' + 'd' * 7)
+        sec, nsec = divmod(int(stamp_ns), NS)
+        x, y, phi, vx, vy, om = (float(v) for v in state[:6])
+        half = 0.5 * phi
+        return self._template(sec, nsec, x, y, math.sin(half), math.cos(half), vx, vy, om)
+
+    def __call__(self, stamp_ns: int, state: Sequence[float]) -> Odometry:
+        x, y, phi, vx, vy, om = (float(v) for v in state[:6])
+        set_stamp(self.msg.header.stamp, stamp_ns)
+        self._pos.x, self._pos.y = x, y
+        half = 0.5 * phi
+        self._q.z, self._q.w = math.sin(half), math.cos(half)
+        self._lin.x, self._lin.y, self._ang.z = vx, vy, om
+        return self.msg
+
+
 def odometry(stamp_ns: int, state: Sequence[float], frame_id: str = 'odom',
              child_frame_id: str = 'base_link',
              pose_covariance: Sequence[float] | None = None,
              twist_covariance: Sequence[float] | None = None) -> Odometry:
-    """Odometry from ``[x, y, phi, vx, vy, omega]`` (world pose, body twist).
-
-    Covariances are the 6 diagonal entries (x, y, z, roll, pitch, yaw).
-    """
-    x, y, phi, vx, vy, om = (float(v) for v in state[:6])
-    msg = Odometry(header=header(stamp_ns, frame_id), child_frame_id=child_frame_id)
-    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
-    msg.pose.pose.orientation = yaw_to_quaternion(phi)
-    msg.twist.twist.linear.x, msg.twist.twist.linear.y = vx, vy
-    msg.twist.twist.angular.z = om
-    if pose_covariance is not None:
-        msg.pose.covariance = _diag6(pose_covariance)
-    if twist_covariance is not None:
-        msg.twist.covariance = _diag6(twist_covariance)
-    return msg
+    """Odometry from ``[x, y, phi, vx, vy, omega]`` (world pose, body twist)."""
+    return OdometryWriter(frame_id, child_frame_id, pose_covariance,
+                          twist_covariance)(stamp_ns, state)
 
 
 def _diag6(d: Sequence[float]) -> np.ndarray:
@@ -113,12 +221,39 @@ def odometry_state(msg: Odometry) -> tuple[int, np.ndarray]:
 
 # --- wheels ---------------------------------------------------------------------------
 
+class JointStateWriter:
+    """Fills one reused JointState for the given joints."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.msg = JointState(header=Header(frame_id=''), name=list(names))
+        self._n = len(names)
+        self._template: SerializedTemplate | None = None
+
+    def serialized(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+                   effort: Sequence[float]) -> bytes:
+        """The CDR bytes of the same message, for ``publish(bytes)``."""
+        n = self._n
+        if self._template is None:
+            proto = JointState(header=Header(frame_id=''), name=list(self.msg.name),
+                               position=[0.0] * n, velocity=[0.0] * n, effort=[0.0] * n)
+            fields = _STAMP_FIELDS + tuple(f'{f}[{i}]' for f in ('position', 'velocity',
+                                                                  'effort') for i in range(n))
+            self._template = SerializedTemplate(proto, fields, 'iI' + 'd' * (3 * n))
+        sec, nsec = divmod(int(stamp_ns), NS)
+        return self._template(sec, nsec, *position, *velocity, *effort)
+
+    def __call__(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+                 effort: Sequence[float]) -> JointState:
+        set_stamp(self.msg.header.stamp, stamp_ns)
+        self.msg.position = [float(v) for v in position]
+        self.msg.velocity = [float(v) for v in velocity]
+        self.msg.effort = [float(v) for v in effort]
+        return self.msg
+
+
 def joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[float],
                 velocity: Sequence[float], effort: Sequence[float]) -> JointState:
-    return JointState(header=header(stamp_ns, ''), name=list(names),
-                      position=[float(v) for v in position],
-                      velocity=[float(v) for v in velocity],
-                      effort=[float(v) for v in effort])
+    return JointStateWriter(names)(stamp_ns, position, velocity, effort)
 
 
 def joint_state_arrays(msg: JointState) -> tuple[int, list[str], np.ndarray, np.ndarray,

@@ -6,9 +6,9 @@ infinite; otherwise values past the bound are clipped. Both are counted.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-
-import numpy as np
 
 REJECT_REASONS = ('wrong_length', 'non_finite')
 
@@ -31,20 +31,22 @@ class CommandFilter:
     def rejected_total(self) -> int:
         return sum(self.rejected.values())
 
-    def check(self, values: np.ndarray) -> tuple[np.ndarray | None, str | None]:
+    def check(self, values: Sequence[float]) -> tuple[list[float] | None, str | None]:
         """Return ``(command, None)`` for a usable command (clipped to the bound) or
-        ``(None, reason)`` for a rejected one."""
-        values = np.asarray(values, dtype=np.float64).ravel()
-        if values.shape[0] != self.size:
+        ``(None, reason)`` for a rejected one. Plain Python on purpose: this runs once
+        per message, on three numbers."""
+        if len(values) != self.size:
             reason = 'wrong_length'
-        elif not np.isfinite(values).all():
+        elif not all(math.isfinite(v) for v in values):
             reason = 'non_finite'
         else:
             self.accepted += 1
-            if np.any(np.abs(values) > self.bound):
+            b = self.bound
+            out = [float(v) for v in values]
+            if any(v > b or v < -b for v in out):
                 self.clipped += 1
-                values = np.clip(values, -self.bound, self.bound)
-            return values, None
+                out = [min(max(v, -b), b) for v in out]
+            return out, None
         self.rejected[reason] += 1
         return None, reason
 

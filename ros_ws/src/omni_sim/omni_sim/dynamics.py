@@ -71,11 +71,12 @@ def _steady_input(vx, vy, om, a1, a2, a3, b1, b2):
 
 
 @numba.njit(cache=True)
-def _step_kernel(S, Z, cmd, U, sat, plant, drive, h, substeps, velocity_mode):
+def _step_kernel(S, Z, cmd, U, W, sat, plant, drive, h, substeps, velocity_mode):
     """Advance every robot by one control period, in place.
 
     S: (N, 9) states; Z: (N, 3) drive integrators; cmd: (N, 3) commands;
-    U: (N, 3) out, the inputs of the last substep; sat: (N,) out, how many substeps hit
+    U: (N, 3) out, the inputs of the last substep; W: (N, 3) out, the wheel speeds at
+    the end; sat: (N,) out, how many substeps hit
     the input bound; plant: a1, a2, a3, b1, b2, r, L, u_max;
     drive: kp, ki, feedforward flag, then the drive model's a1, a2, a3, b1, b2.
     """
@@ -150,6 +151,10 @@ def _step_kernel(S, Z, cmd, U, sat, plant, drive, h, substeps, velocity_mode):
         S[n, 6], S[n, 7], S[n, 8] = t1, t2, t3
         Z[n, 0], Z[n, 1], Z[n, 2] = z1, z2, z3
         U[n, 0], U[n, 1], U[n, 2] = u1, u2, u3
+        lw = L * om
+        W[n, 0] = (-0.5 * vx + 0.5 * SQRT3 * vy + lw) / r
+        W[n, 1] = (-0.5 * vx - 0.5 * SQRT3 * vy + lw) / r
+        W[n, 2] = (vx + lw) / r
         sat[n] = nsat
 
 
@@ -183,6 +188,7 @@ class OmniSim:
         self._s = np.zeros((n, _NSTATE))
         self._z = np.zeros((n, 3))
         self._u = np.zeros((n, 3))
+        self._w = np.zeros((n, 3))
         self._sat = np.zeros(n, dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
         p, d = self.params, self.drive_params
@@ -212,13 +218,15 @@ class OmniSim:
     @property
     def wheel_speeds(self) -> np.ndarray:
         """Wheel angular velocities w_i, rad/s, from the body velocity (eqs. 13-15)."""
+        return self._out(self._w)
+
+    def _update_wheel_speeds(self) -> None:
         p = self.params
         v = self._s[:, 3:6]
         lw = p.L * v[:, 2]
-        w = np.stack([-0.5 * v[:, 0] + 0.5 * SQRT3 * v[:, 1] + lw,
-                      -0.5 * v[:, 0] - 0.5 * SQRT3 * v[:, 1] + lw,
-                      v[:, 0] + lw], axis=-1) / p.r
-        return w if self.batched else w[0]
+        self._w[:] = np.stack([-0.5 * v[:, 0] + 0.5 * SQRT3 * v[:, 1] + lw,
+                               -0.5 * v[:, 0] - 0.5 * SQRT3 * v[:, 1] + lw,
+                               v[:, 0] + lw], axis=-1) / p.r
 
     @property
     def last_input(self) -> np.ndarray:
@@ -252,6 +260,7 @@ class OmniSim:
         self._s[idx, :3] = pose
         self._z[idx] = 0.0
         self._u[idx] = 0.0
+        self._w[idx] = 0.0
         self._sat[idx] = 0
         self.steps[idx] = 0
 
@@ -261,6 +270,7 @@ class OmniSim:
         if state.shape[0] != self.num_robots or not np.all(np.isfinite(state)):
             raise ValueError('state must be finite with shape (6,) or (N, 6)')
         self._s[:, :6] = state
+        self._update_wheel_speeds()
 
     def step(self, command: np.ndarray) -> np.ndarray:
         """Hold ``command`` (wheel speeds, rad/s, or u) for one control period.
@@ -274,7 +284,8 @@ class OmniSim:
                              f'{np.shape(command)}')
         if not np.isfinite(cmd).all():
             raise ValueError('command must be finite')
-        _step_kernel(self._s, self._z, cmd, self._u, self._sat, self._plant, self._drive,
+        _step_kernel(self._s, self._z, cmd, self._u, self._w, self._sat, self._plant,
+                     self._drive,
                      self.config.physics_dt, self.config.substeps, self._velocity_mode)
         self.steps += 1
         return self.state

@@ -17,16 +17,21 @@ Service ``~/restart`` (std_srvs/Trigger) restarts the trajectory at the next odo
 
 from __future__ import annotations
 
-import numpy as np
 from nav_msgs.msg import Odometry, Path
-from omni_msgs_util import conversions as conv
-from omni_msgs_util.node_tools import ParameterError, check_no_unknown_parameters, declare, \
-    ensure, run_node
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from omni_msgs_util import conversions as conv
+from omni_msgs_util.node_tools import (
+    ParameterError,
+    check_no_unknown_parameters,
+    declare,
+    ensure,
+    run_node,
+)
 
 from .trajectories import TASKS, make_trajectory
 

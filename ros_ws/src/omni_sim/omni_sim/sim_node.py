@@ -17,15 +17,11 @@ before the odometry of that stamp, so no stamp belongs to two episodes.
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
-from omni_msgs_util import conversions as conv
-from omni_msgs_util.node_tools import ParameterError, check_no_unknown_parameters, declare, \
-    ensure, run_node
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -33,6 +29,15 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
+
+from omni_msgs_util import conversions as conv
+from omni_msgs_util.node_tools import (
+    ParameterError,
+    check_no_unknown_parameters,
+    declare,
+    ensure,
+    run_node,
+)
 
 from .command import CommandFilter
 from .dynamics import OmniSim
@@ -114,6 +119,10 @@ class SimNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.epoch_ns = 0 if self.lockstep else self.get_clock().now().nanoseconds
 
+        self._odom = conv.OdometryWriter(self.odom_frame, self.base_frame, self.pose_cov,
+                                         self.twist_cov)
+        self._joints = conv.JointStateWriter(self.wheel_joints)
+        self._clock = conv.ClockWriter()
         self.odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', RELIABLE)
         self.episode_pub = self.create_publisher(Header, 'episode_start', LATCHED)
@@ -140,13 +149,14 @@ class SimNode(Node):
 
     def _publish_state(self) -> None:
         stamp = self.stamp_ns()
+        # Pre-serialized messages: publishing bytes skips rclpy's conversion (see
+        # conv.SerializedTemplate); the bytes equal those of the message objects.
         if self.clock_pub is not None:
-            self.clock_pub.publish(conv.clock(stamp))
-        self.odom_pub.publish(conv.odometry(stamp, self.sim.state, self.odom_frame,
-                                            self.base_frame, self.pose_cov, self.twist_cov))
-        self.joint_pub.publish(conv.joint_state(stamp, self.wheel_joints, self.sim.wheel_angles,
-                                                self.sim.wheel_speeds,
-                                                self.params.k * self.sim.last_input))
+            self.clock_pub.publish(self._clock.serialized(stamp))
+        self.odom_pub.publish(self._odom.serialized(stamp, self.sim.state))
+        self.joint_pub.publish(self._joints.serialized(
+            stamp, self.sim.wheel_angles, self.sim.wheel_speeds,
+            self.params.k * self.sim.last_input))
 
     def _advance(self, command: np.ndarray) -> None:
         self.sim.step(command)

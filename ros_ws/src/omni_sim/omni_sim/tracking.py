@@ -16,8 +16,7 @@ import numpy as np
 from .dynamics import OmniSim
 from .kinematics import wrap_angle
 from .params import RobotParams, SimConfig
-from .rewards import REWARDS, TrackingReward, out_of_bounds, paper_r1, paper_r2, \
-    tracking_reward
+from .rewards import REWARDS, TrackingReward, out_of_bounds, paper_r1, paper_r2, tracking_reward
 from .trajectories import TASKS, RefSample, make_trajectory
 
 OBSERVATIONS = ('error', 'paper')
