@@ -23,7 +23,7 @@ help:
 	@echo 'make colcon     build the workspace with colcon into ros_ws/install'
 	@echo 'make lint       ruff'
 
-$(VENV)/.deps: requirements.txt requirements-dev.txt constraints.txt
+$(VENV)/.deps: requirements.txt requirements-ros.txt requirements-dev.txt constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip==26.3 setuptools==79.0.1 wheel
 	$(PY) -m pip install -q -r requirements-dev.txt -c constraints.txt

@@ -1,0 +1,88 @@
+"""Run every benchmark and regenerate the benchmark table in the README.
+
+    python bench/run_all.py            # full runs, results in bench/results/*.json
+    python bench/run_all.py --table    # only rebuild the README table from the results
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+README = HERE.parent / 'README.md'
+BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate')
+BEGIN, END = '<!-- bench:begin -->', '<!-- bench:end -->'
+
+
+def load(name: str) -> dict | None:
+    path = HERE / 'results' / f'{name}.json'
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def fmt(v: float) -> str:
+    return f'{v:,.0f}' if v >= 100 else f'{v:.3g}'
+
+
+def table() -> str:
+    rows = ['| benchmark | figure | ours (median) | baseline (median) | ratio | target |',
+            '|---|---|---|---|---|---|']
+    st = load('sim_throughput')
+    if st:
+        for key, f in st['figures'].items():
+            s = f['robot_steps_per_s']
+            rows.append(f"| simulator, {key} | robot-steps/s, voltage drive | "
+                        f"{fmt(s['voltage']['median'])} | {fmt(s['plain_numpy']['median'])} "
+                        f"(plain numpy RK4) | {f['ratio_voltage_to_plain']:.1f}x | >= 1x |")
+            rows.append(f"| simulator, {key} | robot-steps/s, velocity drive | "
+                        f"{fmt(s['velocity']['median'])} | same | "
+                        f"{f['ratio_velocity_to_plain']:.1f}x | "
+                        f"{'>= 20,000 steps/s' if key == 'N=1' else ''} |")
+    rl = load('ros_loop')
+    if rl:
+        names = {'single_threaded': 'one process, SingleThreadedExecutor',
+                 'events': 'one process, EventsExecutor', 'two_processes': 'two processes'}
+        for key, f in rl['figures'].items():
+            rows.append(f"| lockstep over topics, {names[key]} | steps/s | "
+                        f"{fmt(f['sim_steps_per_s']['median'])} | "
+                        f"{fmt(f['echo_round_trips_per_s']['median'])} (bare rclpy echo) | "
+                        f"{100 * f['ratio_to_echo']:.0f} % | "
+                        f"{'>= 70 %' if key == 'events' else ''} |")
+    fr = load('fixed_rate')
+    if fr:
+        j = fr['jitter_ms']
+        rows.append(f"| fixed rate 50 Hz, {fr['seconds']:.0f} s | period jitter p50 / p99 / max "
+                    f"| {j['p50']:.3f} / {j['p99']:.3f} / {j['max']:.3f} ms | | | |")
+        rows.append(f"| fixed rate 50 Hz, {fr['seconds']:.0f} s | missed ticks | "
+                    f"{fr['missed_ticks']} of {fr['expected_messages']} | | | |")
+    return '\n'.join(rows)
+
+
+def update_readme() -> None:
+    text = README.read_text()
+    if BEGIN not in text or END not in text:
+        raise SystemExit(f'README.md has no {BEGIN} ... {END} block')
+    new = re.sub(re.escape(BEGIN) + '.*?' + re.escape(END),
+                 lambda _: f'{BEGIN}\n{table()}\n{END}', text, flags=re.S)
+    README.write_text(new)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--table', action='store_true', help='only rebuild the README table')
+    args = ap.parse_args()
+    if not args.table:
+        for name in BENCHMARKS:
+            print(f'== {name}', flush=True)
+            subprocess.run([sys.executable, str(HERE / f'{name}.py')], check=True,
+                           stdout=subprocess.DEVNULL)
+    update_readme()
+    print(table())
+
+
+if __name__ == '__main__':
+    main()
