@@ -26,10 +26,11 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(random.randrange(100, 200)))
 
 import rclpy  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from omni_msgs_util import conversions as conv  # noqa: E402
-from omni_sim.sim_node import RELIABLE, SimNode  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+from omni_msgs_util import conversions as conv  # noqa: E402
+from omni_sim.sim_node import RELIABLE, SimNode  # noqa: E402
 
 
 def main() -> None:

@@ -16,6 +16,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import summary, versions, write  # noqa: E402
+
 from omni_sim.dynamics import OmniSim, plain_numpy_step  # noqa: E402
 from omni_sim.params import RobotParams, SimConfig  # noqa: E402
 

@@ -26,6 +26,8 @@ setup(
         'console_scripts': [
             'agent_node = omni_ddpg_agent.agent_node:main',
             'omni-demo = omni_ddpg_agent.demo:main',
+            'omni-train = omni_ddpg_agent.train:main',
+            'omni-eval = omni_ddpg_agent.evaluate:main',
         ],
     },
 )

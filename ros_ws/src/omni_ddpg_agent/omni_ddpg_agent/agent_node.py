@@ -8,7 +8,10 @@ no such pair has arrived for ``stale_timeout`` s. In lockstep (``lockstep:=true`
 command advances the simulator, so the watchdog is off and, with ``reset_on_start``, the
 agent starts the loop by calling the simulator's reset service.
 
-Policies: ``pid`` (world-frame PID with feedforward, `controllers.WorldPID`).
+Policies (``policy``): ``pid`` (world-frame PID with velocity feedforward,
+`controllers.WorldPID`), ``computed-torque`` (`controllers.ComputedTorque`; needs the
+simulator in ``drive_mode:=voltage``), or the path of an actor exported by
+``omni-train`` (``actor.pt``), fed the same observation as in training.
 """
 
 from __future__ import annotations
@@ -23,15 +26,25 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from omni_msgs_util import conversions as conv
-from omni_msgs_util.node_tools import check_no_unknown_parameters, declare, ensure, run_node
+from omni_msgs_util.node_tools import (
+    ParameterError,
+    check_no_unknown_parameters,
+    declare,
+    ensure,
+    run_node,
+)
 from omni_msgs_util.pairing import StampPairer
+from omni_sim.tracking import observe
+from omni_sim.trajectories import RefSample
 
-from .controllers import WorldPID
+from .controllers import ComputedTorque, WorldPID
+from .policy import ActorPolicy, PolicyFileError
+from .rollout import PolicyController
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-POLICIES = ('pid',)
+CLASSICAL = ('pid', 'computed-torque')
 
 
 class AgentNode(Node):
@@ -39,8 +52,8 @@ class AgentNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('agent_node', **kwargs)
-        self.policy_name = declare(self, 'policy', 'pid', f'one of {POLICIES}')
-        ensure(self.policy_name in POLICIES, 'policy', f'must be one of {POLICIES}')
+        self.policy_name = declare(self, 'policy', 'pid',
+                                   f'one of {CLASSICAL}, or an exported actor file')
         rate_hz = declare(self, 'rate_hz', 50.0, 'control rate, Hz')
         ensure(rate_hz > 0.0, 'rate_hz', 'must be positive')
         self.lockstep = declare(self, 'lockstep', False, 'the simulator runs in lockstep')
@@ -56,8 +69,22 @@ class AgentNode(Node):
         ki = declare(self, 'pid_ki', 1.0, 'PID integral gain, 1/s^2')
         kp_phi = declare(self, 'pid_kp_phi', 4.0, 'PID heading gain, 1/s')
         check_no_unknown_parameters(self, ('use_sim_time',))
-        self.controller = WorldPID(kp=kp, ki=ki, kp_phi=kp_phi, dt=1.0 / rate_hz,
-                                   wheel_speed_max=wheel_speed_max)
+        self.observation = 'error'
+        self.action_scale = wheel_speed_max
+        if self.policy_name == 'pid':
+            self.controller = WorldPID(kp=kp, ki=ki, kp_phi=kp_phi, dt=1.0 / rate_hz,
+                                       wheel_speed_max=wheel_speed_max)
+        elif self.policy_name == 'computed-torque':
+            self.controller = ComputedTorque()
+            self.action_scale = self.controller.params.u_max
+        else:
+            try:
+                actor = ActorPolicy(self.policy_name)
+            except PolicyFileError as err:
+                raise ParameterError(f"parameter 'policy': {err}") from None
+            self.observation, self.action_scale = actor.observation, actor.action_scale
+            self.controller = PolicyController(actor, actor.action_scale)
+        self.prev_action = np.zeros(3)
 
         self.pairer = StampPairer()
         self.episode_start_ns: int | None = None
@@ -90,6 +117,7 @@ class AgentNode(Node):
     def _on_episode_start(self, msg: Header) -> None:
         self.episode_start_ns = conv.time_to_ns(msg.stamp)
         self.controller.reset()
+        self.prev_action = np.zeros(3)
 
     def _on_odom(self, msg: Odometry) -> None:
         stamp, state = conv.odometry_state(msg)
@@ -110,7 +138,12 @@ class AgentNode(Node):
         if pair is None:
             return
         stamp, state, ref = pair
-        cmd = self.controller(state, ref.pose, ref.velocity, ref.acceleration)
+        sample = RefSample(ref.pose, ref.velocity, ref.acceleration)
+        obs = observe(self.observation, state[None], RefSample(*(a[None] for a in sample)),
+                      self.prev_action[None])[0]
+        cmd = np.clip(self.controller.act(obs, state, sample), -self.action_scale,
+                      self.action_scale)
+        self.prev_action = cmd / self.action_scale
         self.cmd_pub.publish(conv.wheel_command(cmd))
         self.commands += 1
         self._last_pair_steady = self._steady.now().nanoseconds

@@ -1,8 +1,11 @@
 """Classical tracking controllers on the same interface as a learned policy (ROS-free).
 
 A controller maps the robot state ``[x, y, phi, vx, vy, omega]`` and the reference
-(pose, velocity, acceleration in the world frame, see `omni_sim.trajectories`) to three
-wheel-speed commands in rad/s. Everything broadcasts over a leading batch axis.
+(pose, velocity, acceleration in the world frame, see `omni_sim.trajectories`) to the
+three commands of the simulator's drive: `WorldPID` gives wheel speeds (rad/s, the
+default ``velocity`` drive), `ComputedTorque` gives the model's inputs u (the
+``voltage`` drive). ``act(obs, state, ref)`` is the interface `rollout` and the agent
+node call.
 """
 
 from __future__ import annotations
@@ -11,8 +14,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from omni_sim.dynamics import steady_input
 from omni_sim.kinematics import wheel_matrix, wrap_angle
 from omni_sim.params import RobotParams
+from omni_sim.trajectories import RefSample
 
 
 @dataclass
@@ -41,9 +46,14 @@ class WorldPID:
         self._J = wheel_matrix(self.params.r, self.params.L)
         self.reset()
 
+    drive_mode = 'velocity'
+
     def reset(self) -> None:
         self._integral: np.ndarray | float = 0.0
         self._prev_error: np.ndarray | None = None
+
+    def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
+        return self(state, ref.pose, ref.velocity, ref.acceleration)
 
     def __call__(self, state: np.ndarray, ref_pose: np.ndarray, ref_vel: np.ndarray,
                  ref_acc: np.ndarray | None = None) -> np.ndarray:
@@ -61,3 +71,50 @@ class WorldPID:
         body = np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], om],
                         axis=-1)
         return np.clip(body @ self._J.T, -self.wheel_speed_max, self.wheel_speed_max)
+
+
+@dataclass
+class ComputedTorque:
+    """Computed torque (feedback linearisation) on the nominal model; commands u.
+
+    The desired world acceleration ``a_ref + kp e + kd de/dt`` (and ``kp_phi e_phi +
+    kd_phi (omega_ref - omega)`` for the heading) becomes a body-frame acceleration
+    ``dv_b = R^T a - omega [-vy, vx]``, and ``u = B^-1 (dv_b - f(v))`` inverts the model
+    ``dv_b/dt = f(v) + B u`` with the parameters in ``params`` (nominal by default),
+    clipped to ``u_max``. Run it with ``SimConfig(drive_mode='voltage')``.
+
+    :param kp: 1/s^2. :param kd: 1/s. :param kp_phi: 1/s^2. :param kd_phi: 1/s.
+    """
+
+    kp: float = 25.0
+    kd: float = 10.0
+    kp_phi: float = 25.0
+    kd_phi: float = 10.0
+    params: RobotParams = field(default_factory=RobotParams)
+
+    drive_mode = 'voltage'
+
+    def reset(self) -> None:
+        pass
+
+    def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
+        return self(state, ref.pose, ref.velocity, ref.acceleration)
+
+    def __call__(self, state: np.ndarray, ref_pose: np.ndarray, ref_vel: np.ndarray,
+                 ref_acc: np.ndarray) -> np.ndarray:
+        state = np.asarray(state, dtype=float)
+        x, y, phi, vx, vy, om = (state[..., i] for i in range(6))
+        c, s = np.cos(phi), np.sin(phi)
+        vwx, vwy = c * vx - s * vy, s * vx + c * vy
+        ax = ref_acc[..., 0] + self.kp * (ref_pose[..., 0] - x) + self.kd * (ref_vel[..., 0] - vwx)
+        ay = ref_acc[..., 1] + self.kp * (ref_pose[..., 1] - y) + self.kd * (ref_vel[..., 1] - vwy)
+        alpha = ref_acc[..., 2] + self.kp_phi * wrap_angle(ref_pose[..., 2] - phi) \
+            + self.kd_phi * (ref_vel[..., 2] - om)
+        dvx = c * ax + s * ay + om * vy
+        dvy = -s * ax + c * ay - om * vx
+        p = self.params
+        a1, a2, a3, b1, b2 = p.coefficients()
+        # u = B^-1 (dv - f(v)): steady_input solves B u = -f(v) for a velocity; the same
+        # closed form with the desired accelerations added.
+        u = np.stack(steady_input(vx, vy, om, a1, a2, a3, b1, b2, dvx, dvy, alpha), axis=-1)
+        return np.clip(u, -p.u_max, p.u_max)

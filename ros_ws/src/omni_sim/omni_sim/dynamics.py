@@ -58,16 +58,19 @@ def _rhs(phi, vx, vy, om, u1, u2, u3, a1, a2, a3, b1, b2, r, L):
     return dx, dy, om, dvx, dvy, dom, w1, w2, w3
 
 
-@numba.njit(cache=True, inline='always')
-def _steady_input(vx, vy, om, a1, a2, a3, b1, b2):
-    """u that makes the body accelerations zero at body velocity (vx, vy, om)."""
-    g1 = -(a1 * vx + a2 * vy * om)
-    g2 = -(a1 * vy - a2 * vx * om)
-    g3 = -(a3 * om)
+def steady_input(vx, vy, om, a1, a2, a3, b1, b2, dvx=0.0, dvy=0.0, domega=0.0):
+    """The inputs u that give body accelerations (dvx, dvy, domega) at body velocity
+    (vx, vy, om): ``B u = dv - f(v)`` solved in closed form (numpy, broadcasts)."""
+    g1 = dvx - (a1 * vx + a2 * vy * om)
+    g2 = dvy - (a1 * vy - a2 * vx * om)
+    g3 = domega - a3 * om
     u3 = (g1 / b1 + g3 / b2) / 3.0
     s = g3 / b2 - u3
     d = g2 / (SQRT3 * b1)
     return 0.5 * (s + d), 0.5 * (s - d), u3
+
+
+_steady_input = numba.njit(cache=True, inline='always')(steady_input)
 
 
 @numba.njit(cache=True)
@@ -97,7 +100,7 @@ def _step_kernel(S, Z, cmd, U, W, sat, plant, drive, h, substeps, velocity_mode)
             rvx = r * (-c1 - c2 + 2.0 * c3) / 3.0
             rvy = r * (c1 - c2) / SQRT3
             rom = r * (c1 + c2 + c3) / (3.0 * L)
-            f1, f2, f3 = _steady_input(rvx, rvy, rom, da1, da2, da3, db1, db2)
+            f1, f2, f3 = _steady_input(rvx, rvy, rom, da1, da2, da3, db1, db2, 0.0, 0.0, 0.0)
         nsat = 0
         u1 = u2 = u3 = 0.0
         for _ in range(substeps):
@@ -271,6 +274,20 @@ class OmniSim:
             raise ValueError('state must be finite with shape (6,) or (N, 6)')
         self._s[:, :6] = state
         self._update_wheel_speeds()
+
+    _ARRAYS = ('_s', '_z', '_u', '_w', '_sat', 'steps')
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Everything that evolves (states, drive integrators, counters), as copies."""
+        return {name: getattr(self, name).copy() for name in self._ARRAYS}
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        for name in self._ARRAYS:
+            value = np.asarray(state[name])
+            if value.shape != getattr(self, name).shape:
+                raise ValueError(f'simulator state {name} has shape {value.shape}, '
+                                 f'expected {getattr(self, name).shape}')
+            getattr(self, name)[...] = value
 
     def step(self, command: np.ndarray) -> np.ndarray:
         """Hold ``command`` (wheel speeds, rad/s, or u) for one control period.

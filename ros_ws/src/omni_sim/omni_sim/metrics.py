@@ -16,8 +16,8 @@ def tracking_metrics(t: np.ndarray, pose: np.ndarray, ref_pose: np.ndarray,
     :param settle: samples before ``t[0] + settle`` are left out of the RMSE, s.
     :returns: ``rmse_m`` (position RMSE after settling), ``max_error_m`` and
         ``heading_rmse_rad`` (after settling), ``final_error_m``, ``final_heading_error_rad``,
-        ``samples``, ``duration_s`` and, with commands, ``effort_rms_rad_s`` (RMS wheel
-        command) and ``effort_max_rad_s``.
+        ``samples``, ``duration_s`` and, with commands, ``effort_rms`` (RMS wheel
+        command) and ``effort_max``.
     """
     t = np.asarray(t, dtype=float)
     pose, ref_pose = np.asarray(pose, dtype=float), np.asarray(ref_pose, dtype=float)
@@ -39,8 +39,8 @@ def tracking_metrics(t: np.ndarray, pose: np.ndarray, ref_pose: np.ndarray,
     }
     if command is not None and len(command):
         c = np.asarray(command, dtype=float)
-        out['effort_rms_rad_s'] = float(np.sqrt(np.mean(c**2)))
-        out['effort_max_rad_s'] = float(np.abs(c).max())
+        out['effort_rms'] = float(np.sqrt(np.mean(c**2)))
+        out['effort_max'] = float(np.abs(c).max())
     return out
 
 
@@ -49,7 +49,7 @@ def format_table(rows: dict[str, dict[str, float]]) -> str:
     cols = [('rmse_m', 'RMSE [cm]', 100.0), ('max_error_m', 'max [cm]', 100.0),
             ('final_error_m', 'final [cm]', 100.0), ('heading_rmse_rad', 'heading [deg]',
                                                      180.0 / np.pi),
-            ('effort_rms_rad_s', 'effort RMS [rad/s]', 1.0)]
+            ('effort_rms', 'effort RMS', 1.0)]
     name_w = max([len('run')] + [len(k) for k in rows])
     head = 'run'.ljust(name_w) + ''.join(f'  {h:>18}' for _, h, _ in cols)
     lines = [head, '-' * len(head)]

@@ -157,6 +157,19 @@ class TrackingVecEnv:
         self.prev_action[idx] = 0.0
         self.episode_return[idx] = 0.0
 
+    def state_dict(self) -> dict[str, Any]:
+        """What a resumed run needs to continue exactly (numpy arrays and plain values)."""
+        return {'sim': self.sim.state_dict(), 'prev_action': self.prev_action.copy(),
+                'episode_return': self.episode_return.copy(),
+                'rng': self.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.sim.load_state_dict(state['sim'])
+        self.prev_action[...] = state['prev_action']
+        self.episode_return[...] = state['episode_return']
+        self.rng = np.random.default_rng()
+        self.rng.bit_generator.state = state['rng']
+
     def reference(self) -> RefSample:
         return self.trajectory.sample(self.sim.time)
 

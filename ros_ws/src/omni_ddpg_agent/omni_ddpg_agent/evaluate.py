@@ -1,0 +1,153 @@
+"""omni-eval: evaluate a learned actor or a classical controller on the tracking task.
+
+    omni-eval --policy runs/circle/actor.pt --task circle [--json] [--png traj.png]
+    omni-eval --policy pid --task point
+    omni-eval --policy computed-torque --task circle --robust
+
+Metrics (after ``--settle`` s): position RMSE, maximum and final error, heading RMSE,
+control effort (RMS and maximum command, in the drive's units: rad/s for wheel speeds,
+u for computed torque). ``--robust`` repeats the evaluation on ``--robust-runs`` plants
+whose mass, inertias and friction are each scaled by a seeded factor in
+[1 - p, 1 + p] (p = ``--perturb``, 0.2), with odometry noise (``--odom-noise``), the
+controllers keeping their nominal model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from omni_sim.metrics import format_table
+from omni_sim.params import RobotParams, SimConfig
+from omni_sim.tracking import TaskConfig
+
+from .controllers import ComputedTorque, WorldPID
+from .policy import ActorPolicy, PolicyFileError
+from .rollout import Plant, PolicyController, rollout
+
+CLASSICAL = {'pid': WorldPID, 'computed-torque': ComputedTorque}
+PERTURBED = ('M', 'I_v', 'I_w', 'c')
+
+
+def make_controller(policy: str, task: TaskConfig) -> tuple[Any, str, TaskConfig]:
+    """(controller, drive mode, task) for a policy name or an actor file."""
+    if policy in CLASSICAL:
+        ctrl = CLASSICAL[policy]()
+        return ctrl, ctrl.drive_mode, task
+    actor = ActorPolicy(policy)
+    task = dataclasses.replace(task, observation=actor.observation)
+    return PolicyController(actor, actor.action_scale), actor.meta.get('drive_mode',
+                                                                       'velocity'), task
+
+
+def perturbed_params(seed: int, fraction: float) -> RobotParams:
+    rng = np.random.default_rng(seed)
+    return RobotParams().scaled(**{n: float(rng.uniform(1 - fraction, 1 + fraction))
+                                   for n in PERTURBED})
+
+
+def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = False,
+             perturb: float = 0.2, odom_noise: float = 0.002, runs: int = 5,
+             seed: int = 0) -> dict[str, Any]:
+    controller, drive_mode, task = make_controller(policy, task)
+    sim_config = SimConfig(drive_mode=drive_mode)
+    nominal = rollout(controller, task, Plant(sim_config=sim_config), settle)
+    out: dict[str, Any] = {'policy': policy, 'task': task.task, 'drive_mode': drive_mode,
+                           'settle_s': settle, 'nominal': nominal['metrics'],
+                           '_trajectory': nominal}
+    if robust:
+        per_run = []
+        for k in range(runs):
+            params = perturbed_params(seed + k, perturb)
+            plant = Plant(params=params, drive_params=RobotParams(), sim_config=sim_config,
+                          odom_noise=odom_noise, seed=seed + k)
+            m = rollout(controller, task, plant, settle)['metrics']
+            m['factors'] = {n: getattr(params, n) / getattr(RobotParams(), n) for n in PERTURBED}
+            per_run.append(m)
+        keys = [k for k in per_run[0] if isinstance(per_run[0][k], float)]
+        out['perturbed'] = {
+            'runs': runs, 'perturb_fraction': perturb, 'odom_noise': odom_noise, 'seed': seed,
+            'mean': {k: float(np.mean([m[k] for m in per_run])) for k in keys},
+            'worst': {k: float(np.max([m[k] for m in per_run])) for k in keys},
+            'per_run': per_run}
+    return out
+
+
+def plot_trajectory(result: dict[str, Any], path: Path, title: str) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    tr = result['_trajectory']
+    err = np.hypot(*(tr['ref_pose'][:, :2] - tr['pose'][:, :2]).T)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
+    a1.plot(tr['ref_pose'][:, 0], tr['ref_pose'][:, 1], 'k--', lw=1, label='reference')
+    a1.plot(tr['pose'][:, 0], tr['pose'][:, 1], lw=1.5, label='robot')
+    a1.set_aspect('equal')
+    a1.set_xlabel('x [m]')
+    a1.set_ylabel('y [m]')
+    a1.legend()
+    a1.set_title(title)
+    a2.semilogy(tr['t'], np.maximum(100 * err, 1e-4))
+    a2.axvline(result['settle_s'], color='k', lw=0.8, ls=':')
+    a2.set_xlabel('t [s]')
+    a2.set_ylabel('position error [cm]')
+    m = result['nominal']
+    a2.set_title(f"RMSE after {result['settle_s']:g} s: {100 * m['rmse_m']:.2f} cm")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def public(result: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in result.items() if not k.startswith('_')}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='omni-eval', description=__doc__.split('\n')[0])
+    ap.add_argument('--policy', required=True,
+                    help="an exported actor file, 'pid' or 'computed-torque'")
+    ap.add_argument('--task', choices=('circle', 'point'), default='circle')
+    ap.add_argument('--settle', type=float, default=5.0, help='s left out of the RMSE')
+    ap.add_argument('--json', action='store_true', help='print a JSON object')
+    ap.add_argument('--out', type=Path, default=None, help='also write the JSON here')
+    ap.add_argument('--png', type=Path, default=None,
+                    help='trajectory plot (default: eval-<policy>-<task>.png)')
+    ap.add_argument('--robust', action='store_true', help='also on perturbed plants')
+    ap.add_argument('--perturb', type=float, default=0.2, help='parameter spread, fraction')
+    ap.add_argument('--odom-noise', type=float, default=0.002, help='std, m / rad / (m/s)')
+    ap.add_argument('--robust-runs', type=int, default=5)
+    ap.add_argument('--seed', type=int, default=0, help='seeds the perturbations')
+    args = ap.parse_args(argv)
+    if not 0 <= args.perturb < 1:
+        ap.error('--perturb must be in [0, 1)')
+    try:
+        result = evaluate(args.policy, TaskConfig(task=args.task), args.settle, args.robust,
+                          args.perturb, args.odom_noise, args.robust_runs, args.seed)
+    except PolicyFileError as err:
+        print(f'omni-eval: error: {err}', file=sys.stderr)
+        return 2
+    name = Path(args.policy).stem if args.policy not in CLASSICAL else args.policy
+    png = args.png or Path(f'eval-{name}-{args.task}.png')
+    plot_trajectory(result, png, f'{name} on {args.task}')
+    if args.out:
+        args.out.write_text(json.dumps(public(result), indent=2) + '\n')
+    if args.json:
+        print(json.dumps(public(result), indent=2))
+    else:
+        rows = {f'{name} / {args.task} / nominal': result['nominal']}
+        if args.robust:
+            rows[f'{name} / {args.task} / perturbed mean'] = result['perturbed']['mean']
+            rows[f'{name} / {args.task} / perturbed worst'] = result['perturbed']['worst']
+        print(format_table(rows))
+        print(f'trajectory plot: {png}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

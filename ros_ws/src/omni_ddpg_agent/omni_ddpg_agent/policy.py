@@ -1,0 +1,114 @@
+"""Exported actors: a small file with the actor's weights and what it expects (ROS-free).
+
+The file is a ``torch.save`` of tensors and plain values only, read back with
+``torch.load(weights_only=True)``, which refuses anything that would run code. It holds
+the format tag, the observation layout it was trained on, the action scale, the
+network sizes and the weights; `ActorPolicy` checks all of them on loading.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from .ddpg import Actor
+
+ACTOR_FORMAT = 'omni-ddpg-actor/1'
+
+
+class PolicyFileError(ValueError):
+    """A policy or checkpoint file that cannot be used; the message says why and what to do."""
+
+
+def atomic_save(obj: Any, path: str | Path) -> None:
+    """``torch.save`` to a temporary file in the same folder, fsync, then rename: a crash
+    mid-write never leaves a half file under ``path``. A full disk raises OSError and
+    leaves the previous file as it was."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
+    try:
+        with os.fdopen(fd, 'wb') as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+def safe_load(path: str | Path) -> Any:
+    """``torch.load(weights_only=True)`` with clear errors for missing, truncated or unsafe
+    files."""
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyFileError(f'{path}: no such file')
+    try:
+        return torch.load(path, map_location='cpu', weights_only=True)
+    except pickle.UnpicklingError as err:
+        raise PolicyFileError(
+            f'{path}: refused: the file holds more than tensors and plain values '
+            f'(pickled code?), so it is not loaded ({str(err).splitlines()[0]})') from None
+    except Exception as err:  # torch raises many kinds for a damaged file
+        raise PolicyFileError(f'{path}: not a readable torch file (truncated or another '
+                              f'format?): {err}') from None
+
+
+def export_actor(path: str | Path, actor: Actor, meta: dict[str, Any]) -> None:
+    """Write the deployable actor file. ``meta`` needs ``observation``, ``action_scale``,
+    ``drive_mode``, ``control_dt`` and may add anything plain (task, settings...)."""
+    payload = {'format': ACTOR_FORMAT, 'obs_size': actor.obs_size, 'act_size': actor.act_size,
+               'hidden': list(actor.hidden), 'state_dict': actor.state_dict(), **meta}
+    atomic_save(payload, path)
+
+
+class ActorPolicy:
+    """A loaded actor: observation(s) -> normalised action(s) in [-1, 1].
+
+    :param path: the exported file.
+    :param expect_observation: refuse a file trained on another observation layout.
+    """
+
+    def __init__(self, path: str | Path, expect_observation: str | None = None) -> None:
+        d = safe_load(path)
+        if not isinstance(d, dict) or d.get('format') != ACTOR_FORMAT:
+            raise PolicyFileError(f'{path}: not an exported actor ({ACTOR_FORMAT}); export one '
+                                  'with omni-train (it writes actor.pt in the run folder)')
+        for key in ('obs_size', 'act_size', 'hidden', 'state_dict', 'observation',
+                    'action_scale'):
+            if key not in d:
+                raise PolicyFileError(f'{path}: actor file lacks {key!r}')
+        if expect_observation is not None and d['observation'] != expect_observation:
+            raise PolicyFileError(
+                f"{path}: trained on the '{d['observation']}' observation, but "
+                f"'{expect_observation}' was asked for; use the matching observation setting")
+        self.meta = {k: v for k, v in d.items() if k != 'state_dict'}
+        self.observation: str = d['observation']
+        self.action_scale = float(d['action_scale'])
+        self.actor = Actor(int(d['obs_size']), int(d['act_size']), tuple(d['hidden']))
+        try:
+            self.actor.load_state_dict(d['state_dict'])
+        except RuntimeError as err:
+            raise PolicyFileError(f'{path}: weights do not fit the stated network '
+                                  f'sizes: {str(err).splitlines()[0]}') from None
+        self.actor.eval()
+        self.obs_size = int(d['obs_size'])
+
+    @torch.no_grad()
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.shape[-1] != self.obs_size:
+            raise ValueError(f'observation has {obs.shape[-1]} values, the actor expects '
+                             f'{self.obs_size}')
+        return self.actor(torch.from_numpy(obs)).numpy()

@@ -1,0 +1,93 @@
+"""Deterministic evaluation of a controller or a learned policy on the task (ROS-free).
+
+A *controller* here is anything with ``act(obs, state, ref) -> wheel speeds (rad/s)``
+for one robot: `PolicyController` wraps a learned actor (it reads the observation), the
+classical ones read the state and the reference. The rollout starts at rest at the
+origin, runs one episode, and measures with `omni_sim.metrics.tracking_metrics`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from omni_sim.metrics import tracking_metrics
+from omni_sim.params import RobotParams, SimConfig
+from omni_sim.tracking import TaskConfig, TrackingVecEnv, observe
+from omni_sim.trajectories import RefSample
+
+
+class Controller(Protocol):
+    def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+class PolicyController:
+    """A policy on normalised actions (``obs -> [-1, 1]^3``) as a controller."""
+
+    def __init__(self, policy: Callable[[np.ndarray], np.ndarray], action_scale: float) -> None:
+        self.policy, self.action_scale = policy, action_scale
+
+    def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
+        return np.asarray(self.policy(obs), dtype=np.float64) * self.action_scale
+
+    def reset(self) -> None:
+        pass
+
+
+@dataclass
+class Plant:
+    """The simulated robot an evaluation runs on.
+
+    :param params: the plant's parameters (perturbed for robustness studies).
+    :param drive_params: the model the drive's feedforward uses (the nominal one).
+    :param odom_noise: std of the noise on the state the controller sees
+        (x, y in m, phi in rad, velocities in m/s and rad/s).
+    """
+
+    params: RobotParams | None = None
+    drive_params: RobotParams | None = None
+    sim_config: SimConfig | None = None
+    odom_noise: float = 0.0
+    seed: int = 0
+
+
+def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None,
+            settle: float = 5.0) -> dict[str, Any]:
+    """One deterministic episode from rest at the origin; metrics and the trajectory."""
+    plant = plant or Plant()
+    task = dataclasses.replace(task, init_pose_noise=0.0)
+    env = TrackingVecEnv(1, task, plant.params, plant.sim_config, plant.drive_params)
+    rng = np.random.default_rng(plant.seed)
+    env.reset()
+    controller.reset()
+    times, poses, refs, cmds, ret = [], [], [], [], 0.0
+    state, ref = env.sim.state, env.reference()
+    for _ in range(env.max_steps):
+        seen = state.copy()
+        if plant.odom_noise > 0.0:
+            seen = seen + rng.normal(0.0, plant.odom_noise, size=seen.shape)
+        obs = observe(task.observation, seen, ref, env.prev_action)
+        cmd = np.asarray(controller.act(obs[0], seen[0], RefSample(*(a[0] for a in ref))),
+                         dtype=np.float64)
+        _, reward, term, trunc, _ = env.step((cmd / env.action_scale)[None, :])
+        ret += float(reward[0])
+        if term[0] or trunc[0]:
+            # the env restarted the episode: record the last state from the kernel's
+            # final step instead (the autoreset happened after measuring).
+            break
+        state, ref = env.sim.state, env.reference()
+        times.append(env.sim.time[0])
+        poses.append(state[0, :3])
+        refs.append(ref.pose[0])
+        cmds.append(cmd)
+    t, pose, ref_pose, cmd = (np.array(times), np.array(poses), np.array(refs),
+                              np.array(cmds))
+    metrics = tracking_metrics(t, pose, ref_pose, cmd, settle=settle)
+    metrics['episode_return'] = ret
+    return {'metrics': metrics, 't': t, 'pose': pose, 'ref_pose': ref_pose, 'command': cmd}

@@ -1,0 +1,363 @@
+"""omni-train: DDPG or TD3 on the vectorized tracking task, no ROS in the loop.
+
+    omni-train --task circle --algo ddpg --seed 0 --out runs/circle
+
+writes into the run folder: ``settings.json``, ``scalars.csv`` and TensorBoard events
+(the same scalars), ``eval.jsonl`` (every evaluation), ``checkpoint.pt`` (atomic; all
+that a resume needs), ``actor.pt`` (the best evaluated actor, for deployment),
+``actor_last.pt``, ``learning_curve.png`` and ``summary.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from omni_sim.tracking import TaskConfig, TrackingVecEnv
+
+from .ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, ReplayBuffer
+from .policy import PolicyFileError, atomic_save, export_actor, safe_load
+from .rollout import PolicyController, rollout
+from .settings import TrainSettings, build_parser, settings_from_args
+
+CHECKPOINT_FORMAT = 'omni-ddpg-checkpoint/1'
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss became NaN or infinite."""
+
+
+# --- numpy <-> torch for checkpoints (weights_only loading accepts tensors, not arrays) ---
+
+def _pack(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return {'__ndarray__': torch.from_numpy(np.ascontiguousarray(obj).copy())}
+    if isinstance(obj, dict):
+        return {k: _pack(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_pack(v) for v in obj)
+    return obj
+
+
+def _unpack(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        if set(obj) == {'__ndarray__'}:
+            return obj['__ndarray__'].numpy()
+        return {k: _unpack(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_unpack(v) for v in obj)
+    return obj
+
+
+def task_config(s: TrainSettings, evaluation: bool = False) -> TaskConfig:
+    return TaskConfig(task=s.task, reward=s.reward, observation=s.observation,
+                      episode_length=s.episode_length or None,
+                      init_pose_noise=0.0 if evaluation else s.init_pose_noise)
+
+
+class Trainer:
+    """The training loop; `run` trains until ``steps``, a stop criterion or the time limit."""
+
+    def __init__(self, settings: TrainSettings, out: Path) -> None:
+        settings.validate()
+        self.s, self.out = settings, out
+        out.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(settings.threads)
+        self.env = TrackingVecEnv(settings.envs, task_config(settings), seed=settings.seed)
+        self.eval_task = task_config(settings, evaluation=True)
+        self.agent = Agent(self.env.obs_size, 3, settings.agent_config(), seed=settings.seed)
+        self.buffer = ReplayBuffer(settings.buffer_size,
+                                   self.env.obs_size, 3, seed=settings.seed + 2)
+        shape = (settings.envs, 3)
+        if settings.noise == 'ou':
+            self.noise = OrnsteinUhlenbeckNoise(shape, settings.noise_sigma, settings.noise_theta,
+                                                settings.noise_ts, seed=settings.seed + 3)
+        else:
+            self.noise = GaussianNoise(shape, settings.noise_sigma, seed=settings.seed + 3)
+        self.rng = np.random.default_rng(settings.seed + 4)
+        self.obs = self.env.reset(seed=settings.seed)
+        self.global_step = 0
+        self.update_debt = 0.0
+        self.episodes = 0
+        self.recent_returns: deque[float] = deque(maxlen=20)
+        self.evals: list[dict[str, Any]] = []
+        self.best_rmse = math.inf
+        self.wall_before = 0.0  # wall time of earlier sessions of a resumed run
+        self.stop_reason = ''
+
+    # --- checkpoints --------------------------------------------------------------------
+
+    def checkpoint(self) -> None:
+        state = {
+            'format': CHECKPOINT_FORMAT, 'settings': self.s.to_dict(),
+            'agent': self.agent.state_dict(), 'buffer': self.buffer.state_dict(),
+            'noise': self.noise.state_dict(),
+            'env': _pack(self.env.state_dict()), 'obs': torch.from_numpy(self.obs.copy()),
+            'rng': _pack(self.rng.bit_generator.state),
+            'global_step': self.global_step, 'update_debt': self.update_debt,
+            'episodes': self.episodes, 'recent_returns': list(self.recent_returns),
+            'evals': json.dumps(self.evals), 'best_rmse': self.best_rmse,
+            'wall_time': self.wall_before + (time.monotonic() - self._t0),
+        }
+        atomic_save(state, self.out / 'checkpoint.pt')
+
+    @classmethod
+    def resume(cls, out: Path, steps: int | None = None) -> Trainer:
+        state = safe_load(out / 'checkpoint.pt')
+        if not isinstance(state, dict) or state.get('format') != CHECKPOINT_FORMAT:
+            raise PolicyFileError(f'{out}/checkpoint.pt: not an omni-train checkpoint')
+        settings = TrainSettings.from_dict(state['settings'])
+        if steps is not None:
+            settings.steps = steps
+        t = cls(settings, out)
+        try:
+            t.agent.load_state_dict(state['agent'])
+        except (RuntimeError, KeyError) as err:
+            raise PolicyFileError(f'{out}/checkpoint.pt does not fit these settings: '
+                                  f'{str(err).splitlines()[0]}') from None
+        t.buffer.load_state_dict(state['buffer'])
+        t.noise.load_state_dict(state['noise'])
+        t.env.load_state_dict(_unpack(state['env']))
+        t.obs = state['obs'].numpy().copy()
+        t.rng = np.random.default_rng()
+        t.rng.bit_generator.state = _unpack(state['rng'])
+        t.global_step, t.update_debt = int(state['global_step']), float(state['update_debt'])
+        t.episodes = int(state['episodes'])
+        t.recent_returns.extend(state['recent_returns'])
+        t.evals = json.loads(state['evals'])
+        t.best_rmse = float(state['best_rmse'])
+        t.wall_before = float(state['wall_time'])
+        return t
+
+    # --- evaluation ---------------------------------------------------------------------
+
+    def evaluate(self) -> dict[str, Any]:
+        controller = PolicyController(self.agent.act, self.env.action_scale)
+        result = rollout(controller, self.eval_task, settle=self.s.settle)
+        m = result['metrics']
+        row = {'step': self.global_step, 'wall_time_s': self.wall_time(), **m}
+        self.evals.append(row)
+        with open(self.out / 'eval.jsonl', 'a') as f:
+            f.write(json.dumps(row) + '\n')
+        if m['rmse_m'] < self.best_rmse:
+            self.best_rmse = m['rmse_m']
+            self.export(self.out / 'actor.pt', row)
+        return row
+
+    def export(self, path: Path, evaluation: dict[str, Any]) -> None:
+        export_actor(path, self.agent.actor, {
+            'observation': self.s.observation, 'action_scale': self.env.action_scale,
+            'drive_mode': self.env.sim.config.drive_mode,
+            'control_dt': self.env.sim.config.control_dt, 'task': self.s.task,
+            'algo': self.s.algo, 'preset': self.s.preset, 'seed': self.s.seed,
+            'step': self.global_step, 'evaluation': json.dumps(evaluation),
+            'settings': json.dumps(self.s.to_dict())})
+
+    def should_stop(self) -> bool:
+        s = self.s
+        if s.stop_metric == 'none' or s.stop_threshold == 0.0 or len(self.evals) < s.stop_window:
+            return False
+        window = self.evals[-s.stop_window:]
+        if s.stop_metric == 'rmse':
+            avg = float(np.mean([e['rmse_m'] for e in window]))
+            return avg <= s.stop_threshold
+        avg = float(np.mean([e['episode_return'] for e in window]))
+        return avg >= s.stop_threshold
+
+    def wall_time(self) -> float:
+        return self.wall_before + (time.monotonic() - self._t0)
+
+    # --- the loop -----------------------------------------------------------------------
+
+    def run(self) -> dict[str, Any]:
+        s = self.s
+        self._t0 = time.monotonic()
+        from torch.utils.tensorboard import SummaryWriter
+        writer = SummaryWriter(str(self.out / 'tb'))
+        csv_new = not (self.out / 'scalars.csv').exists()
+        csv_file = open(self.out / 'scalars.csv', 'a', newline='')
+        scalars = csv.writer(csv_file)
+        if csv_new:
+            scalars.writerow(['step', 'wall_time_s', 'tag', 'value'])
+
+        def log(tag: str, value: float) -> None:
+            writer.add_scalar(tag, value, self.global_step)
+            scalars.writerow([self.global_step, f'{self.wall_time():.3f}', tag, f'{value:.6g}'])
+
+        bar = None
+        if s.progress:
+            from tqdm import tqdm
+            bar = tqdm(total=s.steps, initial=self.global_step, unit='step', dynamic_ncols=True,
+                       file=sys.stderr, mininterval=1.0)
+        next_eval = (self.global_step // s.eval_every + 1) * s.eval_every
+        next_ckpt = (self.global_step // s.checkpoint_every + 1) * s.checkpoint_every
+        last_losses: dict[str, float] = {}
+        sps_t, sps_step = time.monotonic(), self.global_step
+        try:
+            while self.global_step < s.steps:
+                if self.global_step < s.learning_starts:
+                    action = self.rng.uniform(-1.0, 1.0, size=(s.envs, 3))
+                else:
+                    action = np.clip(self.agent.act(self.obs) + self.noise(), -1.0, 1.0)
+                next_obs, reward, term, trunc, info = self.env.step(action)
+                real_next = next_obs.copy()
+                if 'final_obs' in info:
+                    real_next[info['done_idx']] = info['final_obs']
+                    done = term | trunc
+                    self.noise.reset(done)
+                    for r in info['episode_return']:
+                        self.recent_returns.append(float(r))
+                        self.episodes += 1
+                        log('charts/episodic_return', float(r))
+                self.buffer.add(self.obs, action, reward, real_next, term.astype(np.float32))
+                self.obs = next_obs
+                self.global_step += s.envs
+                if bar is not None:
+                    bar.update(s.envs)
+                if self.global_step >= s.learning_starts:
+                    self.update_debt += s.updates_per_step * s.envs
+                    while self.update_debt >= 1.0:
+                        self.update_debt -= 1.0
+                        last_losses = self.agent.update(self.buffer.sample(s.batch_size))
+                    if last_losses and not all(math.isfinite(v) for k, v in last_losses.items()
+                                               if k != 'actor_loss' or self.agent.updates > 1):
+                        raise TrainingDiverged(
+                            f'loss became non-finite at step {self.global_step} '
+                            f'({last_losses}); the last good checkpoint is kept in '
+                            f'{self.out / "checkpoint.pt"}. Lower the learning rates or '
+                            'enable --grad-clip.')
+                if self.global_step >= next_eval:
+                    next_eval += s.eval_every
+                    now = time.monotonic()
+                    sps = (self.global_step - sps_step) / max(now - sps_t, 1e-9)
+                    sps_t, sps_step = now, self.global_step
+                    row = self.evaluate()
+                    log('eval/rmse_m', row['rmse_m'])
+                    log('eval/final_error_m', row['final_error_m'])
+                    log('eval/episode_return', row['episode_return'])
+                    log('charts/steps_per_s', sps)
+                    for k, v in last_losses.items():
+                        log(f'losses/{k}', v)
+                    if bar is not None:
+                        ret = np.mean(self.recent_returns) if self.recent_returns else math.nan
+                        bar.set_postfix_str(f'return {ret:.1f}  eval rmse '
+                                            f'{100 * row["rmse_m"]:.2f} cm  {sps:.0f} steps/s')
+                    if self.should_stop():
+                        self.stop_reason = (f'stop criterion: windowed {s.stop_metric} passed '
+                                            f'{s.stop_threshold}')
+                        break
+                if self.global_step >= next_ckpt:
+                    next_ckpt += s.checkpoint_every
+                    self.checkpoint()
+                if s.max_minutes and self.wall_time() > 60.0 * s.max_minutes:
+                    self.stop_reason = f'time limit of {s.max_minutes} min'
+                    break
+            else:
+                self.stop_reason = f'{s.steps} steps done'
+            self.checkpoint()
+        finally:
+            if bar is not None:
+                bar.close()
+            writer.close()
+            csv_file.close()
+        self.export(self.out / 'actor_last.pt', self.evals[-1] if self.evals else {})
+        summary = self.summary()
+        (self.out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+        try:
+            plot_learning_curve(self.out)
+        except Exception as err:  # a plot must never lose a finished run
+            print(f'warning: no learning curve: {err}', file=sys.stderr)
+        return summary
+
+    def summary(self) -> dict[str, Any]:
+        best = min(self.evals, key=lambda e: e['rmse_m']) if self.evals else None
+        first_below = {}
+        for thr in (0.05, 0.02):
+            hit = next((e for e in self.evals if e['rmse_m'] <= thr), None)
+            first_below[f'{thr:g}'] = None if hit is None else {
+                'step': hit['step'], 'wall_time_s': hit['wall_time_s']}
+        return {'task': self.s.task, 'algo': self.s.algo, 'preset': self.s.preset,
+                'seed': self.s.seed, 'steps': self.global_step, 'updates': self.agent.updates,
+                'wall_time_s': self.wall_time(), 'stop_reason': self.stop_reason,
+                'best_eval': best, 'last_eval': self.evals[-1] if self.evals else None,
+                'first_eval_below_m': first_below,
+                'replay_bytes_per_transition': self.buffer.bytes_per_transition}
+
+
+def plot_learning_curve(out: Path) -> None:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    rows = [json.loads(line) for line in (out / 'eval.jsonl').read_text().splitlines() if line]
+    returns = []
+    with open(out / 'scalars.csv') as f:
+        for r in csv.DictReader(f):
+            if r['tag'] == 'charts/episodic_return':
+                returns.append((int(r['step']), float(r['value'])))
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    if returns:
+        st, rv = zip(*returns)
+        a1.plot(st, rv, '.', ms=2, alpha=0.4, label='training episodes')
+    a1.plot([r['step'] for r in rows], [r['episode_return'] for r in rows], '-o', ms=3,
+            label='evaluation')
+    a1.set_ylabel('episode return')
+    a1.legend()
+    a2.semilogy([r['step'] for r in rows], [100 * r['rmse_m'] for r in rows], '-o', ms=3)
+    a2.axhline(2.0, color='k', ls='--', lw=0.8, label='2 cm')
+    a2.set_ylabel('evaluation RMSE [cm]')
+    a2.set_xlabel('environment steps')
+    a2.legend()
+    fig.tight_layout()
+    fig.savefig(out / 'learning_curve.png', dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser('omni-train', __doc__.split('\n')[0])
+    args = ap.parse_args(argv)
+    try:
+        if args.resume:
+            out = Path(args.resume)
+            trainer = Trainer.resume(out, steps=args.steps)
+            print(f'resuming {out} at step {trainer.global_step}', file=sys.stderr)
+        else:
+            s = settings_from_args(args)
+            out = Path(s.out or f'runs/{s.task}-{s.algo}-{s.preset}-s{s.seed}')
+            s.out = str(out)
+            if (out / 'checkpoint.pt').exists():
+                raise ValueError(f'{out} already holds a run; use --resume {out} or another '
+                                 '--out')
+            trainer = Trainer(s, out)
+            (out / 'settings.json').write_text(json.dumps(dataclasses.asdict(s), indent=2))
+        summary = trainer.run()
+    except (ValueError, PolicyFileError) as err:
+        print(f'omni-train: error: {err}', file=sys.stderr)
+        return 2
+    except TrainingDiverged as err:
+        print(f'omni-train: training diverged: {err}', file=sys.stderr)
+        return 3
+    except OSError as err:
+        print(f'omni-train: cannot write the run: {err}', file=sys.stderr)
+        return 4
+    best = summary['best_eval']
+    print(json.dumps({k: summary[k] for k in ('task', 'algo', 'preset', 'seed', 'steps',
+                                              'wall_time_s', 'stop_reason')}))
+    if best:
+        print(f"best evaluation: RMSE {100 * best['rmse_m']:.2f} cm, final error "
+              f"{100 * best['final_error_m']:.2f} cm at step {best['step']}; "
+              f'actor in {out / "actor.pt"}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

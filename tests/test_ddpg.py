@@ -1,0 +1,283 @@
+"""The DDPG/TD3 core, the trainer (checkpoints, resume, determinism) and the policy files."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from omni_ddpg_agent.ddpg import (
+    Agent,
+    AgentConfig,
+    GaussianNoise,
+    OrnsteinUhlenbeckNoise,
+    ReplayBuffer,
+)
+from omni_ddpg_agent.policy import ActorPolicy, PolicyFileError, safe_load
+from omni_ddpg_agent.settings import PRESETS, TrainSettings, build_parser, settings_from_args
+from omni_ddpg_agent.train import Trainer
+from omni_ddpg_agent.train import main as train_main
+
+
+def tiny(**kw) -> TrainSettings:
+    base = dict(task='circle', steps=2400, envs=4, learning_starts=400, batch_size=32,
+                hidden=(16, 16), eval_every=800, checkpoint_every=800, progress=False,
+                episode_length=1.0, updates_per_step=0.5, buffer_size=10_000)
+    base.update(kw)
+    return TrainSettings(**base)
+
+
+def actor_params(agent: Agent) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in agent.actor.parameters()]
+
+
+# --- pieces ---------------------------------------------------------------------------------
+
+def test_replay_buffer_is_preallocated_wraps_and_round_trips():
+    buf = ReplayBuffer(10, obs_size=14, act_size=3, seed=0)
+    assert buf.bytes_per_transition == 4 * (2 * 14 + 3 + 2) == 132
+    assert buf.nbytes == 10 * buf.bytes_per_transition
+    for k in range(3):
+        n = 4
+        obs = np.full((n, 14), k, dtype=np.float32)
+        buf.add(obs, np.zeros((n, 3)), np.full(n, k), obs + 1, np.zeros(n))
+    assert buf.size == 10 and buf.pos == 2
+    assert buf.obs[0, 0] == 2 and buf.obs[2, 0] == 0  # the oldest were overwritten
+    batch = buf.sample(5)
+    assert batch.obs.shape == (5, 14) and batch.obs.dtype == torch.float32
+    copy = ReplayBuffer(10, 14, 3)
+    copy.load_state_dict(buf.state_dict())
+    np.testing.assert_array_equal(copy.obs, buf.obs)
+    np.testing.assert_array_equal(copy.sample(5).obs, buf.sample(5).obs)
+
+
+def test_ou_noise_follows_matlabs_update():
+    ou = OrnsteinUhlenbeckNoise((2,), sigma=0.3, theta=0.15, ts=0.1, mu=0.5, seed=4)
+    rng = np.random.default_rng(4)
+    v = np.full(2, 0.5)
+    for _ in range(5):
+        v = v + 0.15 * (0.5 - v) * 0.1 + 0.3 * math.sqrt(0.1) * rng.standard_normal(2)
+        np.testing.assert_allclose(ou(), v)
+    ou.reset()
+    np.testing.assert_array_equal(ou.value, [0.5, 0.5])
+    # theta = 1, Ts = 1 (the paper): uncorrelated N(0, sigma^2)
+    g = GaussianNoise((20000,), sigma=0.1, seed=0)
+    a, b = g(), g()
+    assert abs(a.std() - 0.1) < 0.003 and abs(np.corrcoef(a, b)[0, 1]) < 0.03
+
+
+def test_soft_update_weight_decay_and_clipping():
+    cfg = AgentConfig(tau=0.1, weight_decay=1e-3, grad_clip=0.5, hidden=(8,))
+    agent = Agent(4, 3, cfg, seed=0)
+    source = [p.detach().clone() for p in agent.actor.parameters()]
+    with torch.no_grad():
+        for p in agent.actor_target.parameters():
+            p.zero_()
+    agent._soft_update()
+    for t, s in zip(agent.actor_target.parameters(), source):
+        torch.testing.assert_close(t, 0.1 * s)
+    groups = agent.actor_optimizer.param_groups
+    assert groups[0]['weight_decay'] == 1e-3 and groups[1]['weight_decay'] == 0.0
+    assert all(p.dim() == 2 for p in groups[0]['params'])  # weights only
+    params = list(agent.actor.parameters())
+    for p in params:
+        p.grad = torch.ones_like(p) * 10
+    agent._clip(params)  # per tensor (MATLAB's l2norm)
+    assert all(abs(float(p.grad.norm()) - 0.5) < 1e-5 for p in params)
+    agent.config.grad_clip_method = 'global-l2norm'
+    for p in params:
+        p.grad = torch.ones_like(p) * 10
+    agent._clip(params)
+    total = math.sqrt(sum(float(p.grad.norm()) ** 2 for p in params))
+    assert abs(total - 0.5) < 1e-5
+
+
+def test_td3_has_twin_critics_and_delays_the_actor():
+    agent = Agent(4, 3, AgentConfig(algo='td3', policy_delay=2, hidden=(8,)), seed=0)
+    assert len(agent.qfs) == 2
+    buf = ReplayBuffer(100, 4, 3)
+    buf.add(np.random.randn(100, 4), np.random.rand(100, 3), np.random.randn(100),
+            np.random.randn(100, 4), np.zeros(100))
+    before = actor_params(agent)
+    agent.update(buf.sample(16))
+    assert all(torch.equal(a, b) for a, b in zip(before, actor_params(agent)))
+    agent.update(buf.sample(16))
+    assert not all(torch.equal(a, b) for a, b in zip(before, actor_params(agent)))
+
+
+@pytest.mark.parametrize('bad', [{'algo': 'sac'}, {'tau': 0.0}, {'gamma': 1.5},
+                                 {'grad_clip_method': 'max'}, {'hidden': ()}])
+def test_bad_agent_settings_are_refused(bad):
+    with pytest.raises(ValueError):
+        AgentConfig(**bad)
+
+
+def test_presets_and_flags():
+    ap = build_parser('omni-train', '')
+    s = settings_from_args(ap.parse_args(['--preset', 'paper']))
+    for k, v in PRESETS['paper'].items():
+        assert getattr(s, k) == v, k
+    s = settings_from_args(ap.parse_args(['--preset', 'paper', '--tau', '0.01',
+                                          '--hidden', '64', '64']))
+    assert s.tau == 0.01 and s.hidden == (64, 64) and s.batch_size == 128
+    with pytest.raises(ValueError):
+        settings_from_args(ap.parse_args(['--preset', 'nope']))
+    assert settings_from_args(ap.parse_args(['--no-progress'])).progress is False
+
+
+# --- the trainer ------------------------------------------------------------------------------
+
+def test_same_seed_gives_the_same_losses_and_policy(tmp_path):
+    runs = []
+    for name, seed in (('a', 3), ('b', 3), ('c', 4)):
+        t = Trainer(tiny(seed=seed), tmp_path / name)
+        t.run()
+        with open(tmp_path / name / 'scalars.csv') as f:
+            losses = [(r['step'], r['tag'], r['value']) for r in csv.DictReader(f)
+                      if r['tag'].startswith('losses/')]
+        runs.append((losses, actor_params(t.agent)))
+    (la, pa), (lb, pb), (lc, pc) = runs
+    assert la and la == lb
+    assert all(torch.equal(x, y) for x, y in zip(pa, pb))
+    assert not all(torch.equal(x, y) for x, y in zip(pa, pc))
+
+
+@pytest.mark.parametrize('algo', ['ddpg', 'td3'])
+def test_resume_continues_exactly_where_it_stopped(tmp_path, algo):
+    straight = Trainer(tiny(algo=algo, noise='ou'), tmp_path / 'straight')
+    straight.run()
+    first = Trainer(tiny(algo=algo, noise='ou', steps=1200), tmp_path / 'split')
+    first.run()
+    resumed = Trainer.resume(tmp_path / 'split', steps=2400)
+    assert resumed.global_step == 1200
+    resumed.run()
+    assert resumed.global_step == straight.global_step
+    assert all(torch.equal(x, y) for x, y in zip(actor_params(straight.agent),
+                                                 actor_params(resumed.agent)))
+    for a, b in zip(straight.agent.qfs.parameters(), resumed.agent.qfs.parameters()):
+        assert torch.equal(a, b)
+
+
+def test_non_finite_loss_stops_with_a_message_and_keeps_the_checkpoint(tmp_path, capsys):
+    out = tmp_path / 'run'
+    code = train_main(['--task', 'point', '--steps', '20000', '--envs', '4',
+                       '--learning-starts', '800', '--batch-size', '32', '--hidden', '16',
+                       '--checkpoint-every', '400', '--eval-every', '400',
+                       '--critic-lr', '1e12', '--actor-lr', '1e12', '--no-progress',
+                       '--out', str(out)])
+    err = capsys.readouterr().err
+    assert code == 3 and 'diverged' in err and 'non-finite' in err
+    state = safe_load(out / 'checkpoint.pt')  # the last good one, loadable
+    assert all(torch.isfinite(v).all() for v in state['agent']['actor'].values())
+
+
+def test_train_cli_writes_the_run_folder(tmp_path, capsys):
+    out = tmp_path / 'run'
+    code = train_main(['--task', 'point', '--steps', '1600', '--envs', '4', '--hidden', '16',
+                       '--learning-starts', '400', '--eval-every', '800', '--batch-size', '32',
+                       '--no-progress', '--out', str(out)])
+    assert code == 0
+    for name in ('settings.json', 'scalars.csv', 'eval.jsonl', 'checkpoint.pt', 'actor.pt',
+                 'actor_last.pt', 'learning_curve.png', 'summary.json'):
+        assert (out / name).is_file(), name
+    assert any(p.name.startswith('events.out.tfevents') for p in (out / 'tb').iterdir())
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['steps'] == 1600 and summary['replay_bytes_per_transition'] == 132
+    assert train_main(['--out', str(out), '--steps', '10']) == 2  # refuses to overwrite
+
+
+def test_stop_criterion_on_a_windowed_average(tmp_path):
+    t = Trainer(tiny(steps=100_000, stop_threshold=10.0, stop_window=2), tmp_path / 'run')
+    summary = t.run()
+    assert 'stop criterion' in summary['stop_reason'] and t.global_step == 1600
+
+
+# --- policy files ---------------------------------------------------------------------------
+
+def test_exported_actor_loads_and_checks_its_layout(tmp_path):
+    t = Trainer(tiny(steps=800), tmp_path / 'run')
+    t.run()
+    policy = ActorPolicy(tmp_path / 'run' / 'actor_last.pt')
+    obs = t.env.reset()
+    np.testing.assert_allclose(policy(obs), t.agent.act(obs), atol=1e-7)
+    assert policy.action_scale == 40.0 and policy.observation == 'error'
+    with pytest.raises(PolicyFileError, match='paper'):
+        ActorPolicy(tmp_path / 'run' / 'actor_last.pt', expect_observation='paper')
+    with pytest.raises(PolicyFileError, match='not an exported actor'):
+        ActorPolicy(tmp_path / 'run' / 'checkpoint.pt')
+    with pytest.raises(ValueError, match='expects 14'):
+        policy(np.zeros(13, dtype=np.float32))
+
+
+class _Evil:
+    def __reduce__(self):
+        return (os.system, ('touch pwned',))
+
+
+def test_a_file_with_pickled_code_is_refused(tmp_path):
+    path = tmp_path / 'evil.pt'
+    torch.save({'format': 'omni-ddpg-actor/1', 'payload': _Evil()}, path)
+    os.chdir(tmp_path)
+    with pytest.raises(PolicyFileError, match='refused'):
+        ActorPolicy(path)
+    assert not (tmp_path / 'pwned').exists()
+
+
+def test_truncated_or_foreign_files_are_clear_errors(tmp_path):
+    t = Trainer(tiny(steps=800), tmp_path / 'run')
+    t.run()
+    data = (tmp_path / 'run' / 'actor_last.pt').read_bytes()
+    (tmp_path / 'half.pt').write_bytes(data[: len(data) // 2])
+    with pytest.raises(PolicyFileError, match='truncated'):
+        ActorPolicy(tmp_path / 'half.pt')
+    (tmp_path / 'text.pt').write_text('hello')
+    with pytest.raises(PolicyFileError):
+        ActorPolicy(tmp_path / 'text.pt')
+    with pytest.raises(PolicyFileError, match='no such file'):
+        ActorPolicy(tmp_path / 'missing.pt')
+
+
+# --- omni-eval -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('policy, task', [('pid', 'point'), ('computed-torque', 'circle')])
+def test_eval_cli_prints_json_and_writes_a_plot(tmp_path, policy, task):
+    png = tmp_path / 'traj.png'
+    proc = subprocess.run([sys.executable, '-m', 'omni_ddpg_agent.evaluate', '--policy', policy,
+                           '--task', task, '--json', '--png', str(png), '--robust',
+                           '--robust-runs', '2'], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    m = result['nominal']
+    assert m['final_error_m'] < 0.01 and m['rmse_m'] < 0.01
+    assert result['perturbed']['runs'] == 2 and png.stat().st_size > 1000
+    assert result['perturbed']['worst']['rmse_m'] >= m['rmse_m'] - 1e-9
+
+
+def test_eval_cli_refuses_a_bad_policy_file(tmp_path):
+    (tmp_path / 'x.pt').write_text('not torch')
+    proc = subprocess.run([sys.executable, '-m', 'omni_ddpg_agent.evaluate', '--policy',
+                           str(tmp_path / 'x.pt')], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and 'error' in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_shipped_policies_reproduce_their_recorded_numbers():
+    root = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
+    shipped = sorted(root.glob('*.pt'))
+    if not shipped:
+        pytest.skip('no policies shipped yet')
+    for path in shipped:
+        record = json.loads(path.with_suffix('.eval.json').read_text())
+        from omni_ddpg_agent.evaluate import evaluate
+        from omni_sim.tracking import TaskConfig
+        result = evaluate(str(path), TaskConfig(task=record['task']), record['settle_s'])
+        for key in ('rmse_m', 'final_error_m', 'max_error_m'):
+            assert result['nominal'][key] == pytest.approx(record['nominal'][key], rel=1e-6,
+                                                           abs=1e-9), (path.name, key)
