@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -300,3 +302,43 @@ def test_closed_loop_tracks_the_circle_with_the_pid_controller():
     assert summary['sim_time_s'] == pytest.approx(15.0, abs=0.05)
     assert m['rmse_m'] < 0.03 and m['final_error_m'] < 0.03
     assert summary['sim_counters']['rejected'] == 0
+
+
+# --- agent_node with a learned actor, and training over topics -----------------------------
+
+POLICIES = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
+
+
+def test_shipped_circle_actor_tracks_through_the_ros_nodes():
+    actor = sorted(POLICIES.glob('circle*.pt'))
+    if not actor:
+        pytest.skip('no circle policy shipped')
+    summary = run_loop('circle', duration=15.0, lockstep=True, policy=str(actor[0]))
+    m = summary['metrics']
+    assert m['rmse_m'] <= 0.03, m  # measured from the odometry stream, after 5 s
+    assert summary['sim_counters']['rejected'] == 0
+
+
+def test_agent_node_refuses_a_bad_policy_file(ros_context, tmp_path):
+    (tmp_path / 'bad.pt').write_text('nope')
+    with pytest.raises(ParameterError, match='policy'):
+        AgentNode(context=ros_context, parameter_overrides=params(policy=str(tmp_path / 'bad.pt')))
+
+
+def test_agent_node_trains_over_topics(ros_context, executor, tmp_path):
+    out = tmp_path / 'ros-run'
+    sim = SimNode(context=ros_context, parameter_overrides=params(lockstep=True))
+    ref = ReferenceNode(context=ros_context)
+    agent = AgentNode(context=ros_context, parameter_overrides=params(
+        lockstep=True, mode='train', train_out=str(out),
+        train_args='--task circle --steps 1500 --learning-starts 500 --batch-size 32 '
+                   '--hidden 32 32 --eval-every 500 --checkpoint-every 500 '
+                   '--episode-length 4'))
+    start(executor, ros_context, sim, ref, agent)
+    assert spin_until(executor, lambda: agent.training_done, 120.0)
+    record = json.loads((out / 'ros_train.json').read_text())
+    assert record['steps'] == 1500
+    assert sim.tick >= 1500 and sim.episode >= 1 + 1500 // 200  # episodes reset via the service
+    for name in ('checkpoint.pt', 'actor.pt', 'scalars.csv', 'eval.jsonl', 'summary.json'):
+        assert (out / name).is_file(), name
+    assert record['before']['rmse_m'] > 0 and record['after']['rmse_m'] > 0

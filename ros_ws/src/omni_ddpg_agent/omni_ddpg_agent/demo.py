@@ -31,7 +31,7 @@ def _overrides(values: dict) -> list[Parameter]:
 
 
 def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True,
-             settle: float = 5.0, timeout: float = 120.0) -> dict:
+             settle: float = 5.0, timeout: float = 120.0, policy: str = 'pid') -> dict:
     """Run the three nodes until ``duration`` s of simulated time; return a summary."""
     ctx = Context()
     rclpy.init(context=ctx)
@@ -40,7 +40,7 @@ def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True
         sim = SimNode(context=ctx, parameter_overrides=_overrides({'lockstep': lockstep}))
         ref = ReferenceNode(context=ctx, parameter_overrides=_overrides({'task': task}))
         agent = AgentNode(context=ctx, parameter_overrides=_overrides(
-            {'lockstep': lockstep, 'reset_on_start': True}))
+            {'lockstep': lockstep, 'reset_on_start': True, 'policy': policy}))
         nodes = [sim, ref, agent]
         agent.keep_log = True
         executor = SingleThreadedExecutor(context=ctx)
@@ -64,7 +64,7 @@ def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True
         ref_pose = np.array([row[2] for row in log])
         cmd = np.array([row[3] for row in log])
         metrics = tracking_metrics(t, pose, ref_pose, cmd, settle=settle)
-        return {'task': task, 'controller': 'pid', 'lockstep': lockstep,
+        return {'task': task, 'controller': policy, 'lockstep': lockstep,
                 'sim_time_s': float(t[-1]), 'wall_time_s': wall,
                 'metrics': metrics, 'sim_counters': sim.filter.counts(),
                 'commands': agent.commands, 'references': ref.published}

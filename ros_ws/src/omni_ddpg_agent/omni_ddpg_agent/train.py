@@ -179,97 +179,110 @@ class Trainer:
 
     # --- the loop -----------------------------------------------------------------------
 
-    def run(self) -> dict[str, Any]:
-        s = self.s
-        self._t0 = time.monotonic()
+    # --- the pieces of the loop (shared with agent_node's train mode) ---------------------
+
+    def open_logs(self) -> None:
         from torch.utils.tensorboard import SummaryWriter
-        writer = SummaryWriter(str(self.out / 'tb'))
+        self._t0 = time.monotonic()
+        self._writer = SummaryWriter(str(self.out / 'tb'))
         csv_new = not (self.out / 'scalars.csv').exists()
-        csv_file = open(self.out / 'scalars.csv', 'a', newline='')
-        scalars = csv.writer(csv_file)
+        self._csv_file = open(self.out / 'scalars.csv', 'a', newline='')
+        self._csv = csv.writer(self._csv_file)
         if csv_new:
-            scalars.writerow(['step', 'wall_time_s', 'tag', 'value'])
-
-        def log(tag: str, value: float) -> None:
-            writer.add_scalar(tag, value, self.global_step)
-            scalars.writerow([self.global_step, f'{self.wall_time():.3f}', tag, f'{value:.6g}'])
-
-        bar = None
+            self._csv.writerow(['step', 'wall_time_s', 'tag', 'value'])
+        s = self.s
+        self._next_eval = (self.global_step // s.eval_every + 1) * s.eval_every
+        self._next_ckpt = (self.global_step // s.checkpoint_every + 1) * s.checkpoint_every
+        self._sps = (time.monotonic(), self.global_step)
+        self.last_losses: dict[str, float] = {}
+        self._bar = None
         if s.progress:
             from tqdm import tqdm
-            bar = tqdm(total=s.steps, initial=self.global_step, unit='step', dynamic_ncols=True,
-                       file=sys.stderr, mininterval=1.0)
-        next_eval = (self.global_step // s.eval_every + 1) * s.eval_every
-        next_ckpt = (self.global_step // s.checkpoint_every + 1) * s.checkpoint_every
-        last_losses: dict[str, float] = {}
-        sps_t, sps_step = time.monotonic(), self.global_step
-        try:
-            while self.global_step < s.steps:
-                if self.global_step < s.learning_starts:
-                    action = self.rng.uniform(-1.0, 1.0, size=(s.envs, 3))
-                else:
-                    action = np.clip(self.agent.act(self.obs) + self.noise(), -1.0, 1.0)
-                next_obs, reward, term, trunc, info = self.env.step(action)
-                real_next = next_obs.copy()
-                if 'final_obs' in info:
-                    real_next[info['done_idx']] = info['final_obs']
-                    done = term | trunc
-                    self.noise.reset(done)
-                    for r in info['episode_return']:
-                        self.recent_returns.append(float(r))
-                        self.episodes += 1
-                        log('charts/episodic_return', float(r))
-                self.buffer.add(self.obs, action, reward, real_next, term.astype(np.float32))
-                self.obs = next_obs
-                self.global_step += s.envs
-                if bar is not None:
-                    bar.update(s.envs)
-                if self.global_step >= s.learning_starts:
-                    self.update_debt += s.updates_per_step * s.envs
-                    while self.update_debt >= 1.0:
-                        self.update_debt -= 1.0
-                        last_losses = self.agent.update(self.buffer.sample(s.batch_size))
-                    if last_losses and not all(math.isfinite(v) for k, v in last_losses.items()
-                                               if k != 'actor_loss' or self.agent.updates > 1):
-                        raise TrainingDiverged(
-                            f'loss became non-finite at step {self.global_step} '
-                            f'({last_losses}); the last good checkpoint is kept in '
-                            f'{self.out / "checkpoint.pt"}. Lower the learning rates or '
-                            'enable --grad-clip.')
-                if self.global_step >= next_eval:
-                    next_eval += s.eval_every
-                    now = time.monotonic()
-                    sps = (self.global_step - sps_step) / max(now - sps_t, 1e-9)
-                    sps_t, sps_step = now, self.global_step
-                    row = self.evaluate()
-                    log('eval/rmse_m', row['rmse_m'])
-                    log('eval/final_error_m', row['final_error_m'])
-                    log('eval/episode_return', row['episode_return'])
-                    log('charts/steps_per_s', sps)
-                    for k, v in last_losses.items():
-                        log(f'losses/{k}', v)
-                    if bar is not None:
-                        ret = np.mean(self.recent_returns) if self.recent_returns else math.nan
-                        bar.set_postfix_str(f'return {ret:.1f}  eval rmse '
-                                            f'{100 * row["rmse_m"]:.2f} cm  {sps:.0f} steps/s')
-                    if self.should_stop():
-                        self.stop_reason = (f'stop criterion: windowed {s.stop_metric} passed '
-                                            f'{s.stop_threshold}')
-                        break
-                if self.global_step >= next_ckpt:
-                    next_ckpt += s.checkpoint_every
-                    self.checkpoint()
-                if s.max_minutes and self.wall_time() > 60.0 * s.max_minutes:
-                    self.stop_reason = f'time limit of {s.max_minutes} min'
-                    break
-            else:
-                self.stop_reason = f'{s.steps} steps done'
+            self._bar = tqdm(total=s.steps, initial=self.global_step, unit='step',
+                             dynamic_ncols=True, file=sys.stderr, mininterval=1.0)
+
+    def close_logs(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+        self._writer.close()
+        self._csv_file.close()
+
+    def log(self, tag: str, value: float) -> None:
+        self._writer.add_scalar(tag, value, self.global_step)
+        self._csv.writerow([self.global_step, f'{self.wall_time():.3f}', tag, f'{value:.6g}'])
+
+    def explore(self, obs: np.ndarray) -> np.ndarray:
+        """Uniform random actions until ``learning_starts``, then actor plus noise."""
+        if self.global_step < self.s.learning_starts:
+            return self.rng.uniform(-1.0, 1.0, size=(len(obs), 3))
+        return np.clip(self.agent.act(obs) + self.noise(), -1.0, 1.0)
+
+    def record(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
+               next_obs: np.ndarray, terminated: np.ndarray, done: np.ndarray,
+               episode_returns: np.ndarray | list[float] = ()) -> None:
+        """Store transitions (``next_obs`` is the true next observation, also at episode
+        ends; only termination stops bootstrapping) and count the steps."""
+        self.buffer.add(obs, action, reward, next_obs, terminated.astype(np.float32))
+        if done.any():
+            self.noise.reset(done)
+        for r in episode_returns:
+            self.recent_returns.append(float(r))
+            self.episodes += 1
+            self.log('charts/episodic_return', float(r))
+        self.global_step += len(obs)
+        if self._bar is not None:
+            self._bar.update(len(obs))
+
+    def learn(self) -> None:
+        """The gradient updates owed for the steps so far; stops on a non-finite loss."""
+        if self.global_step < self.s.learning_starts:
+            return
+        self.update_debt += self.s.updates_per_step * self.s.envs
+        while self.update_debt >= 1.0:
+            self.update_debt -= 1.0
+            self.last_losses = self.agent.update(self.buffer.sample(self.s.batch_size))
+        losses = self.last_losses
+        if losses and not all(math.isfinite(v) for k, v in losses.items()
+                              if k != 'actor_loss' or self.agent.updates > 1):
+            raise TrainingDiverged(
+                f'loss became non-finite at step {self.global_step} ({losses}); the last '
+                f'good checkpoint is kept in {self.out / "checkpoint.pt"}. Lower the '
+                'learning rates or enable --grad-clip.')
+
+    def periodic(self) -> bool:
+        """Evaluation, checkpoint, stop criterion and time limit; True to stop."""
+        s = self.s
+        if self.global_step >= self._next_eval:
+            self._next_eval += s.eval_every
+            now = time.monotonic()
+            sps = (self.global_step - self._sps[1]) / max(now - self._sps[0], 1e-9)
+            self._sps = (now, self.global_step)
+            row = self.evaluate()
+            self.log('eval/rmse_m', row['rmse_m'])
+            self.log('eval/final_error_m', row['final_error_m'])
+            self.log('eval/episode_return', row['episode_return'])
+            self.log('charts/steps_per_s', sps)
+            for k, v in self.last_losses.items():
+                self.log(f'losses/{k}', v)
+            if self._bar is not None:
+                ret = np.mean(self.recent_returns) if self.recent_returns else math.nan
+                self._bar.set_postfix_str(f'return {ret:.1f}  eval rmse '
+                                          f'{100 * row["rmse_m"]:.2f} cm  {sps:.0f} steps/s')
+            if self.should_stop():
+                self.stop_reason = (f'stop criterion: windowed {s.stop_metric} passed '
+                                    f'{s.stop_threshold}')
+                return True
+        if self.global_step >= self._next_ckpt:
+            self._next_ckpt += s.checkpoint_every
             self.checkpoint()
-        finally:
-            if bar is not None:
-                bar.close()
-            writer.close()
-            csv_file.close()
+        if s.max_minutes and self.wall_time() > 60.0 * s.max_minutes:
+            self.stop_reason = f'time limit of {s.max_minutes} min'
+            return True
+        return False
+
+    def finish(self) -> dict[str, Any]:
+        """Final checkpoint, last actor, summary and learning curve."""
+        self.checkpoint()
         self.export(self.out / 'actor_last.pt', self.evals[-1] if self.evals else {})
         summary = self.summary()
         (self.out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
@@ -278,6 +291,29 @@ class Trainer:
         except Exception as err:  # a plot must never lose a finished run
             print(f'warning: no learning curve: {err}', file=sys.stderr)
         return summary
+
+    # --- the loop -----------------------------------------------------------------------
+
+    def run(self) -> dict[str, Any]:
+        self.open_logs()
+        try:
+            while self.global_step < self.s.steps:
+                action = self.explore(self.obs)
+                next_obs, reward, term, trunc, info = self.env.step(action)
+                real_next = next_obs.copy()
+                if 'final_obs' in info:
+                    real_next[info['done_idx']] = info['final_obs']
+                self.record(self.obs, action, reward, real_next, term, term | trunc,
+                            info.get('episode_return', ()))
+                self.obs = next_obs
+                self.learn()
+                if self.periodic():
+                    break
+            else:
+                self.stop_reason = f'{self.s.steps} steps done'
+            return self.finish()
+        finally:
+            self.close_logs()
 
     def summary(self) -> dict[str, Any]:
         best = min(self.evals, key=lambda e: e['rmse_m']) if self.evals else None

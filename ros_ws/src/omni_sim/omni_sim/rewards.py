@@ -10,9 +10,15 @@
 
   (the windows of R1 reward being near (1, 1) whatever the task: they only make
   sense for the point task).
-* ``tracking`` (default): ``-(w_pos |e_p| + w_heading |e_phi| + w_rate |a - a_prev|^2)``
-  plus r2. The distance, not its square, keeps a gradient down to zero error, which is
-  what precise tracking needs; the action-rate term (on normalised actions) damps
+* ``tracking`` (default):
+
+      -(w_pos |e_p| + w_log ln(1 + |e_p| / e0) + w_heading |e_phi|
+        + w_heading_log ln(1 + |e_phi| / phi0) + w_rate |a - a_prev|^2)  plus r2.
+
+  The distance, not its square, keeps a gradient down to zero error, and the logarithmic
+  terms make it steeper still within about ``e0`` (1 cm) and ``phi0`` (0.01 rad), which
+  is what precise tracking needs: the difference between a 1 cm and a 2 cm policy is
+  then large in the critic's values. The action-rate term (on normalised actions) damps
   chatter. Weights in `TrackingReward`.
 """
 
@@ -31,12 +37,18 @@ class TrackingReward:
     """Weights of the default reward.
 
     :param w_pos: per metre of position error.
+    :param w_log: weight of ``ln(1 + |e_p| / e0)``. :param e0: m.
     :param w_heading: per radian of heading error.
+    :param w_heading_log: weight of ``ln(1 + |e_phi| / phi0)``. :param phi0: rad.
     :param w_rate: per squared change of the normalised action between steps.
     """
 
     w_pos: float = 10.0
-    w_heading: float = 1.0
+    w_log: float = 1.0
+    e0: float = 0.01
+    w_heading: float = 2.0
+    w_heading_log: float = 0.5
+    phi0: float = 0.01
     w_rate: float = 0.05
 
 
@@ -67,7 +79,9 @@ def tracking_reward(x, y, x_e, y_e, phi_e, action, prev_action,
                     weights: TrackingReward = TrackingReward(),
                     bound: float = 5.0) -> np.ndarray:
     """The default reward (see the module docstring)."""
-    dist = np.hypot(x_e, y_e)
+    w = weights
+    dist, head = np.hypot(x_e, y_e), np.abs(phi_e)
     rate = np.sum((np.asarray(action) - np.asarray(prev_action)) ** 2, axis=-1)
-    r = -(weights.w_pos * dist + weights.w_heading * np.abs(phi_e) + weights.w_rate * rate)
+    r = -(w.w_pos * dist + w.w_log * np.log1p(dist / w.e0) + w.w_heading * head
+          + w.w_heading_log * np.log1p(head / w.phi0) + w.w_rate * rate)
     return r + OUT_OF_BOUNDS_PENALTY * out_of_bounds(x, y, bound)

@@ -116,6 +116,25 @@ def observe(kind: str, state: np.ndarray, ref: RefSample, prev_action: np.ndarra
     return np.stack(cols, axis=1).astype(np.float32)
 
 
+def step_reward(task: TaskConfig, state: np.ndarray, ref: RefSample, action: np.ndarray,
+                prev_action: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """(reward, terminated, errors) of arriving at ``state`` ``(N, 6)`` with reference
+    ``ref`` after ``action`` (normalised) that followed ``prev_action``."""
+    x, y, phi = state[:, 0], state[:, 1], state[:, 2]
+    ex, ey = ref.pose[:, 0] - x, ref.pose[:, 1] - y
+    ephi = wrap_angle(ref.pose[:, 2] - phi)
+    kind, bound = task.reward, task.bound
+    if kind == 'tracking':
+        reward = tracking_reward(x, y, ex, ey, ephi, action, prev_action, task.reward_weights,
+                                 bound)
+    elif kind == 'r1':
+        reward = paper_r1(x, y, phi, ex, ey, bound)
+    else:
+        reward = paper_r2(x, y, ex, ey, bound)
+    return reward, out_of_bounds(x, y, bound), {'pos_error': np.hypot(ex, ey),
+                                                 'heading_error': ephi}
+
+
 class TrackingVecEnv:
     """N robots doing the same task; actions are wheel-speed commands scaled to [-1, 1].
 
@@ -190,25 +209,13 @@ class TrackingVecEnv:
         if not np.isfinite(a).all():
             raise ValueError('action must be finite')
         state = self.sim.step(a * self.action_scale)
-        ref = self.reference()
-        x, y, phi = state[:, 0], state[:, 1], state[:, 2]
-        ex, ey = ref.pose[:, 0] - x, ref.pose[:, 1] - y
-        ephi = wrap_angle(ref.pose[:, 2] - phi)
-        kind, bound = self.task.reward, self.task.bound
-        if kind == 'tracking':
-            reward = tracking_reward(x, y, ex, ey, ephi, a, self.prev_action,
-                                     self.task.reward_weights, bound)
-        elif kind == 'r1':
-            reward = paper_r1(x, y, phi, ex, ey, bound)
-        else:
-            reward = paper_r2(x, y, ex, ey, bound)
+        reward, terminated, info = step_reward(self.task, state, self.reference(), a,
+                                               self.prev_action)
         self.prev_action = a
         obs = self._observe()
-        terminated = out_of_bounds(x, y, bound)
         truncated = (self.sim.steps >= self.max_steps) & ~terminated
         self.episode_return += reward
-        info: dict[str, Any] = {'pos_error': np.hypot(ex, ey), 'heading_error': ephi,
-                                'saturated': self.sim.last_saturated}
+        info['saturated'] = self.sim.last_saturated
         done = terminated | truncated
         if done.any():
             idx = np.flatnonzero(done)
