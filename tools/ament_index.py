@@ -37,7 +37,7 @@ def register(prefix: Path, pkg_dir: Path) -> None:
     (index / pkg).touch()
     share = prefix / 'share' / pkg
     share.mkdir(parents=True, exist_ok=True)
-    for item in ('package.xml', 'config', 'launch'):
+    for item in ('package.xml', 'config', 'launch', 'policies'):
         if (pkg_dir / item).exists():
             link((pkg_dir / item).resolve(), share / item)
     lib = prefix / 'lib' / pkg

@@ -13,6 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+        ('share/' + package_name + '/policies', glob('policies/*.pt') + glob('policies/*.json')),
     ],
     install_requires=['setuptools', 'numpy', 'torch', 'pyyaml'],
     zip_safe=True,

@@ -24,6 +24,9 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'recorder_node = omni_msgs_util.recorder_node:main',
+            'player_node = omni_msgs_util.player_node:main',
+            'omni-bag = omni_msgs_util.analysis:main',
         ],
     },
 )

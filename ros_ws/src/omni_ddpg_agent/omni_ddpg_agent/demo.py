@@ -1,9 +1,12 @@
-"""omni-demo: the closed loop (sim_node, reference_node, agent_node) in one process.
+"""omni-demo: train a tracking policy, then drive the ROS nodes with it.
 
-Runs the nodes on real rclpy and DDS (loopback only, as the Makefile sets), waits for
-``--duration`` s of simulated time, then prints what happened: the tracking metrics
-measured from the odometry/reference pairs the agent acted on, and the simulator's
-command counters.
+By default it trains DDPG from scratch on the vectorized task (``omni-train``'s trainer,
+fixed seed, stopping once three evaluations average 1.5 cm or less, or at
+``--train-steps``), then runs sim_node, reference_node and agent_node in one process on
+real rclpy and DDS (loopback only, as the Makefile sets) with the learned actor, and with
+the PID controller for comparison, and prints the tracking table measured from the
+odometry/reference pairs the agent acted on. ``--policy shipped`` skips training and
+loads the actor shipped in the package; ``--policy pid`` or a file runs that.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -31,17 +35,25 @@ def _overrides(values: dict) -> list[Parameter]:
 
 
 def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True,
-             settle: float = 5.0, timeout: float = 120.0, policy: str = 'pid') -> dict:
+             settle: float = 5.0, timeout: float = 120.0, policy: str = 'pid',
+             bag: Path | None = None) -> dict:
     """Run the three nodes until ``duration`` s of simulated time; return a summary."""
     ctx = Context()
     rclpy.init(context=ctx)
     nodes = []
     try:
-        sim = SimNode(context=ctx, parameter_overrides=_overrides({'lockstep': lockstep}))
+        sim_params = {'lockstep': lockstep}
+        if policy == 'computed-torque':  # it commands the model's inputs u
+            sim_params['drive_mode'] = 'voltage'
+        sim = SimNode(context=ctx, parameter_overrides=_overrides(sim_params))
         ref = ReferenceNode(context=ctx, parameter_overrides=_overrides({'task': task}))
         agent = AgentNode(context=ctx, parameter_overrides=_overrides(
             {'lockstep': lockstep, 'reset_on_start': True, 'policy': policy}))
         nodes = [sim, ref, agent]
+        if bag is not None:
+            from omni_msgs_util.recorder_node import RecorderNode
+            nodes.insert(0, RecorderNode(context=ctx, parameter_overrides=_overrides(
+                {'output': str(bag)})))
         agent.keep_log = True
         executor = SingleThreadedExecutor(context=ctx)
         for n in nodes:
@@ -55,6 +67,11 @@ def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True
                     (log[-1][0] - sim.episode_start_ns) >= target_ticks * sim.period_ns:
                 break
         wall = time.monotonic() - t0
+        if bag is not None:  # let the recorder take what is still in flight, then close
+            settle_end = time.monotonic() + 0.5
+            while time.monotonic() < settle_end:
+                executor.spin_once(timeout_sec=0.05)
+            nodes[0].close()
         start = sim.episode_start_ns
         log = [row for row in agent.log if row[0] >= start]
         if not log:
@@ -74,9 +91,46 @@ def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True
         rclpy.try_shutdown(context=ctx)
 
 
+SHIPPED = Path(__file__).resolve().parent.parent / 'policies'
+
+
+def shipped_policy(task: str) -> Path:
+    """The actor shipped for ``task`` (in the source tree or the installed share folder)."""
+    candidates = [SHIPPED / f'{task}_ddpg.pt']
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory('omni_ddpg_agent')) / 'policies'
+                          / f'{task}_ddpg.pt')
+    except Exception:  # no ament index: the source tree is all there is
+        pass
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise FileNotFoundError(f'no shipped policy for {task} (looked in {candidates})')
+
+
+def train_policy(task: str, steps: int, out: Path) -> Path:
+    from .settings import TrainSettings
+    from .train import Trainer
+    s = TrainSettings(task=task, seed=0, steps=steps, out=str(out), stop_threshold=0.015,
+                      stop_window=3, progress=sys.stderr.isatty())
+    print(f'training DDPG on {task} (seed 0, at most {steps} steps) into {out} ...',
+          flush=True)
+    summary = Trainer(s, out).run()
+    best = summary['best_eval']
+    print(f"trained {summary['steps']} steps in {summary['wall_time_s']:.0f} s "
+          f"({summary['stop_reason']}); best evaluation RMSE {100 * best['rmse_m']:.2f} cm",
+          flush=True)
+    return out / 'actor.pt'
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='omni-demo', description=__doc__.split('\n')[0])
     ap.add_argument('--task', choices=('circle', 'point'), default='circle')
+    ap.add_argument('--policy', default='train',
+                    help="'train' (default), 'shipped', 'pid', 'computed-torque' or a file")
+    ap.add_argument('--train-steps', type=int, default=200_000)
+    ap.add_argument('--out', type=Path, default=None, help='run folder (default runs/demo-...)')
     ap.add_argument('--duration', type=float, default=20.0, help='simulated seconds')
     ap.add_argument('--settle', type=float, default=5.0, help='s left out of the RMSE')
     ap.add_argument('--fixed-rate', action='store_true',
@@ -85,19 +139,33 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.duration <= 0:
         ap.error('--duration must be positive')
-    summary = run_loop(args.task, args.duration, lockstep=not args.fixed_rate,
-                       settle=args.settle)
+    out = args.out or Path('runs') / time.strftime('demo-%Y%m%d-%H%M%S')
+    if args.policy == 'train':
+        policy = str(train_policy(args.task, args.train_steps, out))
+    elif args.policy == 'shipped':
+        policy = str(shipped_policy(args.task))
+    else:
+        policy = args.policy
+    runs = {}
+    for name, p in ((Path(policy).stem if policy not in ('pid', 'computed-torque') else policy,
+                     policy), ('pid', 'pid')):
+        if name in runs:
+            continue
+        runs[name] = run_loop(args.task, args.duration, lockstep=not args.fixed_rate,
+                              settle=args.settle, policy=p)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json.dumps(runs, indent=2))
         return 0
-    mode = 'lockstep' if summary['lockstep'] else 'fixed rate 50 Hz'
-    print(f"sim_node + reference_node + agent_node (policy pid), task {args.task}, {mode}: "
-          f"{summary['sim_time_s']:.1f} s simulated in {summary['wall_time_s']:.1f} s wall, "
-          f"{summary['commands']} commands")
-    print(format_table({f'pid / {args.task}': summary['metrics']}))
-    c = summary['sim_counters']
-    print(f"wheel commands: {c['accepted']} accepted, {c['clipped']} clipped, "
-          f"{c['rejected']} rejected")
+    mode = 'lockstep' if not args.fixed_rate else 'fixed rate 50 Hz'
+    print(f'\nsim_node + reference_node + agent_node, task {args.task}, {mode}, '
+          f'{args.duration:g} s, errors measured from /odom against /reference:')
+    print(format_table({f'{name} / {args.task}': r['metrics'] for name, r in runs.items()}))
+    for name, r in runs.items():
+        c = r['sim_counters']
+        print(f"{name}: {r['sim_time_s']:.1f} s simulated in {r['wall_time_s']:.1f} s wall; "
+              f"wheel commands {c['accepted']} accepted, {c['clipped']} clipped, "
+              f"{c['rejected']} rejected")
+    print(f'policy: {policy}')
     return 0
 
 

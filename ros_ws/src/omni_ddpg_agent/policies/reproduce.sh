@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Retrain and re-evaluate the shipped policies from scratch, with their fixed seeds.
+#   bash ros_ws/src/omni_ddpg_agent/policies/reproduce.sh [NAME...]   (from the repository root,
+#   after `make demo` or `make test` created .venv; default: every policy below)
+# For each NAME it runs the omni-train command below into runs/policies/NAME, copies the
+# best evaluated actor to NAME.pt, and writes NAME.train.json (the command, the settings and
+# the training summary: steps and wall time to each RMSE threshold) and NAME.eval.json
+# (omni-eval --robust --json: nominal and perturbed plants).
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+bin=${VENV:-.venv}/bin
+declare -A CMD=(
+  [circle_ddpg]='--task circle --algo ddpg --seed 0 --steps 250000'
+  [point_ddpg]='--task point --algo ddpg --seed 0 --steps 150000'
+  [circle_td3]='--task circle --algo td3 --seed 0 --steps 250000'
+  [point_td3]='--task point --algo td3 --seed 0 --steps 150000'
+  [circle_ddpg_paper]='--task circle --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
+  [point_ddpg_paper]='--task point --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
+)
+names=("$@")
+[ ${#names[@]} -gt 0 ] || names=(circle_ddpg point_ddpg circle_td3 point_td3 circle_ddpg_paper point_ddpg_paper)
+for name in "${names[@]}"; do
+  args=${CMD[$name]:?unknown policy $name}
+  out=runs/policies/$name
+  rm -rf "$out"
+  echo "== $name: omni-train $args"
+  # shellcheck disable=SC2086
+  "$bin/omni-train" $args --out "$out" --no-progress
+  cp "$out/actor.pt" "$here/$name.pt"
+  task=$(sed -E 's/.*--task ([a-z]+).*/\1/' <<< "$args")
+  "$bin/python" - "$name" "$args" "$out" "$here" <<'PY'
+import json, sys
+name, args, out, here = sys.argv[1:]
+summary = json.load(open(f'{out}/summary.json'))
+settings = json.load(open(f'{out}/settings.json'))
+json.dump({'command': f'omni-train {args}', 'settings': settings, 'summary': summary},
+          open(f'{here}/{name}.train.json', 'w'), indent=2)
+PY
+  "$bin/omni-eval" --policy "$here/$name.pt" --task "$task" --robust --json \
+    --out "$here/$name.eval.json" --png "$here/$name.png" > /dev/null
+  echo "   $(grep -m1 -o '"rmse_m": [0-9.e-]*' "$here/$name.eval.json")"
+done

@@ -1,0 +1,379 @@
+"""MCAP bags in rosbag2's format (ROS-free: reads .msg files, writes with `mcap`).
+
+What rosbag2's MCAP storage plugin (Jazzy) writes, and so what this writes:
+
+* profile ``ros2``; one schema per message type, named by the type
+  (``nav_msgs/msg/Odometry``), encoding ``ros2msg``, whose text is the type's ``.msg``
+  file followed by each dependency once, depth first in sorted order, each preceded by a
+  line of 80 ``=`` and a line ``MSG: pkg/Type`` (`compose_schema`);
+* channels with message encoding ``cdr`` and metadata ``offered_qos_profiles`` (YAML)
+  and ``topic_type_hash`` (the RIHS01 hash from the type's installed ``.json``);
+* messages with log time = receive time and publish time = send time, ns;
+* a Metadata record ``rosbag2`` with ``serialized_metadata`` (the bag's metadata YAML),
+  the Statistics record, chunk and message indexes (chunks of ``chunk_size`` bytes,
+  zstd-compressed if asked);
+* optionally a bag folder: ``<name>/<name>_0.mcap`` beside ``metadata.yaml``
+  (``rosbag2_bagfile_information``, version 9).
+
+A writer killed mid-run leaves every complete chunk readable; `recover` rewrites such a
+file into a complete one.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import yaml
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
+              'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'}
+DELIMITER = '=' * 80
+
+
+class BagError(RuntimeError):
+    """A bag that cannot be read or written; the message says which and why."""
+
+
+# --- message definitions -------------------------------------------------------------------
+
+def share_dirs() -> list[Path]:
+    """``<prefix>/share`` of every prefix on AMENT_PREFIX_PATH."""
+    return [Path(p) / 'share' for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+            if p]
+
+
+def _msg_file(pkg: str, name: str, dirs: list[Path]) -> Path:
+    for d in dirs:
+        f = d / pkg / 'msg' / f'{name}.msg'
+        if f.is_file():
+            return f
+    raise BagError(f'no definition of {pkg}/msg/{name} under {[str(d) for d in dirs]}')
+
+
+def split_type(type_name: str) -> tuple[str, str]:
+    """'nav_msgs/msg/Odometry' or 'nav_msgs/Odometry' -> ('nav_msgs', 'Odometry')."""
+    parts = type_name.split('/')
+    if len(parts) == 3 and parts[1] == 'msg':
+        return parts[0], parts[2]
+    if len(parts) == 2:
+        return parts[0], parts[1]
+    raise BagError(f'not a message type name: {type_name!r}')
+
+
+def dependencies(text: str, package: str) -> set[str]:
+    """'pkg/Type' of every non-primitive field type in a .msg text."""
+    deps = set()
+    for line in text.splitlines():
+        line = line.split('#', 1)[0].strip()
+        if not line:
+            continue
+        ftype = line.split()[0]
+        ftype = re.sub(r'\[.*\]$', '', ftype)  # arrays: T[], T[3], T[<=3]
+        ftype = re.sub(r'<=\d+$', '', ftype)   # bounded strings
+        if ftype in PRIMITIVES:
+            continue
+        if '/' not in ftype:
+            ftype = 'std_msgs/Header' if ftype == 'Header' else f'{package}/{ftype}'
+        deps.add(ftype)
+    return deps
+
+
+def compose_schema(type_name: str, dirs: list[Path] | None = None) -> str:
+    """The ``ros2msg`` schema text of a type, composed as rosbag2 composes it."""
+    dirs = dirs if dirs is not None else share_dirs()
+    pkg, name = split_type(type_name)
+    top = _msg_file(pkg, name, dirs).read_text()
+    parts, seen = [top], set()
+
+    def visit(text: str, package: str) -> None:
+        for dep in sorted(dependencies(text, package)):
+            if dep in seen:
+                continue
+            seen.add(dep)
+            dpkg, dname = split_type(dep)
+            dtext = _msg_file(dpkg, dname, dirs).read_text()
+            parts.append(f'{DELIMITER}\nMSG: {dep}\n{dtext}')
+            visit(dtext, dpkg)
+
+    visit(top, pkg)
+    return '\n'.join(p.rstrip('\n') for p in parts) + '\n'
+
+
+def type_hash(type_name: str, dirs: list[Path] | None = None) -> str:
+    """The RIHS01 type hash from the type's installed description (``.json``), or ''."""
+    import json
+    dirs = dirs if dirs is not None else share_dirs()
+    pkg, name = split_type(type_name)
+    for d in dirs:
+        f = d / pkg / 'msg' / f'{name}.json'
+        if f.is_file():
+            for h in json.loads(f.read_text()).get('type_hashes', []):
+                if h.get('type_name') == f'{pkg}/msg/{name}':
+                    return h['hash_string']
+    return ''
+
+
+def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile',
+             depth: int = 10) -> str:
+    """``offered_qos_profiles`` as rosbag2 writes it (one profile)."""
+    rel = {'reliable': 1, 'best_effort': 2}[reliability]
+    dur = {'transient_local': 1, 'volatile': 2}[durability]
+    never = {'sec': 9223372036, 'nsec': 854775807}
+    return yaml.safe_dump([{
+        'history': 1, 'depth': depth, 'reliability': rel, 'durability': dur,
+        'deadline': never, 'lifespan': never, 'liveliness': 1,
+        'liveliness_lease_duration': never, 'avoid_ros_namespace_conventions': False}],
+        sort_keys=False)
+
+
+# --- writing -------------------------------------------------------------------------------
+
+@dataclass
+class TopicInfo:
+    name: str
+    type: str
+    qos: str = ''
+    count: int = 0
+    channel_id: int = 0
+
+
+@dataclass
+class BagWriter:
+    """Writes one MCAP file as rosbag2 does.
+
+    :param path: the ``.mcap`` file, or with ``folder=True`` the bag folder to create
+        (holding ``<name>_0.mcap`` and ``metadata.yaml``).
+    :param compression: ``'none'`` or ``'zstd'`` (chunk compression).
+    :param chunk_size: bytes per chunk; a killed writer loses at most the open chunk.
+    """
+
+    path: Path
+    compression: str = 'none'
+    chunk_size: int = 256 * 1024
+    folder: bool = False
+    topics: dict[str, TopicInfo] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.path = Path(self.path)
+        if self.compression not in ('none', 'zstd'):
+            raise BagError(f"compression must be 'none' or 'zstd', got {self.compression!r}")
+        if self.folder:
+            if self.path.exists():
+                raise BagError(f'{self.path} exists already')
+            self.path.mkdir(parents=True)
+            self.file_path = self.path / f'{self.path.name}_0.mcap'
+        else:
+            if self.path.suffix != '.mcap':
+                raise BagError(f'{self.path}: a bag file must end in .mcap')
+            self.file_path = self.path
+        try:
+            self._f: IO[bytes] = open(self.file_path, 'xb' if self.folder else 'wb')
+        except OSError as err:
+            raise BagError(f'cannot write {self.file_path}: {err.strerror}') from None
+        self._w = Writer(self._f, chunk_size=self.chunk_size, compression=(
+            CompressionType.ZSTD if self.compression == 'zstd' else CompressionType.NONE))
+        self._w.start(profile='ros2', library='omni_msgs_util')
+        self._schemas: dict[str, int] = {}
+        self.start_ns: int | None = None
+        self.end_ns: int | None = None
+        self.count = 0
+        self._closed = False
+
+    def add_topic(self, name: str, type_name: str, qos: str | None = None) -> None:
+        if name in self.topics:
+            return
+        pkg, short = split_type(type_name)
+        full = f'{pkg}/msg/{short}'
+        if full not in self._schemas:
+            self._schemas[full] = self._w.register_schema(
+                name=full, encoding='ros2msg', data=compose_schema(full).encode())
+        qos = qos if qos is not None else qos_yaml()
+        cid = self._w.register_channel(topic=name, message_encoding='cdr',
+                                       schema_id=self._schemas[full],
+                                       metadata={'offered_qos_profiles': qos,
+                                                 'topic_type_hash': type_hash(full)})
+        self.topics[name] = TopicInfo(name, full, qos, 0, cid)
+
+    def write(self, topic: str, data: bytes, log_time_ns: int,
+              publish_time_ns: int | None = None) -> None:
+        """Append one serialized (CDR) message; raises BagError when the disk refuses."""
+        info = self.topics[topic]
+        try:
+            self._w.add_message(channel_id=info.channel_id, log_time=int(log_time_ns),
+                                data=bytes(data), publish_time=int(publish_time_ns
+                                                                  if publish_time_ns is not None
+                                                                  else log_time_ns),
+                                sequence=info.count)
+        except OSError as err:
+            raise BagError(f'cannot write {self.file_path}: {err.strerror}') from None
+        info.count += 1
+        self.count += 1
+        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns,
+                                                                       log_time_ns)
+        self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
+
+    def flush(self) -> None:
+        self._f.flush()
+        os.fsync(self._f.fileno())
+
+    def metadata(self) -> dict[str, Any]:
+        start = self.start_ns or 0
+        duration = (self.end_ns or start) - start
+        return {'rosbag2_bagfile_information': {
+            'version': 9, 'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': int(duration)},
+            'starting_time': {'nanoseconds_since_epoch': int(start)},
+            'message_count': self.count,
+            'topics_with_message_count': [
+                {'topic_metadata': {'name': t.name, 'type': t.type, 'serialization_format':
+                                    'cdr', 'offered_qos_profiles': t.qos,
+                                    'type_description_hash': type_hash(t.type)},
+                 'message_count': t.count} for t in self.topics.values()],
+            'compression_format': '', 'compression_mode': '',
+            'relative_file_paths': [self.file_path.name],
+            'files': [{'path': self.file_path.name,
+                       'starting_time': {'nanoseconds_since_epoch': int(start)},
+                       'duration': {'nanoseconds': int(duration)},
+                       'message_count': self.count}],
+            'custom_data': {}, 'ros_distro': 'jazzy'}}
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        meta = yaml.safe_dump(self.metadata(), sort_keys=False)
+        try:
+            self._w.add_metadata('rosbag2', {'serialized_metadata': meta})
+            self._w.finish()
+            self._f.close()
+            if self.folder:
+                (self.path / 'metadata.yaml').write_text(meta)
+        except OSError as err:
+            raise BagError(f'cannot finish {self.file_path}: {err.strerror}') from None
+
+
+# --- reading -------------------------------------------------------------------------------
+
+def bag_file(path: str | Path) -> Path:
+    """The .mcap file of a bag path (a file, or a bag folder)."""
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(path.glob('*.mcap'))
+        if not files:
+            raise BagError(f'{path}: a folder without an .mcap file')
+        return files[0]
+    if not path.exists():
+        raise BagError(f'{path}: no such file')
+    return path
+
+
+@dataclass
+class BagMessage:
+    topic: str
+    type: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+
+
+def read_messages(path: str | Path, topics: Iterable[str] | None = None,
+                  tolerate_truncation: bool = False) -> Iterator[BagMessage]:
+    """Messages in log-time order of a complete bag; with ``tolerate_truncation`` those of
+    every complete chunk of a file cut short (a killed writer), in file order."""
+    f = bag_file(path)
+    wanted = set(topics) if topics is not None else None
+    with open(f, 'rb') as fh:
+        magic = fh.read(8)
+        if magic != b'\x89MCAP0\r\n':
+            raise BagError(f'{f}: not an MCAP file')
+        fh.seek(0)
+        if not tolerate_truncation:
+            try:
+                reader = make_reader(fh)
+                for schema, channel, msg in reader.iter_messages(topics=wanted):
+                    yield BagMessage(channel.topic, schema.name if schema else '', msg.log_time,
+                                     msg.publish_time, msg.data)
+                return
+            except (McapError, EOFError, ValueError, KeyError) as err:
+                raise BagError(f'{f}: unreadable or truncated MCAP ({err}); '
+                               f'`omni-bag recover {f}` may save its complete chunks') from None
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        try:
+            for record in StreamReader(fh, skip_magic=False).records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    ch = channels[record.channel_id]
+                    if wanted is None or ch.topic in wanted:
+                        sc = schemas.get(ch.schema_id)
+                        yield BagMessage(ch.topic, sc.name if sc else '', record.log_time,
+                                         record.publish_time, record.data)
+        except (McapError, EOFError, ValueError, KeyError, AssertionError):
+            return  # the cut: everything before it has been yielded
+
+
+def bag_summary(path: str | Path) -> dict[str, Any]:
+    """Topics with types and counts, start, end and duration (as ``ros2 bag info``)."""
+    f = bag_file(path)
+    with open(f, 'rb') as fh:
+        if fh.read(8) != b'\x89MCAP0\r\n':
+            raise BagError(f'{f}: not an MCAP file')
+        fh.seek(0)
+        try:
+            summary = make_reader(fh).get_summary()
+        except (McapError, EOFError, ValueError, KeyError) as err:
+            raise BagError(f'{f}: unreadable or truncated MCAP ({err}); '
+                           f'`omni-bag recover {f}` may save its complete chunks') from None
+    if summary is None or summary.statistics is None:
+        raise BagError(f'{f}: no summary (a truncated file?); try `omni-bag recover {f}`')
+    st = summary.statistics
+    topics = []
+    for cid, ch in sorted(summary.channels.items()):
+        sc = summary.schemas.get(ch.schema_id)
+        topics.append({'name': ch.topic, 'type': sc.name if sc else '',
+                       'count': int(st.channel_message_counts.get(cid, 0)),
+                       'serialization_format': ch.message_encoding})
+    return {'file': str(f), 'size_bytes': f.stat().st_size, 'messages': st.message_count,
+            'start_ns': st.message_start_time, 'end_ns': st.message_end_time,
+            'duration_s': (st.message_end_time - st.message_start_time) * 1e-9,
+            'chunks': st.chunk_count, 'topics': topics}
+
+
+def recover(src: str | Path, dst: str | Path) -> int:
+    """Rewrite the complete chunks of a truncated bag into a complete one; returns the
+    number of messages saved."""
+    src = bag_file(src)
+    types: dict[str, str] = {}
+    qos: dict[str, str] = {}
+    with open(src, 'rb') as fh:
+        try:
+            for record in StreamReader(fh, skip_magic=False).records:
+                if isinstance(record, Channel):
+                    qos[record.topic] = record.metadata.get('offered_qos_profiles', '')
+                if isinstance(record, Schema):
+                    types[record.id] = record.name
+        except (McapError, EOFError, ValueError, KeyError, AssertionError):
+            pass
+    writer = BagWriter(Path(dst))
+    n = 0
+    try:
+        for m in read_messages(src, tolerate_truncation=True):
+            writer.add_topic(m.topic, m.type, qos.get(m.topic))
+            writer.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+            n += 1
+    finally:
+        writer.close()
+    return n
