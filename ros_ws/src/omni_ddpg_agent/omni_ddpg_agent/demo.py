@@ -73,7 +73,8 @@ def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True
                 executor.spin_once(timeout_sec=0.05)
             nodes[0].close()
         start = sim.episode_start_ns
-        log = [row for row in agent.log if row[0] >= start]
+        end = start + target_ticks * sim.period_ns
+        log = [row for row in agent.log if start <= row[0] <= end]
         if not log:
             raise RuntimeError('no odometry/reference pair reached the agent')
         t = np.array([row[0] - start for row in log]) * 1e-9
@@ -146,13 +147,21 @@ def main(argv: list[str] | None = None) -> int:
         policy = str(shipped_policy(args.task))
     else:
         policy = args.policy
+    out.mkdir(parents=True, exist_ok=True)
     runs = {}
+    bag_path = out / 'ros_run.mcap'
     for name, p in ((Path(policy).stem if policy not in ('pid', 'computed-torque') else policy,
                      policy), ('pid', 'pid')):
         if name in runs:
             continue
         runs[name] = run_loop(args.task, args.duration, lockstep=not args.fixed_rate,
-                              settle=args.settle, policy=p)
+                              settle=args.settle, policy=p,
+                              bag=bag_path if not runs else None)
+    from omni_msgs_util.analysis import analyze, plot
+    analysis = analyze(bag_path, args.settle)
+    files = plot(analysis, out / 'analysis')
+    public = {k: v for k, v in analysis.items() if not k.startswith('_')}
+    (out / 'analysis' / 'analysis.json').write_text(json.dumps(public, indent=2) + '\n')
     if args.json:
         print(json.dumps(runs, indent=2))
         return 0
@@ -166,6 +175,10 @@ def main(argv: list[str] | None = None) -> int:
               f"wheel commands {c['accepted']} accepted, {c['clipped']} clipped, "
               f"{c['rejected']} rejected")
     print(f'policy: {policy}')
+    m = analysis['metrics']
+    print(f'\nrun folder {out}: bag {bag_path} (first run above), its analysis by omni-bag '
+          f"(RMSE {100 * m['rmse_m']:.2f} cm, {analysis['pairs']} pairs) in "
+          f"{out / 'analysis'}: " + ', '.join(f.name for f in files) + ', analysis.json')
     return 0
 
 

@@ -181,9 +181,9 @@ def plot(result: dict[str, Any], out: Path) -> list[Path]:
 
 
 def _flatten(obj: Any, prefix: str = '') -> dict[str, Any]:
-    if hasattr(obj, '__slots__') or hasattr(obj, '__dict__'):
-        d = obj.__dict__ if hasattr(obj, '__dict__') else {s: getattr(obj, s)
-                                                            for s in obj.__slots__}
+    fields = getattr(obj, '__slots__', None) or list(getattr(obj, '__dict__', {}))
+    if fields and not isinstance(obj, (str, bytes)):
+        d = {f: getattr(obj, f) for f in fields}
         out: dict[str, Any] = {}
         for k, v in d.items():
             if k.startswith('_'):

@@ -59,9 +59,9 @@ class RecorderNode(Node):
         ensure(self.flush_period > 0, 'flush_period', 'must be positive')
         check_no_unknown_parameters(self, ('use_sim_time',))
         out = Path(output)
-        if not folder:
-            out.parent.mkdir(parents=True, exist_ok=True)
         try:
+            if not folder:
+                out.parent.mkdir(parents=True, exist_ok=True)
             self.writer = bag.BagWriter(out, compression=compression, chunk_size=chunk_size,
                                         folder=folder)
         except (bag.BagError, OSError) as err:
