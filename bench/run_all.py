@@ -15,7 +15,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 README = HERE.parent / 'README.md'
-BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate')
+BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate', 'recorder_rate')
 BEGIN, END = '<!-- bench:begin -->', '<!-- bench:end -->'
 
 
@@ -59,6 +59,14 @@ def table() -> str:
                     f"| {j['p50']:.3f} / {j['p99']:.3f} / {j['max']:.3f} ms | | | |")
         rows.append(f"| fixed rate 50 Hz, {fr['seconds']:.0f} s | missed ticks | "
                     f"{fr['missed_ticks']} of {fr['expected_messages']} | | | |")
+    rr = load('recorder_rate')
+    if rr:
+        best = rr['max_lossless_rate_hz']
+        rows.append(f"| recorder_node, /odom from another process | highest lossless rate "
+                    f"(of {', '.join(str(r) for r in sorted({x['rate_hz'] for x in rr['runs']}))}"
+                    f" msg/s) | {best['recorder']:,} msg/s | {best['bare_subscriber']:,} msg/s "
+                    f"(bare raw subscriber) | {100 * (rr['ratio_to_bare'] or 0):.0f} % | "
+                    f">= {rr['system_rate_hz']} msg/s (the system's rate) |")
     return '\n'.join(rows)
 
 

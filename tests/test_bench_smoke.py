@@ -17,6 +17,7 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
     ('sim_throughput', ('figures', 'targets')),
     ('ros_loop', ('figures', 'target')),
     ('fixed_rate', ('jitter_ms', 'missed_ticks')),
+    ('recorder_rate', ('runs', 'max_lossless_rate_hz')),
 ])
 def test_benchmark_quick_run_writes_its_json(name, keys):
     proc = subprocess.run([sys.executable, str(BENCH / f'{name}.py'), '--quick'],
