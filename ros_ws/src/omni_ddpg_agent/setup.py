@@ -29,6 +29,7 @@ setup(
             'omni-demo = omni_ddpg_agent.demo:main',
             'omni-train = omni_ddpg_agent.train:main',
             'omni-eval = omni_ddpg_agent.evaluate:main',
+            'omni-launch = omni_ddpg_agent.setups:main',
         ],
     },
 )

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import json
 import shlex
+import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +99,8 @@ class AgentNode(Node):
             self.controller = ComputedTorque()
             self.action_scale = self.controller.params.u_max
         else:
+            import torch
+            torch.set_num_threads(1)  # a small MLP: one thread is fastest and predictable
             try:
                 actor = ActorPolicy(self.policy_name)
             except PolicyFileError as err:
@@ -111,6 +115,8 @@ class AgentNode(Node):
             self._setup_training(train_args, Path(train_out), train_resume)
 
         self.pairer = StampPairer()
+        self._odom_arrival: dict[int, int] = {}
+        self.latencies_ns: deque[int] = deque(maxlen=100_000)
         self.episode_start_ns: int | None = None
         self.commands = 0
         self.stale_zeros = 0
@@ -239,6 +245,9 @@ class AgentNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         stamp, state = conv.odometry_state(msg)
+        self._odom_arrival[stamp] = time.perf_counter_ns()
+        if len(self._odom_arrival) > 64:
+            self._odom_arrival.pop(next(iter(self._odom_arrival)))
         self._maybe_act(self.pairer.add_first(stamp, state))
 
     def _on_reference(self, msg: MultiDOFJointTrajectory) -> None:
@@ -270,6 +279,9 @@ class AgentNode(Node):
                       self.action_scale)
         self.prev_action = cmd / self.action_scale
         self.cmd_pub.publish(conv.wheel_command(cmd))
+        arrived = self._odom_arrival.pop(stamp, None)
+        if arrived is not None:  # odometry received -> command published, ns
+            self.latencies_ns.append(time.perf_counter_ns() - arrived)
         self.commands += 1
         self._last_pair_steady = self._steady.now().nanoseconds
         self._stale = False
