@@ -15,7 +15,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 README = HERE.parent / 'README.md'
-BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate', 'recorder_rate')
+BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate', 'recorder_rate', 'update_throughput',
+              'memory', 'inference_latency', 'time_to_track')
 BEGIN, END = '<!-- bench:begin -->', '<!-- bench:end -->'
 
 
@@ -67,6 +68,40 @@ def table() -> str:
                     f" msg/s) | {best['recorder']:,} msg/s | {best['bare_subscriber']:,} msg/s "
                     f"(bare raw subscriber) | {100 * (rr['ratio_to_bare'] or 0):.0f} % | "
                     f">= {rr['system_rate_hz']} msg/s (the system's rate) |")
+    ut = load('update_throughput')
+    if ut:
+        for key, f in ut['figures'].items():
+            sb3 = f.get('sb3', {}).get('median')
+            rows.append(f"| update throughput, {key.replace('_', ' ')}, batch 128 | updates/s | "
+                        f"{fmt(f['ours']['median'])} | {fmt(sb3) if sb3 else '-'} (SB3), "
+                        f"{fmt(f['plain_torch']['median'])} (plain PyTorch) | "
+                        f"{f.get('ratio_to_sb3', float('nan')):.2f}x SB3 | "
+                        f"{'>= 2x SB3' if key == 'ddpg_128x128' else ''} |")
+    me = load('memory')
+    if me:
+        rows.append(f"| replay memory, {me['transitions']:,} transitions | resident bytes per "
+                    f"transition | {me['resident_bytes_per_transition']:.1f} | "
+                    f"{me['raw_float32_bytes_per_transition']} (raw float32) | "
+                    f"{me['ratio_to_raw']:.2f}x | <= 1.2x |")
+    il = load('inference_latency')
+    if il:
+        a, p = il['actor'], il['pid_baseline']
+        rows.append(f"| agent_node at 50 Hz, odometry in -> command out | p50 / p99 latency | "
+                    f"{a['p50_us']:.0f} / {a['p99_us']:.0f} us (actor) | {p['p50_us']:.0f} / "
+                    f"{p['p99_us']:.0f} us (PID) | | |")
+    tt = load('time_to_track')
+    if tt:
+        for thr, f in tt['figures'].items():
+            def cell(k):
+                v = f[k]
+                return (f"{v['median_wall_s']:.0f} s" if v['median_wall_s'] is not None
+                        else f"not all seeds ({v['reached']}) in {tt['budget_s']:.0f} s")
+            sp = f.get('speedup_vs_faster_peer')
+            sp_txt = '-' if sp is None else (f"{'>= ' if f.get('speedup_is_lower_bound') else ''}"
+                                              f'{sp:.1f}x')
+            rows.append(f"| time to track, circle {thr}, {len(tt['seeds'])} seeds | median "
+                        f"training wall time | {cell('ours')} | {cell('sb3_ddpg')} (SB3 DDPG), "
+                        f"{cell('sb3_td3')} (SB3 TD3) | {sp_txt} | >= 5x |")
     return '\n'.join(rows)
 
 

@@ -124,12 +124,12 @@ def _worker(args):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--quick', action='store_true', help='one seed, 15 s budget')
+    ap.add_argument('--quick', action='store_true', help='one seed, 10 s budget')
     ap.add_argument('--budget', type=float, default=300.0, help='training wall s per run')
     ap.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2])
     ap.add_argument('--jobs', type=int, default=2, help='runs in parallel (one core each)')
     args = ap.parse_args()
-    seeds, budget = ([0], 15.0) if args.quick else (args.seeds, args.budget)
+    seeds, budget = ([0], 10.0) if args.quick else (args.seeds, args.budget)
     jobs = [(k, s, budget) for s in seeds for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
     with mp.get_context('spawn').Pool(args.jobs) as pool:
         results = pool.map(_worker, jobs)

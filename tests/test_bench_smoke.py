@@ -18,6 +18,10 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
     ('ros_loop', ('figures', 'target')),
     ('fixed_rate', ('jitter_ms', 'missed_ticks')),
     ('recorder_rate', ('runs', 'max_lossless_rate_hz')),
+    ('update_throughput', ('figures', 'target')),
+    ('memory', ('ratio_to_raw', 'target')),
+    ('inference_latency', ('actor', 'pid_baseline')),
+    ('time_to_track', ('figures', 'target')),
 ])
 def test_benchmark_quick_run_writes_its_json(name, keys):
     proc = subprocess.run([sys.executable, str(BENCH / f'{name}.py'), '--quick'],

@@ -142,6 +142,8 @@ def test_timeout_stops_the_wheels(ros_context, executor):
     moving = np.abs(sim.sim.wheel_speeds).max()
     assert moving > 5.0
     assert spin_until(executor, lambda: sim.timeouts == 1, 2.0)
+    # the wheels are commanded to zero within two control periods of the timeout
+    assert 0 <= sim.watchdog_delays_ns[0] <= 2 * sim.period_ns
     spin_for(executor, 1.0)
     assert np.all(sim._cmd == 0.0)
     assert np.abs(sim.sim.wheel_speeds).max() < 1e-2 * moving

@@ -121,6 +121,7 @@ class AgentNode(Node):
         self.commands = 0
         self.stale_zeros = 0
         self.wrong_episode = 0
+        self.bad_references = 0
         self.log: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = []
         self.keep_log = False
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -254,6 +255,10 @@ class AgentNode(Node):
         try:
             ref = conv.reference_arrays(msg)
         except ValueError:
+            return
+        if not (np.isfinite(ref.pose).all() and np.isfinite(ref.velocity).all()
+                and np.isfinite(ref.acceleration).all()):
+            self.bad_references += 1
             return
         start = ref.stamp_ns - ref.time_from_start_ns
         if self.episode_start_ns is not None and start != self.episode_start_ns:

@@ -38,8 +38,11 @@ def atomic_save(obj: Any, path: str | Path) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(err, Exception) and not isinstance(err, OSError):
+            # torch's zip writer turns a failed write (disk full) into a RuntimeError
+            raise OSError(f'cannot write {path}: {err}') from err
         raise
     dir_fd = os.open(path.parent, os.O_RDONLY)
     try:

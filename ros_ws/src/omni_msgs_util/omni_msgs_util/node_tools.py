@@ -73,7 +73,7 @@ def check_no_unknown_parameters(node: Node, extra_known: Sequence[str] = ()) -> 
     if unknown:
         raise ParameterError(
             f"unknown parameter(s) {unknown} for node '{node.get_name()}'; "
-            f'known: {sorted(known)}')
+            f'known: {sorted(known)}. Remove it or check its spelling.')
 
 
 def ensure(condition: bool, name: str, message: str) -> None:
@@ -88,7 +88,11 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     A `ValueError` from the node's constructor (bad parameter) is printed and gives
     exit status 2.
     """
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as err:  # e.g. a --params-file that is missing or not YAML
+        print(f'error: cannot start ROS: {err}', file=sys.stderr)
+        return 2
     node = None
     try:
         try:

@@ -113,6 +113,7 @@ class SimNode(Node):
         self.episode_start_ns = 0
         self.nonfinite_states = 0
         self.timeouts = 0
+        self.watchdog_delays_ns: list[int] = []
         self._cmd = np.zeros(3)
         self._last_cmd_steady = None
         self._timed_out = True
@@ -201,6 +202,9 @@ class SimNode(Node):
         if self._last_cmd_steady is None or now - self._last_cmd_steady > self.cmd_timeout * 1e9:
             if not self._timed_out:
                 self.timeouts += 1
+                if self._last_cmd_steady is not None:  # how late the watchdog acted, ns
+                    self.watchdog_delays_ns.append(
+                        now - self._last_cmd_steady - int(self.cmd_timeout * 1e9))
                 self.get_logger().warn(f'no valid /wheel_cmd for {self.cmd_timeout} s: '
                                        'wheels commanded to zero')
             self._timed_out = True

@@ -1,0 +1,200 @@
+"""The fault campaign, short version (the long runs are in `make test-slow`)."""
+
+from __future__ import annotations
+
+import json
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from helpers import params, spin_for
+
+from omni_ddpg_agent.agent_node import AgentNode
+from omni_ddpg_agent.policy import ActorPolicy, PolicyFileError, atomic_save, safe_load
+from omni_sim.reference_node import ReferenceNode
+from omni_sim.sim_node import SimNode
+
+HERE = Path(__file__).resolve().parent
+POLICIES = HERE.parent / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
+
+
+# --- bad configuration ----------------------------------------------------------------------
+
+@pytest.mark.parametrize('text, expect', [
+    ('sim_node:\n  ros__parameters:\n    M: heavy\n', "parameter 'M': expected a number"),
+    ('sim_node:\n  ros__parameters:\n    rate_hz: [50]\n', "parameter 'rate_hz'"),
+    ('sim_node:\n  ros__parameters:\n    mass: 9.4\n', "unknown parameter(s) ['mass']"),
+    ('sim_node:\n  ros__parameters:\n    drive_mode: torque\n', 'drive_mode'),
+    ('sim_node: [oops\n', "Couldn't parse params file"),
+    (None, 'Error opening YAML file'),
+])
+def test_bad_config_files_fail_at_start_naming_the_problem(tmp_path, text, expect):
+    path = tmp_path / 'sim.yaml'
+    if text is not None:
+        path.write_text(text)
+    proc = subprocess.run([sys.executable, '-m', 'omni_sim.sim_node', '--ros-args',
+                           '--params-file', str(path)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert expect in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_an_actor_of_the_wrong_shape_or_layout_is_refused(ros_context, tmp_path):
+    d = safe_load(POLICIES / 'circle_ddpg.pt')
+    d['hidden'] = [64, 64]
+    atomic_save(d, tmp_path / 'wrong_shape.pt')
+    with pytest.raises(PolicyFileError, match='do not fit'):
+        ActorPolicy(tmp_path / 'wrong_shape.pt')
+    d = safe_load(POLICIES / 'circle_ddpg.pt')
+    d['observation'] = 'paper'
+    atomic_save(d, tmp_path / 'paper_layout.pt')
+    with pytest.raises(PolicyFileError, match="'paper' observation"):
+        ActorPolicy(tmp_path / 'paper_layout.pt', expect_observation='error')
+    # and the node refuses such a file at start-up, naming the parameter
+    from omni_msgs_util.node_tools import ParameterError
+    with pytest.raises(ParameterError, match="parameter 'policy'"):
+        AgentNode(context=ros_context, parameter_overrides=params(
+            policy=str(tmp_path / 'wrong_shape.pt')))
+
+
+# --- hostile input at volume ------------------------------------------------------------------
+
+def test_ten_thousand_hostile_messages_from_another_process(ros_context, executor):
+    sim = SimNode(context=ros_context)  # fixed rate, 50 Hz
+    ref = ReferenceNode(context=ros_context)
+    agent = AgentNode(context=ros_context)
+    for n in (sim, ref, agent):
+        executor.add_node(n)
+    proc = subprocess.Popen([sys.executable, str(HERE / 'tools' / 'hostile_publisher.py'),
+                             '10000', '7'], stdout=subprocess.PIPE, text=True)
+    t0, tick0 = time.monotonic(), sim.tick
+    while proc.poll() is None:
+        executor.spin_once(timeout_sec=0.01)
+        assert np.isfinite(sim.sim.state).all()
+    spin_for(executor, 0.5)
+    elapsed, ticks = time.monotonic() - t0, sim.tick - tick0
+    report = json.loads(proc.stdout.read())
+    sent = report['sent']
+    counts = sim.filter.counts()
+    # Bursts far above the control rate overflow the command queue (depth 10, keep last,
+    # as a command topic should), so the simulator sees part of them: every one it sees is
+    # classified, and hostile ones are rejected or clipped.
+    assert report['total'] == 10_000
+    seen = counts['accepted'] + counts['rejected']
+    assert seen >= 1000
+    assert counts['rejected_non_finite'] > 0 and counts['rejected_wrong_length'] > 0
+    assert counts['clipped'] > 0
+    assert sim.nonfinite_states == 0 and np.isfinite(sim.sim.state).all()
+    # The control rate held during the burst (ticks follow wall time).
+    assert ticks >= 0.9 * elapsed * 50
+    assert agent.commands > 0  # the agent kept commanding through the storm
+    print(json.dumps({'sent': sent, 'sim_counts': counts, 'ticks': ticks,
+                      'elapsed_s': elapsed}))
+
+
+# --- kills ------------------------------------------------------------------------------------
+
+def test_trainer_killed_five_times_resumes_and_finishes(tmp_path):
+    out = tmp_path / 'run'
+    base = [sys.executable, '-m', 'omni_ddpg_agent.train', '--task', 'point', '--steps',
+            '40000', '--envs', '4', '--hidden', '32', '32', '--batch-size', '64',
+            '--learning-starts', '1000', '--checkpoint-every', '2000', '--eval-every', '4000',
+            '--updates-per-step', '0.5', '--no-progress']
+    rng = random.Random(0)
+    kills, lost = 0, []
+    cmd = base + ['--out', str(out)]
+    while kills < 5:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(4.0, 6.0))
+        if proc.poll() is not None:
+            break
+        before = _steps_logged(out)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        kills += 1
+        state = safe_load(out / 'checkpoint.pt')  # never corrupt: it always loads
+        lost.append(before - int(state['global_step']))
+        cmd = [sys.executable, '-m', 'omni_ddpg_agent.train', '--resume', str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads((out / 'summary.json').read_text())
+    assert kills == 5 and summary['steps'] == 40000
+    assert max(lost) <= 2000 + 4  # at most the checkpoint interval (plus one vector step)
+
+
+def _steps_logged(out: Path) -> int:
+    """The last step the run reached, from its scalars (written as it goes)."""
+    try:
+        lines = (out / 'scalars.csv').read_text().splitlines()
+    except FileNotFoundError:
+        return 0
+    return max((int(line.split(',')[0]) for line in lines[1:] if line), default=0)
+
+
+def test_disk_full_while_checkpointing_keeps_the_previous_checkpoint(tmp_path):
+    """A file-size limit (RLIMIT_FSIZE) stands in for a full disk."""
+    ckpt = tmp_path / 'checkpoint.pt'
+    atomic_save({'good': torch.zeros(10)}, ckpt)
+    code = (
+        'import resource, signal, torch, sys\n'
+        'signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n'
+        'resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))\n'
+        'from omni_ddpg_agent.policy import atomic_save\n'
+        'try:\n'
+        f'    atomic_save({{"big": torch.zeros(100000)}}, {str(ckpt)!r})\n'
+        'except OSError as err:\n'
+        '    print("OSError", err.errno); sys.exit(4)\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 4 and 'OSError' in proc.stdout, proc.stderr
+    assert torch.equal(safe_load(ckpt)['good'], torch.zeros(10))
+    assert [p.name for p in tmp_path.iterdir()] == ['checkpoint.pt']  # no half file left
+
+
+def test_agent_stops_commanding_while_the_simulator_is_gone_and_resumes(ros_context, executor):
+    import rclpy
+    from rclpy.context import Context
+    ref = ReferenceNode(context=ros_context)
+    agent = AgentNode(context=ros_context)
+    executor.add_node(ref)
+    executor.add_node(agent)
+    sim_ctx = Context()
+    rclpy.init(context=sim_ctx)
+    from rclpy.executors import SingleThreadedExecutor
+    sim_ex = SingleThreadedExecutor(context=sim_ctx)
+    sim = SimNode(context=sim_ctx)
+    sim_ex.add_node(sim)
+
+    def spin(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.005)
+            sim_ex.spin_once(timeout_sec=0.005)
+
+    spin(1.5)
+    acting = agent.commands
+    assert acting > 20
+    sim_ex.remove_node(sim)
+    sim.destroy_node()  # the simulator dies
+    end = time.monotonic() + 0.1  # what was in flight
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    acting = agent.commands
+    zeros_before = agent.stale_zeros
+    end = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    assert agent.stale_zeros > zeros_before and agent.commands == acting
+    sim = SimNode(context=sim_ctx)  # and comes back: the agent resumes by itself
+    sim_ex.add_node(sim)
+    spin(1.5)
+    assert agent.commands > acting + 20
+    sim_ex.remove_node(sim)
+    sim.destroy_node()
+    rclpy.try_shutdown(context=sim_ctx)
