@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all demo test test-slow bench lint colcon lock clean help
+.PHONY: all demo test test-slow bench soak lint colcon lock clean help
 all: test
 
 help:
@@ -20,13 +20,15 @@ help:
 	@echo 'make test       the test suite (about 5 minutes on 2 cores)'
 	@echo 'make test-slow  the slow tests (long runs)'
 	@echo 'make bench      every benchmark; results in bench/results/'
+	@echo 'make soak       the full system for 10 minutes (bench/results/soak.json)'
 	@echo 'make colcon     build the workspace with colcon into ros_ws/install'
 	@echo 'make lint       ruff'
 
-$(VENV)/.deps: requirements.txt requirements-ros.txt requirements-dev.txt constraints.txt
+$(VENV)/.deps: requirements.txt requirements-ros.txt requirements-dev.txt requirements-bench.txt \
+		constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip==26.3 setuptools==79.0.1 wheel
-	$(PY) -m pip install -q -r requirements-dev.txt -c constraints.txt
+	$(PY) -m pip install -q -r requirements-bench.txt -c constraints.txt
 	touch $@
 
 $(VENV)/.installed: $(VENV)/.deps $(PKG_FILES) tools/ament_index.py
@@ -45,6 +47,9 @@ test-slow: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(PY) bench/run_all.py
+
+soak: $(VENV)/.installed
+	$(PY) bench/soak.py --minutes 10
 
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .

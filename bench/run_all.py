@@ -92,7 +92,7 @@ def table() -> str:
     tt = load('time_to_track')
     if tt:
         for thr, f in tt['figures'].items():
-            def cell(k):
+            def cell(k, f=f):
                 v = f[k]
                 return (f"{v['median_wall_s']:.0f} s" if v['median_wall_s'] is not None
                         else f"not all seeds ({v['reached']}) in {tt['budget_s']:.0f} s")
