@@ -22,15 +22,16 @@ from _common import versions, write  # noqa: E402
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randrange(100, 200)))
 
 import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
+
 from omni_ddpg_agent.agent_node import AgentNode  # noqa: E402
 from omni_msgs_util import bag  # noqa: E402
 from omni_msgs_util.recorder_node import RecorderNode  # noqa: E402
 from omni_sim.reference_node import ReferenceNode  # noqa: E402
 from omni_sim.sim_node import SimNode  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.serialization import deserialize_message  # noqa: E402
 
 ACTOR = (Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
          / 'circle_ddpg.pt')

@@ -124,6 +124,8 @@ def test_trainer_killed_five_times_resumes_and_finishes(tmp_path):
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((out / 'summary.json').read_text())
+    print(json.dumps({'kills': kills, 'lost_steps_seen_per_kill': lost,
+                      'checkpoint_every': 2000, 'final_steps': summary['steps']}))
     assert kills == 5 and summary['steps'] == 40000
     assert max(lost) <= 2000 + 4  # at most the checkpoint interval (plus one vector step)
 
@@ -198,3 +200,28 @@ def test_agent_stops_commanding_while_the_simulator_is_gone_and_resumes(ros_cont
     sim_ex.remove_node(sim)
     sim.destroy_node()
     rclpy.try_shutdown(context=sim_ctx)
+
+
+def test_recorder_on_a_full_disk_stops_with_an_error(ros_context, executor, tmp_path):
+    """A file-size limit (RLIMIT_FSIZE) stands in for a full disk during recording."""
+    import resource
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+
+    path = tmp_path / 'full.mcap'
+    proc = subprocess.Popen([sys.executable, '-m', 'omni_msgs_util.recorder_node', '--ros-args',
+                             '-p', f'output:={path}', '-p', 'topics:=[/odom]',
+                             '-p', 'chunk_size:=16384'], preexec_fn=limit,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    sim = SimNode(context=ros_context)
+    executor.add_node(sim)
+    deadline = time.monotonic() + 60
+    while proc.poll() is None and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    assert proc.poll() == 1, 'the recorder should stop with an error status'
+    err = proc.stderr.read()
+    assert 'recording stopped' in err and 'File too large' in err
+    from omni_msgs_util import bag
+    assert len(list(bag.read_messages(path, tolerate_truncation=True))) > 100
