@@ -94,8 +94,8 @@ def table() -> str:
         for thr, f in tt['figures'].items():
             def cell(k, f=f):
                 v = f[k]
-                return (f"{v['median_wall_s']:.0f} s" if v['median_wall_s'] is not None
-                        else f"not all seeds ({v['reached']}) in {tt['budget_s']:.0f} s")
+                return (f"{'>= ' if v['median_wall_s'] >= tt['budget_s'] else ''}"
+                        f"{v['median_wall_s']:.0f} s ({v['reached']} seeds)")
             sp = f.get('speedup_vs_faster_peer')
             sp_txt = '-' if sp is None else (f"{'>= ' if f.get('speedup_is_lower_bound') else ''}"
                                               f'{sp:.1f}x')

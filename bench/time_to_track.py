@@ -24,6 +24,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import versions, write  # noqa: E402
@@ -115,6 +116,30 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500) -> dic
     return {'evals': evals, 'hits': _first_hits(evals)}
 
 
+def summarize(table: dict[str, dict], budget: float) -> dict[str, dict]:
+    """Per threshold and learner: wall times per seed and their median, a seed that
+    missed the threshold counting as the budget (a censored median: reported as '>=')."""
+    figures = {}
+    for thr in (f'{t:g}' for t in THRESHOLDS):
+        row: dict[str, Any] = {}
+        for kind, runs in table.items():
+            walls = [r['hits'][thr]['wall_s'] if r['hits'][thr] else None for r in runs.values()]
+            censored = sorted(w if w is not None else budget for w in walls)
+            med = statistics.median(censored)
+            row[kind] = {'wall_s': walls, 'reached': f'{sum(w is not None for w in walls)}/'
+                         f'{len(walls)}', 'median_wall_s': med,
+                         'median_is_lower_bound': med >= budget,
+                         'steps': [r['hits'][thr]['steps'] if r['hits'][thr] else None
+                                   for r in runs.values()]}
+        peer = min((row[k] for k in ('sb3_ddpg', 'sb3_td3')), key=lambda v: v['median_wall_s'])
+        ours = row['ours']
+        row['speedup_vs_faster_peer'] = peer['median_wall_s'] / ours['median_wall_s']
+        row['speedup_is_lower_bound'] = peer['median_is_lower_bound'] and not \
+            ours['median_is_lower_bound']
+        figures[f'rmse<={thr}m'] = row
+    return figures
+
+
 def _worker(args):
     kind, seed, budget = args
     if kind == 'ours':
@@ -128,7 +153,18 @@ def main() -> None:
     ap.add_argument('--budget', type=float, default=300.0, help='training wall s per run')
     ap.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2])
     ap.add_argument('--jobs', type=int, default=2, help='runs in parallel (one core each)')
+    ap.add_argument('--resummarize', action='store_true',
+                    help='recompute the figures of bench/results/time_to_track.json')
     args = ap.parse_args()
+    if args.resummarize:
+        path = Path(__file__).resolve().parent / 'results' / 'time_to_track.json'
+        d = json.loads(path.read_text())
+        d['figures'] = summarize(d['runs'], d['budget_s'])
+        two = d['figures']['rmse<=0.02m']['speedup_vs_faster_peer']
+        d['target'] = {'speedup_min': 5.0, 'measured_at_2cm': two, 'met': bool(two >= 5.0)}
+        path.write_text(json.dumps(d, indent=2) + '\n')
+        print(json.dumps(d['figures'], indent=2))
+        return
     seeds, budget = ([0], 10.0) if args.quick else (args.seeds, args.budget)
     jobs = [(k, s, budget) for s in seeds for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
     with mp.get_context('spawn').Pool(args.jobs) as pool:
@@ -136,25 +172,7 @@ def main() -> None:
     table: dict[str, dict] = {}
     for kind, seed, r in results:
         table.setdefault(kind, {})[str(seed)] = r
-    figures = {}
-    for thr in (f'{t:g}' for t in THRESHOLDS):
-        row = {}
-        for kind, runs in table.items():
-            walls = [r['hits'][thr]['wall_s'] if r['hits'][thr] else None for r in runs.values()]
-            reached = [w for w in walls if w is not None]
-            row[kind] = {'wall_s': walls, 'reached': f'{len(reached)}/{len(walls)}',
-                         'median_wall_s': statistics.median(reached)
-                         if len(reached) == len(walls) else None,
-                         'steps': [r['hits'][thr]['steps'] if r['hits'][thr] else None
-                                   for r in runs.values()]}
-        peers = [row[k]['median_wall_s'] for k in ('sb3_ddpg', 'sb3_td3')]
-        ours = row['ours']['median_wall_s']
-        if ours is not None:
-            # A peer that misses the threshold in some seed is bounded by the budget.
-            bounds = [p if p is not None else budget for p in peers]
-            row['speedup_vs_faster_peer'] = min(bounds) / ours
-            row['speedup_is_lower_bound'] = any(p is None for p in peers)
-        figures[f'rmse<={thr}m'] = row
+    figures = summarize(table, budget)
     two = figures['rmse<=0.02m'].get('speedup_vs_faster_peer')
     write('time_to_track', {
         'description': 'wall time to RMSE thresholds on the circle: omni-train vs SB3',
