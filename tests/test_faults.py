@@ -225,3 +225,26 @@ def test_recorder_on_a_full_disk_stops_with_an_error(ros_context, executor, tmp_
     assert 'recording stopped' in err and 'File too large' in err
     from omni_msgs_util import bag
     assert len(list(bag.read_messages(path, tolerate_truncation=True))) > 100
+
+
+def test_training_over_topics_killed_five_times_resumes_and_finishes(tmp_path):
+    out = tmp_path / 'ros-run'
+    cmd = [sys.executable, '-m', 'omni_ddpg_agent.ros_train', '--out', str(out), '--steps',
+           '15000', '--checkpoint-every', '1000']
+    rng = random.Random(1)
+    kills = 0
+    while kills < 5:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(rng.uniform(5.0, 7.0))
+        if proc.poll() is not None:
+            break
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        kills += 1
+        if (out / 'checkpoint.pt').exists():
+            safe_load(out / 'checkpoint.pt')  # never corrupt
+            cmd = cmd[:] if '--resume' in cmd else cmd + ['--resume']
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    record = json.loads((out / 'ros_train.json').read_text())
+    assert kills == 5 and record['steps'] == 15000

@@ -28,7 +28,8 @@ from omni_sim.sim_node import SimNode
 from .agent_node import AgentNode
 
 
-def train_over_topics(out: Path, train_args: str, timeout: float = 3600.0) -> dict:
+def train_over_topics(out: Path, train_args: str, timeout: float = 3600.0,
+                      resume: bool = False) -> dict:
     ctx = Context()
     rclpy.init(context=ctx)
     nodes = []
@@ -37,7 +38,8 @@ def train_over_topics(out: Path, train_args: str, timeout: float = 3600.0) -> di
         ref = ReferenceNode(context=ctx)
         agent = AgentNode(context=ctx, parameter_overrides=[
             Parameter('lockstep', value=True), Parameter('mode', value='train'),
-            Parameter('train_out', value=str(out)), Parameter('train_args', value=train_args)])
+            Parameter('train_out', value=str(out)), Parameter('train_args', value=train_args),
+            Parameter('train_resume', value=resume)])
         nodes = [sim, ref, agent]
         ex = SingleThreadedExecutor(context=ctx)
         for n in nodes:
@@ -66,14 +68,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--steps', type=int, default=30_000)
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--task', choices=('circle', 'point'), default='circle')
+    ap.add_argument('--checkpoint-every', type=int, default=5000)
+    ap.add_argument('--resume', action='store_true', help='continue the run in --out')
     ap.add_argument('--record', type=Path, default=None, help='copy ros_train.json here')
     args = ap.parse_args(argv)
-    if (args.out / 'checkpoint.pt').exists():
-        print(f'error: {args.out} already holds a run', file=sys.stderr)
+    if (args.out / 'checkpoint.pt').exists() and not args.resume:
+        print(f'error: {args.out} already holds a run; add --resume', file=sys.stderr)
         return 2
     train_args = (f'--task {args.task} --seed {args.seed} --steps {args.steps} '
-                  '--eval-every 5000 --checkpoint-every 5000')
-    record = train_over_topics(args.out, train_args)
+                  f'--eval-every 5000 --checkpoint-every {args.checkpoint_every}')
+    record = train_over_topics(args.out, train_args, resume=args.resume)
     if args.record:
         shutil.copyfile(args.out / 'ros_train.json', args.record)
     print(f"{record['steps']} steps over topics in {record['wall_time_s']:.0f} s: evaluation "
