@@ -55,15 +55,7 @@ def run_ours(seed: int, budget: float) -> dict:
     evals, train_wall, t0 = [], 0.0, time.monotonic()
     try:
         while train_wall < budget:
-            action = t.explore(t.obs)
-            next_obs, reward, term, trunc, info = t.env.step(action)
-            real = next_obs.copy()
-            if 'final_obs' in info:
-                real[info['done_idx']] = info['final_obs']
-            t.record(t.obs, action, reward, real, term, term | trunc,
-                     info.get('episode_return', ()))
-            t.obs = next_obs
-            t.learn()
+            t.step()
             if t.global_step % s.eval_every < s.envs:
                 train_wall += time.monotonic() - t0
                 row = t.evaluate()

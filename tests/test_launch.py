@@ -20,10 +20,12 @@ LAUNCH = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_age
 def test_each_launch_file_builds_its_nodes_from_the_shared_description(setup):
     source = (LAUNCH / f'{setup}.launch.py').read_text()
     tree = ast.parse(source)
-    assert f"SETUP = '{setup}'" in source
+    calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+             and getattr(n.func, 'id', '') == 'launch_description']
+    assert len(calls) == 1 and calls[0].args[0].value == setup
     imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
                 and n.module == 'omni_ddpg_agent.setups' for a in n.names}
-    assert imported == {'ARGUMENTS', 'nodes'}
+    assert imported == {'launch_description'}
 
 
 def test_set_up_descriptions():

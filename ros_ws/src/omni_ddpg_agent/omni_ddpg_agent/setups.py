@@ -77,6 +77,24 @@ def nodes(setup: str, args: dict[str, str]) -> list[NodeSpec]:
     return out
 
 
+def launch_description(setup: str):
+    """The ``LaunchDescription`` of ``setup`` for ``ros2 launch`` (imports launch lazily:
+    plain machines have no launch package)."""
+    from launch import LaunchDescription
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+    from launch.substitutions import LaunchConfiguration
+    from launch_ros.actions import Node
+
+    def make_nodes(context):
+        args = {k: LaunchConfiguration(k).perform(context) for k in ARGUMENTS[setup]}
+        return [Node(package=s.package, executable=s.executable, parameters=[s.parameters],
+                     output='screen') for s in nodes(setup, args)]
+
+    return LaunchDescription(
+        [DeclareLaunchArgument(k, default_value=v) for k, v in ARGUMENTS[setup].items()]
+        + [OpaqueFunction(function=make_nodes)])
+
+
 def parse(argv: list[str]) -> tuple[str, dict[str, str]]:
     if not argv or argv[0] in ('-h', '--help'):
         raise SystemExit(__doc__)

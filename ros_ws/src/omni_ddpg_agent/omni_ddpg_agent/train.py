@@ -294,19 +294,23 @@ class Trainer:
 
     # --- the loop -----------------------------------------------------------------------
 
+    def step(self) -> None:
+        """One vector step of the robots, its transitions stored, the updates owed."""
+        action = self.explore(self.obs)
+        next_obs, reward, term, trunc, info = self.env.step(action)
+        real_next = next_obs.copy()
+        if 'final_obs' in info:
+            real_next[info['done_idx']] = info['final_obs']
+        self.record(self.obs, action, reward, real_next, term, term | trunc,
+                    info.get('episode_return', ()))
+        self.obs = next_obs
+        self.learn()
+
     def run(self) -> dict[str, Any]:
         self.open_logs()
         try:
             while self.global_step < self.s.steps:
-                action = self.explore(self.obs)
-                next_obs, reward, term, trunc, info = self.env.step(action)
-                real_next = next_obs.copy()
-                if 'final_obs' in info:
-                    real_next[info['done_idx']] = info['final_obs']
-                self.record(self.obs, action, reward, real_next, term, term | trunc,
-                            info.get('episode_return', ()))
-                self.obs = next_obs
-                self.learn()
+                self.step()
                 if self.periodic():
                     break
             else:
