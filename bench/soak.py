@@ -66,6 +66,12 @@ def main() -> None:
         ex = SingleThreadedExecutor(context=ctx)
         for n in nodes:
             ex.add_node(n)
+        warm = time.monotonic() + 2.0  # discovery and first episode, then count
+        while time.monotonic() < warm:
+            ex.spin_once(timeout_sec=0.05)
+        window_start_ns = time.time_ns()
+        base = {'/odom': sim.odom_published, '/wheel_cmd': agent.commands + agent.stale_zeros,
+                '/reference': ref.published}
         t0 = time.monotonic()
         next_sample = t0
         tick0 = sim.tick
@@ -76,11 +82,12 @@ def main() -> None:
                 next_sample += max(1.0, seconds / 60)
         elapsed = time.monotonic() - t0
         ticks = sim.tick - tick0
+        now = {'/odom': sim.odom_published, '/wheel_cmd': agent.commands + agent.stale_zeros,
+               '/reference': ref.published}
+        published = {k: now[k] - base[k] for k in now}  # during the window
         end = time.monotonic() + 1.0
         while time.monotonic() < end:  # drain what is in flight before counting
             ex.spin_once(timeout_sec=0.05)
-        published = {'/odom': sim.tick + 1, '/wheel_cmd': agent.commands + agent.stale_zeros,
-                     '/reference': ref.published}
         rec.close()
         for n in nodes:
             n.destroy_node()
@@ -90,6 +97,8 @@ def main() -> None:
     stamps = []
     from nav_msgs.msg import Odometry
     for m in bag.read_messages(path):
+        if m.log_time_ns < window_start_ns:
+            continue
         counts[m.topic] = counts.get(m.topic, 0) + 1
         if m.topic == '/odom':
             stamps.append(deserialize_message(m.data, Odometry).header.stamp)
@@ -108,7 +117,8 @@ def main() -> None:
         'rss_mb': {'start': rss[0][1], 'after_warmup': first[0] if first else None,
                    'end': rss[-1][1], 'growth_after_warmup': growth,
                    'bound': RSS_GROWTH_MAX_MB},
-        'published': published, 'recorded': counts, 'bag_complete': complete,
+        'published_in_window': published, 'recorded_in_window': counts,
+        'bag_complete': complete,
         'met': bool(missed <= MISSED_TICKS_MAX * expected and growth <= RSS_GROWTH_MAX_MB
                     and all(complete.values())),
     }, args.quick)

@@ -114,6 +114,7 @@ class SimNode(Node):
         self.nonfinite_states = 0
         self.timeouts = 0
         self.watchdog_delays_ns: list[int] = []
+        self.odom_published = 0
         self._cmd = np.zeros(3)
         self._last_cmd_steady = None
         self._timed_out = True
@@ -155,6 +156,7 @@ class SimNode(Node):
         if self.clock_pub is not None:
             self.clock_pub.publish(self._clock.serialized(stamp))
         self.odom_pub.publish(self._odom.serialized(stamp, self.sim.state))
+        self.odom_published += 1
         self.joint_pub.publish(self._joints.serialized(
             stamp, self.sim.wheel_angles, self.sim.wheel_speeds,
             self.params.k * self.sim.last_input))
