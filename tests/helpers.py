@@ -9,7 +9,6 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -51,14 +50,12 @@ class Probe(Node):
         self.joints: list[JointState] = []
         self.refs: list[MultiDOFJointTrajectory] = []
         self.episodes: list[Header] = []
-        self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
+        self.create_subscription(Odometry, 'odom', self.odom.append, RELIABLE)
+        # the wire bytes, as published (no re-serialisation)
+        self.create_subscription(Odometry, 'odom', self.odom_bytes.append, RELIABLE, raw=True)
         self.create_subscription(JointState, 'joint_states', self.joints.append, RELIABLE)
         self.create_subscription(MultiDOFJointTrajectory, 'reference', self.refs.append, RELIABLE)
         self.create_subscription(Header, 'episode_start', self.episodes.append, LATCHED)
-
-    def _on_odom(self, msg: Odometry) -> None:
-        self.odom.append(msg)
-        self.odom_bytes.append(bytes(serialize_message(msg)))
 
     def send(self, data) -> None:
         self.cmd_pub.publish(Float64MultiArray(data=[float(v) for v in data]))

@@ -149,7 +149,7 @@ def test_bag_holds_exactly_what_was_published(ros_context, executor, tmp_path):
 
 def test_analyze_matches_the_metrics_computed_live(recorded, tmp_path):
     path, summary = recorded
-    result = analyze(path, settle=5.0)
+    result = analyze(path, settle=5.0, until=8.0)  # the window the live figures cover
     live = summary['metrics']
     for key in ('rmse_m', 'max_error_m', 'final_error_m', 'heading_rmse_rad'):
         assert result['metrics'][key] == pytest.approx(live[key], rel=1e-9, abs=1e-12), key

@@ -84,8 +84,10 @@ def _lockstep_run(seq) -> list[bytes]:
         wait_matched(ex, probe)
         for k, c in enumerate(seq, start=1):
             probe.send(c)
-            assert spin_until(ex, lambda k=k: len(probe.odom) >= k, 5.0)
-        return probe.odom_bytes
+            assert spin_until(ex, lambda k=k: sim.tick == k and len(probe.odom_bytes) >= k, 5.0)
+        spin_for(ex, 0.2)
+        # the initial odometry (tick 0) may come before the probe subscribed: leave it out
+        return probe.odom_bytes[-len(seq):]
     finally:
         for n in list(ex.get_nodes()):
             n.destroy_node()

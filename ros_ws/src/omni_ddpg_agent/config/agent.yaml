@@ -1,7 +1,11 @@
 # agent_node parameters; see the package README.
 agent_node:
   ros__parameters:
-    policy: pid             # pid
+    policy: pid             # pid, computed-torque, or an exported actor file
+    mode: infer             # infer or train (training over topics, lockstep)
+    train_args: ''          # omni-train flags for mode train
+    train_out: runs/ros-train  # run folder for mode train
+    train_resume: false     # continue the run in train_out
     rate_hz: 50.0           # control rate, Hz
     lockstep: false         # the simulator runs in lockstep
     stale_timeout: 0.2      # s without an odometry/reference pair before zero commands

@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
                               settle=args.settle, policy=p,
                               bag=bag_path if not runs else None)
     from omni_msgs_util.analysis import analyze, plot
-    analysis = analyze(bag_path, args.settle)
+    analysis = analyze(bag_path, args.settle, until=args.duration)
     files = plot(analysis, out / 'analysis')
     public = {k: v for k, v in analysis.items() if not k.startswith('_')}
     (out / 'analysis' / 'analysis.json').write_text(json.dumps(public, indent=2) + '\n')

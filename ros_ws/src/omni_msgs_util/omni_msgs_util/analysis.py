@@ -100,7 +100,8 @@ def load_run(path: str | Path) -> dict[str, Any]:
             'episodes': sorted(set(episodes)), 'diagnostics': diag}
 
 
-def analyze(path: str | Path, settle: float = 5.0) -> dict[str, Any]:
+def analyze(path: str | Path, settle: float = 5.0,
+            until: float | None = None) -> dict[str, Any]:
     from omni_sim.metrics import tracking_metrics
     run = load_run(path)
     names = {t['name'] for t in run['summary']['topics']}
@@ -114,6 +115,8 @@ def analyze(path: str | Path, settle: float = 5.0) -> dict[str, Any]:
     else:
         start = min(run['odom'])
         stamps = sorted(s for s in run['odom'] if s in run['refs'])
+    if until is not None:
+        stamps = [s for s in stamps if s - start <= until * NS]
     if not stamps:
         raise BagError(f'{path}: no odometry and reference share a stamp in the last episode')
     t = (np.array(stamps) - start) / NS
@@ -253,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument('--json', action='store_true')
     p.add_argument('--out', type=Path, default=None, help='folder for the PNGs and JSON')
     p.add_argument('--settle', type=float, default=5.0)
+    p.add_argument('--until', type=float, default=None,
+                   help='only the first UNTIL s of the episode')
     p = sub.add_parser('export', help='CSV per topic')
     p.add_argument('bag', type=Path)
     p.add_argument('--csv', type=Path, required=True, help='output folder')
@@ -265,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
             s = bag_summary(args.bag)
             print(json.dumps(s, indent=2) if args.json else format_info(s))
         elif args.cmd == 'analyze':
-            result = analyze(args.bag, args.settle)
+            result = analyze(args.bag, args.settle, args.until)
             public = {k: v for k, v in result.items() if not k.startswith('_')}
             if args.out:
                 files = plot(result, args.out)
