@@ -7,7 +7,7 @@
 # the training summary: steps and wall time to each RMSE threshold) and NAME.eval.json
 # (omni-eval --robust --json: nominal and perturbed plants).
 set -euo pipefail
-here=$(cd "$(dirname "$0")" && pwd)
+here=ros_ws/src/omni_ddpg_agent/policies  # run from the repository root
 bin=${VENV:-.venv}/bin
 declare -A CMD=(
   [circle_ddpg]='--task circle --algo ddpg --seed 0 --steps 250000'
