@@ -249,6 +249,8 @@ def test_killed_recorder_leaves_a_bag_readable_up_to_its_last_chunk(ros_context,
         list(bag.read_messages(path))  # no summary, no footer: a cut file
     saved = list(bag.read_messages(path, tolerate_truncation=True))
     per_chunk = 8192 // len(saved[0].data) + 1
+    print(json.dumps({'published': published, 'recovered': len(saved),
+                      'messages_per_chunk': per_chunk}))
     assert len(saved) >= published - per_chunk - 20  # at most the open chunk + flush window
     stamps = [deserialize_message(m.data, Odometry).header.stamp for m in saved]
     assert len(set((s.sec, s.nanosec) for s in stamps)) == len(saved)
