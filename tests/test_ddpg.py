@@ -84,20 +84,111 @@ def test_soft_update_weight_decay_and_clipping():
     agent._soft_update()
     for t, s in zip(agent.actor_target.parameters(), source):
         torch.testing.assert_close(t, 0.1 * s)
-    groups = agent.actor_optimizer.param_groups
-    assert groups[0]['weight_decay'] == 1e-3 and groups[1]['weight_decay'] == 0.0
-    assert all(p.dim() == 2 for p in groups[0]['params'])  # weights only
-    params = list(agent.actor.parameters())
-    for p in params:
-        p.grad = torch.ones_like(p) * 10
-    agent._clip(params)  # per tensor (MATLAB's l2norm)
-    assert all(abs(float(p.grad.norm()) - 0.5) < 1e-5 for p in params)
+    # the modules' parameters are views of the flat tensors, weight decay on weights only
+    flat = agent.actor_params
+    assert all(p.data_ptr() >= flat.flat.data_ptr() for p in agent.actor.parameters())
+    assert flat.flat.numel() == sum(p.numel() for p in agent.actor.parameters())
+    for p, (lo, hi) in zip(agent.actor.parameters(), _spans(agent.actor)):
+        assert torch.all(flat.decay[lo:hi] == (1e-3 if p.dim() == 2 else 0.0))
+    flat.grad.fill_(10.0)
+    agent._clip(flat)  # per tensor (MATLAB's l2norm)
+    assert all(abs(float(g.norm()) - 0.5) < 1e-5 for g in flat.grads)
     agent.config.grad_clip_method = 'global-l2norm'
-    for p in params:
-        p.grad = torch.ones_like(p) * 10
-    agent._clip(params)
-    total = math.sqrt(sum(float(p.grad.norm()) ** 2 for p in params))
-    assert abs(total - 0.5) < 1e-5
+    flat.grad.fill_(10.0)
+    agent._clip(flat)
+    assert abs(float(flat.grad.norm()) - 0.5) < 1e-5
+
+
+def _spans(module):
+    out, lo = [], 0
+    for p in module.parameters():
+        out.append((lo, lo + p.numel()))
+        lo += p.numel()
+    return out
+
+
+def _autograd_update(nets, opts, batch, cfg, generator, updates):
+    """The textbook update (CleanRL's, with torch.optim.Adam and autograd), the reference
+    `Agent.update` must match."""
+    actor, actor_t, qfs, qfs_t = nets
+    obs, actions, rewards, next_obs, dones = batch
+    with torch.no_grad():
+        a2 = actor_t(next_obs)
+        if cfg.algo == 'td3':
+            noise = torch.randn(a2.shape, generator=generator) * cfg.target_noise
+            a2 = (a2 + noise.clamp(-cfg.target_noise_clip, cfg.target_noise_clip)).clamp(-1, 1)
+        tq = torch.stack([q(next_obs, a2) for q in qfs_t]).min(0).values.view(-1)
+        y = rewards + (1 - dones) * cfg.gamma * tq
+    loss = sum(torch.nn.functional.mse_loss(q(obs, actions).view(-1), y) for q in qfs)
+
+    def step(opt, params):
+        if cfg.grad_clip > 0:
+            if cfg.grad_clip_method == 'global-l2norm':
+                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
+            else:
+                for p in params:
+                    torch.nn.utils.clip_grad_norm_([p], cfg.grad_clip)
+        opt.step()
+
+    opts[1].zero_grad()
+    loss.backward()
+    step(opts[1], list(qfs.parameters()))
+    if updates % cfg.policy_delay == 0:
+        a_loss = -qfs[0](obs, actor(obs)).mean()
+        opts[0].zero_grad()
+        a_loss.backward()
+        step(opts[0], list(actor.parameters()))
+        with torch.no_grad():
+            for net, tgt in ((actor, actor_t), (qfs, qfs_t)):
+                for p, tp in zip(net.parameters(), tgt.parameters()):
+                    tp.mul_(1 - cfg.tau).add_(cfg.tau * p)
+    return float(loss.detach())
+
+
+@pytest.mark.parametrize('algo,clip,method,wd', [
+    ('ddpg', 0.0, 'l2norm', 0.0), ('ddpg', 0.05, 'l2norm', 1e-3),
+    ('td3', 0.05, 'global-l2norm', 1e-2), ('td3', 0.0, 'l2norm', 0.0)])
+def test_update_matches_the_autograd_update(algo, clip, method, wd):
+    """The written-out forward/backward passes, flat Adam and flat soft update give what
+    autograd and torch.optim.Adam give, to float64 rounding, over several updates."""
+    from omni_ddpg_agent.ddpg import Actor, QNetwork
+    old = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        cfg = AgentConfig(algo=algo, hidden=(16, 8), tau=0.1, weight_decay=wd, grad_clip=clip,
+                          grad_clip_method=method, policy_delay=2 if algo == 'td3' else 1)
+        agent = Agent(5, 3, cfg, seed=0)
+        actor, actor_t = Actor(5, 3, cfg.hidden), Actor(5, 3, cfg.hidden)
+        n_q = len(agent.qfs)
+        qfs = torch.nn.ModuleList([QNetwork(5, 3, cfg.hidden) for _ in range(n_q)])
+        qfs_t = torch.nn.ModuleList([QNetwork(5, 3, cfg.hidden) for _ in range(n_q)])
+        for mine, ref in ((agent.actor, actor), (agent.actor_target, actor_t),
+                          (agent.qfs, qfs), (agent.qf_targets, qfs_t)):
+            ref.load_state_dict(mine.state_dict())
+
+        def adam(module, lr):
+            named = list(module.named_parameters())
+            return torch.optim.Adam(
+                [{'params': [p for n, p in named if n.endswith('weight')], 'weight_decay': wd},
+                 {'params': [p for n, p in named if not n.endswith('weight')]}], lr=lr)
+        opts = (adam(actor, cfg.actor_lr), adam(qfs, cfg.critic_lr))
+        generator = torch.Generator()
+        rng = np.random.default_rng(1)
+        for k in range(1, 6):
+            batch = tuple(torch.as_tensor(v) for v in (
+                rng.normal(size=(32, 5)), rng.uniform(-1, 1, (32, 3)), rng.normal(size=32),
+                rng.normal(size=(32, 5)), (rng.random(32) < 0.2).astype(float)))
+            generator.set_state(agent.generator.get_state())
+            ref_loss = _autograd_update((actor, actor_t, qfs, qfs_t), opts, batch, cfg,
+                                        generator, k)
+            out = agent.update(batch)
+            assert out['qf_loss'] == pytest.approx(ref_loss, rel=1e-12)
+            for mine, ref in ((agent.actor, actor), (agent.actor_target, actor_t),
+                              (agent.qfs, qfs), (agent.qf_targets, qfs_t)):
+                for a, b in zip(mine.parameters(), ref.parameters()):
+                    torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-12)
+    finally:
+        torch.set_default_dtype(old)
 
 
 def test_td3_has_twin_critics_and_delays_the_actor():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import random
 import signal
@@ -101,42 +102,52 @@ def test_ten_thousand_hostile_messages_from_another_process(ros_context, executo
 # --- kills ------------------------------------------------------------------------------------
 
 def test_trainer_killed_five_times_resumes_and_finishes(tmp_path):
+    """Each session is killed at a random moment after it wrote a new checkpoint, so the
+    test does not depend on how fast training runs."""
     out = tmp_path / 'run'
+    steps = 60000
     base = [sys.executable, '-m', 'omni_ddpg_agent.train', '--task', 'point', '--steps',
-            '40000', '--envs', '4', '--hidden', '32', '32', '--batch-size', '64',
-            '--learning-starts', '1000', '--checkpoint-every', '2000', '--eval-every', '4000',
+            str(steps), '--envs', '4', '--hidden', '32', '32', '--batch-size', '64',
+            '--learning-starts', '1000', '--checkpoint-every', '3000', '--eval-every', '2000',
             '--updates-per-step', '0.5', '--no-progress']
     rng = random.Random(0)
-    kills, lost = 0, []
+    kills, reached, resumed_from = 0, 0, []
     cmd = base + ['--out', str(out)]
     while kills < 5:
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(rng.uniform(4.0, 6.0))
+        deadline = time.monotonic() + 120
+        while proc.poll() is None and _checkpoint_step(out) <= reached \
+                and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(rng.uniform(0.0, 1.5))
         if proc.poll() is not None:
             break
-        before = _steps_logged(out)
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         kills += 1
-        state = safe_load(out / 'checkpoint.pt')  # never corrupt: it always loads
-        lost.append(before - int(state['global_step']))
+        reached = _checkpoint_step(out)  # never corrupt: it always loads
+        resumed_from.append(reached)
         cmd = [sys.executable, '-m', 'omni_ddpg_agent.train', '--resume', str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((out / 'summary.json').read_text())
-    print(json.dumps({'kills': kills, 'lost_steps_seen_per_kill': lost,
-                      'checkpoint_every': 2000, 'final_steps': summary['steps']}))
-    assert kills == 5 and summary['steps'] == 40000
-    assert max(lost) <= 2000 + 4  # at most the checkpoint interval (plus one vector step)
+    print(json.dumps({'kills': kills, 'resumed_from_steps': resumed_from,
+                      'checkpoint_every': 3000, 'final_steps': summary['steps']}))
+    assert kills == 5 and summary['steps'] == steps
+    assert resumed_from == sorted(set(resumed_from))  # each session got further
+    # nothing lost and nothing twice in the logs, across five deaths
+    expected = list(range(2000, steps + 1, 2000))
+    evals = [json.loads(line)['step'] for line in (out / 'eval.jsonl').read_text().splitlines()]
+    assert evals == expected
+    with open(out / 'scalars.csv') as f:
+        rows = [int(r['step']) for r in csv.DictReader(f) if r['tag'] == 'eval/rmse_m']
+    assert rows == expected
 
 
-def _steps_logged(out: Path) -> int:
-    """The last step the run reached, from its scalars (written as it goes)."""
-    try:
-        lines = (out / 'scalars.csv').read_text().splitlines()
-    except FileNotFoundError:
+def _checkpoint_step(out: Path) -> int:
+    if not (out / 'checkpoint.pt').exists():
         return 0
-    return max((int(line.split(',')[0]) for line in lines[1:] if line), default=0)
+    return int(safe_load(out / 'checkpoint.pt')['global_step'])
 
 
 def test_disk_full_while_checkpointing_keeps_the_previous_checkpoint(tmp_path):

@@ -241,8 +241,131 @@ class GaussianNoise(OrnsteinUhlenbeckNoise):
         super().__init__(shape, sigma, theta=1.0, ts=1.0, seed=seed)
 
 
+class FlatParams:
+    """The parameters of some modules moved into one flat float32 tensor, each module
+    parameter becoming a view of it, with a gradient tensor of the same layout.
+
+    A module keeps working as before (``forward``, ``state_dict``, ``load_state_dict``
+    write into the flat tensor), and whole-network operations (the optimiser step, the
+    soft target update) become one call on ``flat``.
+
+    :param modules: the modules, in order; :param weight_decay: L2 factor on the weight
+        matrices (the biases get none).
+    """
+
+    def __init__(self, modules: list[nn.Module], weight_decay: float = 0.0) -> None:
+        params = [p for m in modules for p in m.parameters()]
+        self.flat = torch.cat([p.detach().reshape(-1) for p in params])
+        self.grad = torch.zeros_like(self.flat)
+        decay = torch.zeros_like(self.flat)
+        self.params, self.grads, offset = [], [], 0
+        for m in modules:
+            for name, p in m.named_parameters():
+                n = p.numel()
+                p.data = self.flat[offset:offset + n].view_as(p)
+                p.requires_grad_(False)
+                if name.endswith('weight'):
+                    decay[offset:offset + n] = weight_decay
+                self.params.append(p)
+                self.grads.append(self.grad[offset:offset + n].view_as(p))
+                offset += n
+        self.decay = decay if weight_decay > 0.0 else None
+
+    def layers(self, first: int, count: int) -> list[tuple[torch.Tensor, ...]]:
+        """(weight, bias, weight gradient, bias gradient) of ``count`` linear layers from
+        parameter pair ``first`` on."""
+        p, g = self.params, self.grads
+        return [(p[2 * i], p[2 * i + 1], g[2 * i], g[2 * i + 1])
+                for i in range(first, first + count)]
+
+
+class FlatAdam:
+    """Adam (Kingma & Ba; ``torch.optim.Adam``'s update, with L2 weight decay added to the
+    gradient) on one `FlatParams`: a handful of tensor calls per step, whatever the
+    number of layers."""
+
+    def __init__(self, params: FlatParams, lr: float, betas: tuple[float, float] = (0.9, 0.999),
+                 eps: float = 1e-8) -> None:
+        self.p, self.lr, self.betas, self.eps = params, lr, betas, eps
+        self.exp_avg = torch.zeros_like(params.flat)
+        self.exp_avg_sq = torch.zeros_like(params.flat)
+        self._denom = torch.zeros_like(params.flat)
+        self.steps = 0
+
+    def step(self) -> None:
+        b1, b2 = self.betas
+        flat, grad = self.p.flat, self.p.grad
+        if self.p.decay is not None:
+            grad.addcmul_(flat, self.p.decay)
+        self.steps += 1
+        self.exp_avg.lerp_(grad, 1.0 - b1)
+        self.exp_avg_sq.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
+        torch.sqrt(self.exp_avg_sq, out=self._denom)
+        self._denom.div_(math.sqrt(1.0 - b2 ** self.steps)).add_(self.eps)
+        flat.addcdiv_(self.exp_avg, self._denom, value=-self.lr / (1.0 - b1 ** self.steps))
+
+    def state_dict(self) -> dict:
+        return {'exp_avg': self.exp_avg.clone(), 'exp_avg_sq': self.exp_avg_sq.clone(),
+                'steps': self.steps, 'lr': self.lr, 'betas': list(self.betas), 'eps': self.eps}
+
+    def load_state_dict(self, state: dict) -> None:
+        if state['exp_avg'].shape != self.exp_avg.shape:
+            raise RuntimeError(f'optimizer state of size {tuple(state["exp_avg"].shape)} does '
+                               f'not fit parameters of size {tuple(self.exp_avg.shape)}')
+        self.exp_avg.copy_(state['exp_avg'])
+        self.exp_avg_sq.copy_(state['exp_avg_sq'])
+        self.steps = int(state['steps'])
+
+
+_relu_backward = torch.ops.aten.threshold_backward.default
+_tanh_backward = torch.ops.aten.tanh_backward.default
+
+
+def _forward(layers: list[tuple[torch.Tensor, ...]], x: torch.Tensor,
+             tanh: bool = False) -> list[torch.Tensor]:
+    """An MLP's forward pass (ReLU between layers, ``tanh`` on the output if asked); returns
+    the input and every layer's activated output, which the backward pass needs."""
+    acts = [x]
+    last = len(layers) - 1
+    for i, (w, b, *_) in enumerate(layers):
+        x = torch.addmm(b, x, w.t())
+        if i < last:
+            x.relu_()
+        elif tanh:
+            x.tanh_()
+        acts.append(x)
+    return acts
+
+
+def _backward(layers: list[tuple[torch.Tensor, ...]], acts: list[torch.Tensor],
+              grad_out: torch.Tensor, params: bool = True,
+              input_cols: slice | None = None) -> torch.Tensor | None:
+    """Back-propagate ``grad_out`` (the loss gradient at the pre-activation output of the
+    last layer) through an MLP run by `_forward`: writes the weight and bias gradients
+    (if ``params``) and returns the gradient at the input columns ``input_cols`` (None if
+    not asked)."""
+    d = grad_out
+    for i in range(len(layers) - 1, -1, -1):
+        w, _, gw, gb = layers[i]
+        if params:
+            torch.mm(d.t(), acts[i], out=gw)
+            torch.sum(d, 0, out=gb)
+        if i > 0:
+            d = _relu_backward(d.mm(w), acts[i], 0.0)
+        elif input_cols is not None:
+            return d.mm(w[:, input_cols])
+    return None
+
+
 class Agent:
     """DDPG or TD3 learner on normalised actions.
+
+    The networks are ordinary modules (`Actor`, `QNetwork`) whose parameters live in
+    flat tensors (`FlatParams`), one for the actor and one for the critic(s), each with
+    its target copy. `update` runs the forward and backward passes written out for these
+    MLPs (no autograd graph), `FlatAdam` steps each flat tensor at once and the soft
+    target update is one ``lerp`` per flat tensor: the same mathematics as the textbook
+    autograd update (the tests compare the two), in a fraction of the tensor calls.
 
     :param obs_size: observation length. :param act_size: action length.
     :param config: the settings. :param seed: seeds the networks' initialisation.
@@ -251,6 +374,7 @@ class Agent:
     def __init__(self, obs_size: int, act_size: int, config: AgentConfig,
                  seed: int = 0) -> None:
         self.config = config
+        self.obs_size, self.act_size = obs_size, act_size
         torch.manual_seed(seed)
         h = config.hidden
         self.actor = Actor(obs_size, act_size, h)
@@ -261,17 +385,21 @@ class Agent:
                                          for _ in range(n_critics)])
         self.actor_target.load_state_dict(self.actor.state_dict())
         self.qf_targets.load_state_dict(self.qfs.state_dict())
-        for p in list(self.actor_target.parameters()) + list(self.qf_targets.parameters()):
-            p.requires_grad_(False)
-        self.actor_optimizer = torch.optim.Adam(
-            _param_groups(self.actor, config.weight_decay), lr=config.actor_lr, foreach=True)
-        self.critic_optimizer = torch.optim.Adam(
-            _param_groups(self.qfs, config.weight_decay), lr=config.critic_lr, foreach=True)
-        self._pairs = (list(self.actor_target.parameters()) +
-                       list(self.qf_targets.parameters()),
-                       list(self.actor.parameters()) + list(self.qfs.parameters()))
-        self._critic_params = list(self.qfs.parameters())
-        self._actor_params = list(self.actor.parameters())
+        wd = config.weight_decay
+        self.actor_params = FlatParams([self.actor], wd)
+        self.critic_params = FlatParams(list(self.qfs), wd)
+        self.actor_target_params = FlatParams([self.actor_target])
+        self.critic_target_params = FlatParams(list(self.qf_targets))
+        self.actor_optimizer = FlatAdam(self.actor_params, config.actor_lr)
+        self.critic_optimizer = FlatAdam(self.critic_params, config.critic_lr)
+        n = len(h) + 1
+        self._actor = self.actor_params.layers(0, n)
+        self._actor_t = self.actor_target_params.layers(0, n)
+        self._qfs = [self.critic_params.layers(k * n, n) for k in range(n_critics)]
+        self._qfs_t = [self.critic_target_params.layers(k * n, n) for k in range(n_critics)]
+        self._targets = [self.actor_target_params.flat, self.critic_target_params.flat]
+        self._sources = [self.actor_params.flat, self.critic_params.flat]
+        self._act_cols = slice(obs_size, obs_size + act_size)
         self.generator = torch.Generator().manual_seed(seed + 1)
         self.updates = 0
         self.last_actor_loss = float('nan')
@@ -281,56 +409,68 @@ class Agent:
         """Deterministic action(s) for observation(s)."""
         return self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
 
-    def _clip(self, params: list[torch.Tensor]) -> None:
+    def _clip(self, params: FlatParams) -> None:
         c = self.config
         if c.grad_clip <= 0.0 or c.grad_clip_method == 'none':
             return
+        norms = torch._foreach_norm(params.grads)
         if c.grad_clip_method == 'global-l2norm':
-            nn.utils.clip_grad_norm_(params, c.grad_clip)
-        else:
-            for p in params:
-                nn.utils.clip_grad_norm_([p], c.grad_clip)
+            total = torch.linalg.vector_norm(torch.stack(norms))
+            params.grad.mul_((c.grad_clip / (total + 1e-6)).clamp_(max=1.0))
+        else:  # per tensor, as torch.nn.utils.clip_grad_norm_ on each tensor alone
+            scale = [(c.grad_clip / (n + 1e-6)).clamp_(max=1.0) for n in norms]
+            torch._foreach_mul_(params.grads, scale)
 
+    @torch.no_grad()
     def update(self, batch: Batch) -> dict[str, float]:
         """One gradient step of the critic(s), and of the actor every ``policy_delay``."""
         c = self.config
         obs, actions, rewards, next_obs, dones = batch
-        with torch.no_grad():
-            next_actions = self.actor_target(next_obs)
-            if c.algo == 'td3':
-                noise = torch.randn(next_actions.shape, generator=self.generator) \
-                    * c.target_noise
-                next_actions = (next_actions + noise.clamp(-c.target_noise_clip,
-                                                           c.target_noise_clip)).clamp(-1, 1)
-            target_q = self.qf_targets[0](next_obs, next_actions)
-            for qf_target in self.qf_targets[1:]:
-                target_q = torch.minimum(target_q, qf_target(next_obs, next_actions))
-            next_q_value = rewards + (1.0 - dones) * c.gamma * target_q.squeeze(-1)
-        q_values = [qf(obs, actions).squeeze(-1) for qf in self.qfs]
-        qf_loss = sum(nn.functional.mse_loss(q, next_q_value) for q in q_values)
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        qf_loss.backward()
-        self._clip(self._critic_params)
+        # target: r + gamma (1 - done) min_k Q'_k(s', mu'(s') [+ clipped noise])
+        next_actions = _forward(self._actor_t, next_obs, tanh=True)[-1]
+        if c.algo == 'td3':
+            noise = torch.randn(next_actions.shape, generator=self.generator)
+            noise.mul_(c.target_noise).clamp_(-c.target_noise_clip, c.target_noise_clip)
+            next_actions = next_actions.add_(noise).clamp_(-1.0, 1.0)
+        next_x = torch.cat([next_obs, next_actions], dim=1)
+        target_q = _forward(self._qfs_t[0], next_x)[-1]
+        for layers in self._qfs_t[1:]:
+            target_q = torch.minimum(target_q, _forward(layers, next_x)[-1])
+        not_done = torch.rsub(dones, 1.0).mul_(c.gamma)
+        next_q_value = torch.addcmul(rewards, not_done, target_q.view(-1)).view(-1, 1)
+        # critic(s): mean squared TD error, summed over the critics
+        x = torch.cat([obs, actions], dim=1)
+        scale = 2.0 / len(obs)
+        qf_loss = 0.0
+        for k, layers in enumerate(self._qfs):
+            acts = _forward(layers, x)
+            if k == 0:
+                qf1_values = float(acts[-1].mean())
+            diff = acts[-1].sub_(next_q_value)
+            qf_loss += float(torch.dot(diff.view(-1), diff.view(-1))) / len(obs)
+            _backward(layers, acts, diff.mul_(scale))
+        self._clip(self.critic_params)
         self.critic_optimizer.step()
         self.updates += 1
-        out = {'qf_loss': float(qf_loss.detach()),
-               'qf1_values': float(q_values[0].detach().mean())}
+        out = {'qf_loss': qf_loss, 'qf1_values': qf1_values}
         if self.updates % c.policy_delay == 0:
-            actor_loss = -self.qfs[0](obs, self.actor(obs)).mean()
-            self.actor_optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            self._clip(self._actor_params)
+            # actor: maximise Q_1(s, mu(s)) with the critic just updated
+            pi = _forward(self._actor, obs, tanh=True)
+            q_acts = _forward(self._qfs[0], torch.cat([obs, pi[-1]], dim=1))
+            self.last_actor_loss = -float(q_acts[-1].mean())
+            grad_q = torch.full_like(q_acts[-1], -1.0 / len(obs))
+            grad_a = _backward(self._qfs[0], q_acts, grad_q, params=False,
+                               input_cols=self._act_cols)
+            _backward(self._actor, pi, _tanh_backward(grad_a, pi[-1]))
+            self._clip(self.actor_params)
             self.actor_optimizer.step()
-            self.last_actor_loss = float(actor_loss.detach())
             self._soft_update()
         out['actor_loss'] = self.last_actor_loss
         return out
 
     @torch.no_grad()
     def _soft_update(self) -> None:
-        targets, sources = self._pairs
-        torch._foreach_mul_(targets, 1.0 - self.config.tau)
-        torch._foreach_add_(targets, sources, alpha=self.config.tau)
+        torch._foreach_lerp_(self._targets, self._sources, self.config.tau)
 
     def state_dict(self) -> dict:
         return {'actor': self.actor.state_dict(), 'actor_target': self.actor_target.state_dict(),
@@ -348,11 +488,3 @@ class Agent:
         self.critic_optimizer.load_state_dict(state['critic_optimizer'])
         self.generator.set_state(state['generator'])
         self.updates = int(state['updates'])
-
-
-def _param_groups(module: nn.Module, weight_decay: float) -> list[dict]:
-    weights = [p for n, p in module.named_parameters() if n.endswith('weight')]
-    others = [p for n, p in module.named_parameters() if not n.endswith('weight')]
-    return [{'params': weights, 'weight_decay': weight_decay},
-            {'params': others, 'weight_decay': 0.0}]
-

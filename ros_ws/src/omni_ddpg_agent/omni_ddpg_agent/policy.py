@@ -72,7 +72,8 @@ def export_actor(path: str | Path, actor: Actor, meta: dict[str, Any]) -> None:
     """Write the deployable actor file. ``meta`` needs ``observation``, ``action_scale``,
     ``drive_mode``, ``control_dt`` and may add anything plain (task, settings...)."""
     payload = {'format': ACTOR_FORMAT, 'obs_size': actor.obs_size, 'act_size': actor.act_size,
-               'hidden': list(actor.hidden), 'state_dict': actor.state_dict(), **meta}
+               'hidden': list(actor.hidden),
+               'state_dict': {k: v.clone() for k, v in actor.state_dict().items()}, **meta}
     atomic_save(payload, path)
 
 

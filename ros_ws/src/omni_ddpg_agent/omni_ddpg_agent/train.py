@@ -30,7 +30,7 @@ from .policy import PolicyFileError, atomic_save, export_actor, safe_load
 from .rollout import PolicyController, rollout
 from .settings import TrainSettings, build_parser, settings_from_args
 
-CHECKPOINT_FORMAT = 'omni-ddpg-checkpoint/1'
+CHECKPOINT_FORMAT = 'omni-ddpg-checkpoint/2'  # 2: flat optimiser state
 
 
 class TrainingDiverged(RuntimeError):
@@ -109,13 +109,21 @@ class Trainer:
             'evals': json.dumps(self.evals), 'best_rmse': self.best_rmse,
             'wall_time': self.wall_before + (time.monotonic() - self._t0),
         }
+        if getattr(self, '_csv_file', None) is not None and not self._csv_file.closed:
+            self._csv_file.flush()  # the logs are at least as far as the checkpoint
+            self._writer.flush()
         atomic_save(state, self.out / 'checkpoint.pt')
 
     @classmethod
     def resume(cls, out: Path, steps: int | None = None) -> Trainer:
         state = safe_load(out / 'checkpoint.pt')
-        if not isinstance(state, dict) or state.get('format') != CHECKPOINT_FORMAT:
+        if not isinstance(state, dict) or not str(state.get('format', '')).startswith(
+                'omni-ddpg-checkpoint/'):
             raise PolicyFileError(f'{out}/checkpoint.pt: not an omni-train checkpoint')
+        if state['format'] != CHECKPOINT_FORMAT:
+            raise PolicyFileError(f'{out}/checkpoint.pt: written in format {state["format"]}, '
+                                  f'this version resumes {CHECKPOINT_FORMAT} only; start the '
+                                  'run again (its exported actors still load)')
         settings = TrainSettings.from_dict(state['settings'])
         if steps is not None:
             settings.steps = steps
@@ -137,7 +145,34 @@ class Trainer:
         t.evals = json.loads(state['evals'])
         t.best_rmse = float(state['best_rmse'])
         t.wall_before = float(state['wall_time'])
+        t._trim_logs()
         return t
+
+    def _trim_logs(self) -> None:
+        """Drop the log rows written after the checkpoint by the session that died: the
+        resumed run writes them again, so none is lost and none appears twice."""
+        def keep(path: Path, step_of) -> None:
+            if not path.exists():
+                return
+            lines = path.read_text().splitlines(keepends=True)
+            kept = [ln for ln in lines if step_of(ln) is None or step_of(ln) <= self.global_step]
+            if len(kept) != len(lines):
+                tmp = path.with_suffix(path.suffix + '.tmp')
+                tmp.write_text(''.join(kept))
+                tmp.replace(path)
+
+        def csv_step(line: str) -> int | None:
+            head = line.split(',', 1)[0]
+            return int(head) if head.isdigit() else None
+
+        def jsonl_step(line: str) -> int | None:
+            try:
+                return int(json.loads(line)['step'])
+            except (ValueError, KeyError, TypeError):
+                return None
+
+        keep(self.out / 'scalars.csv', csv_step)
+        keep(self.out / 'eval.jsonl', jsonl_step)
 
     # --- evaluation ---------------------------------------------------------------------
 
