@@ -8,8 +8,8 @@ rates 1e-3, Gaussian action noise of 0.1, the same task, reward and observation.
 keeps its documented defaults for everything else (one environment, one gradient step
 per environment step, learning_starts 100, buffer 1e6); ours keeps its defaults (8
 robots, 0.25 updates per step, learning_starts 5000). Both run with one torch thread.
-Evaluations (every 10,000 steps for ours, every 2,500 for SB3, the same deterministic
-rollout code) are not counted in the wall time.
+Evaluations (every 2,500 environment steps on both sides, the same deterministic rollout
+code) are not counted in the wall time.
 
     python bench/time_to_track.py [--quick] [--budget 300] [--seeds 0 1 2]
 """
@@ -49,7 +49,7 @@ def run_ours(seed: int, budget: float) -> dict:
     torch.set_num_threads(1)
     out = Path(tempfile.mkdtemp())
     s = TrainSettings(task='circle', seed=seed, steps=10_000_000, progress=False,
-                      out=str(out), checkpoint_every=10_000_000, eval_every=10_000)
+                      out=str(out), checkpoint_every=10_000_000, eval_every=2_500)
     t = Trainer(s, out)
     t.open_logs()
     evals, train_wall, t0 = [], 0.0, time.monotonic()

@@ -334,6 +334,13 @@ def test_truncated_or_foreign_files_are_clear_errors(tmp_path):
         ActorPolicy(tmp_path / 'text.pt')
     with pytest.raises(PolicyFileError, match='no such file'):
         ActorPolicy(tmp_path / 'missing.pt')
+    # a checkpoint of the earlier format is refused by name, not with a KeyError
+    ckpt = tmp_path / 'run' / 'checkpoint.pt'
+    state = safe_load(ckpt)
+    state['format'] = 'omni-ddpg-checkpoint/1'
+    torch.save(state, ckpt)
+    with pytest.raises(PolicyFileError, match='format omni-ddpg-checkpoint/1'):
+        Trainer.resume(tmp_path / 'run')
 
 
 # --- omni-eval -------------------------------------------------------------------------------

@@ -13,9 +13,14 @@ Design choices, all settings in `AgentConfig`:
 * TD3 (``algo='td3'``): twin critics with the minimum in the target, target policy
   smoothing (clipped Gaussian noise on the target action), delayed actor and target
   updates (every ``policy_delay`` critic updates).
-* Speed: soft target updates with fused ``torch._foreach`` calls under ``no_grad``;
-  the Adam optimisers are built with ``foreach`` kernels; the networks are small MLPs,
-  run single-threaded by the trainer (fastest on 2 cores).
+* Speed: at these sizes (128-128 MLPs, minibatches of 128-256) an autograd update is
+  bound by per-call overhead, not arithmetic. `Agent.update` therefore writes the forward
+  and backward passes of the MLPs out (about 30 matrix products and 50 other tensor calls
+  per DDPG update, no graph), keeps each network's parameters in one flat tensor
+  (`FlatParams`) so that Adam (`FlatAdam`) and the soft target update are a few calls on
+  whole networks, and samples a minibatch as one gather of contiguous replay rows. The
+  result equals the textbook autograd update to float64 rounding (a test runs both).
+  The trainer runs it single-threaded (fastest on 2 cores).
 """
 
 from __future__ import annotations
@@ -122,20 +127,23 @@ class Batch(NamedTuple):
 class ReplayBuffer:
     """Ring buffer of transitions, preallocated for its capacity in float32.
 
-    One transition costs ``4 * (2 * obs_size + act_size + 2)`` bytes (observation, next
-    observation, action, reward, done flag as float32): 136 bytes with the default
-    14-value observation, so 1e6 transitions take 136 MB.
+    One row per transition, ``[obs | action | reward | next_obs | done]``, so that a
+    minibatch is one gather of contiguous rows (``obs``, ``actions``... are column views of
+    the same array). One transition costs ``4 * (2 * obs_size + act_size + 2)`` bytes:
+    132 bytes with the default 14-value observation, so 1e6 transitions take 132 MB.
     """
 
     def __init__(self, capacity: int, obs_size: int, act_size: int, seed: int = 0) -> None:
         if capacity < 1:
             raise ValueError('capacity must be >= 1')
         self.capacity, self.obs_size, self.act_size = int(capacity), obs_size, act_size
-        self.obs = np.zeros((self.capacity, obs_size), dtype=np.float32)
-        self.next_obs = np.zeros((self.capacity, obs_size), dtype=np.float32)
-        self.actions = np.zeros((self.capacity, act_size), dtype=np.float32)
-        self.rewards = np.zeros(self.capacity, dtype=np.float32)
-        self.dones = np.zeros(self.capacity, dtype=np.float32)
+        o, a = obs_size, act_size
+        self.data = np.zeros((self.capacity, 2 * o + a + 2), dtype=np.float32)
+        self._cols = {'obs': slice(0, o), 'actions': slice(o, o + a),
+                      'rewards': o + a, 'next_obs': slice(o + a + 1, 2 * o + a + 1),
+                      'dones': 2 * o + a + 1}
+        for name, cols in self._cols.items():
+            setattr(self, name, self.data[:, cols])
         self.pos = 0
         self.size = 0
         self.rng = np.random.default_rng(seed)
@@ -146,8 +154,7 @@ class ReplayBuffer:
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self.obs, self.next_obs, self.actions, self.rewards,
-                                      self.dones))
+        return self.data.nbytes
 
     def add(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
             next_obs: np.ndarray, dones: np.ndarray) -> None:
@@ -160,26 +167,27 @@ class ReplayBuffer:
         self.size = int(min(self.size + n, self.capacity))
 
     def sample(self, batch_size: int) -> Batch:
+        """A minibatch drawn uniformly with replacement; the tensors are column views of
+        one gathered block."""
         idx = self.rng.integers(0, self.size, size=batch_size)
-        return Batch(torch.from_numpy(self.obs[idx]), torch.from_numpy(self.actions[idx]),
-                     torch.from_numpy(self.rewards[idx]), torch.from_numpy(self.next_obs[idx]),
-                     torch.from_numpy(self.dones[idx]))
+        rows = torch.from_numpy(self.data.take(idx, axis=0))
+        c = self._cols
+        return Batch(rows[:, c['obs']], rows[:, c['actions']], rows[:, c['rewards']],
+                     rows[:, c['next_obs']], rows[:, c['dones']])
 
     def state_dict(self) -> dict:
         n = self.size
-        return {'capacity': self.capacity, 'pos': self.pos, 'size': n,
-                'obs': torch.from_numpy(self.obs[:n].copy()),
-                'next_obs': torch.from_numpy(self.next_obs[:n].copy()),
-                'actions': torch.from_numpy(self.actions[:n].copy()),
-                'rewards': torch.from_numpy(self.rewards[:n].copy()),
-                'dones': torch.from_numpy(self.dones[:n].copy()),
-                'rng': _rng_state(self.rng)}
+        state = {'capacity': self.capacity, 'pos': self.pos, 'size': n,
+                 'rng': _rng_state(self.rng)}
+        for name in self._cols:
+            state[name] = torch.from_numpy(getattr(self, name)[:n].copy())
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         if int(state['capacity']) != self.capacity:
             raise ValueError('replay buffer capacity differs from the checkpoint')
         n = int(state['size'])
-        for name in ('obs', 'next_obs', 'actions', 'rewards', 'dones'):
+        for name in self._cols:
             getattr(self, name)[:n] = state[name].numpy()
         self.pos, self.size = int(state['pos']), n
         self.rng = _rng_from_state(state['rng'])
