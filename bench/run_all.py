@@ -16,7 +16,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 README = HERE.parent / 'README.md'
 BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate', 'recorder_rate', 'update_throughput',
-              'memory', 'inference_latency', 'time_to_track')
+              'denormals', 'memory', 'inference_latency', 'time_to_track')
 BEGIN, END = '<!-- bench:begin -->', '<!-- bench:end -->'
 
 
@@ -77,6 +77,14 @@ def table() -> str:
                         f"{fmt(f['plain_torch']['median'])} (plain PyTorch) | "
                         f"{f.get('ratio_to_sb3', float('nan')):.2f}x SB3 | "
                         f"{'>= 2x SB3' if key == 'ddpg_128x128' else ''} |")
+    dn = load('denormals')
+    if dn:
+        f = dn['figures']
+        rows.append(f"| paper preset after {dn['training_steps']:,} steps, "
+                    f"{100 * dn['subnormal_share_of_weights']:.0f} % of weights subnormal | "
+                    f"updates/s | {fmt(f['flush_on']['median'])} (flushed to zero, omni-train's "
+                    f"default) | {fmt(f['flush_off']['median'])} (not flushed) | "
+                    f"{dn['ratio_on_to_off']:.1f}x |  |")
     me = load('memory')
     if me:
         rows.append(f"| replay memory, {me['transitions']:,} transitions | resident bytes per "

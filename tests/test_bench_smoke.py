@@ -19,6 +19,7 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
     ('fixed_rate', ('jitter_ms', 'missed_ticks')),
     ('recorder_rate', ('runs', 'max_lossless_rate_hz')),
     ('update_throughput', ('figures', 'target')),
+    ('denormals', ('figures', 'ratio_on_to_off')),
     ('memory', ('ratio_to_raw', 'target')),
     ('inference_latency', ('actor', 'pid_baseline')),
     ('time_to_track', ('figures', 'target')),

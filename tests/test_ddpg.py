@@ -226,6 +226,18 @@ def test_presets_and_flags():
 
 # --- the trainer ------------------------------------------------------------------------------
 
+def test_the_trainer_flushes_subnormal_floats_unless_told_not_to(tmp_path):
+    subnormal = torch.tensor([1e-39])
+    assert float(subnormal[0]) > 0.0
+    try:
+        Trainer(tiny(), tmp_path / 'a')
+        assert float((subnormal * 1.0)[0]) == 0.0  # read as zero
+        Trainer(tiny(flush_denormals=False), tmp_path / 'b')
+        assert float((subnormal * 1.0)[0]) > 0.0
+    finally:
+        torch.set_flush_denormal(False)
+
+
 def test_same_seed_gives_the_same_losses_and_policy(tmp_path):
     runs = []
     for name, seed in (('a', 3), ('b', 3), ('c', 4)):

@@ -15,7 +15,7 @@ Design choices, all settings in `AgentConfig`:
   updates (every ``policy_delay`` critic updates).
 * Speed: at these sizes (128-128 MLPs, minibatches of 128-256) an autograd update is
   bound by per-call overhead, not arithmetic. `Agent.update` therefore writes the forward
-  and backward passes of the MLPs out (about 30 matrix products and 50 other tensor calls
+  and backward passes of the MLPs out (28 matrix products and about 50 other tensor calls
   per DDPG update, no graph), keeps each network's parameters in one flat tensor
   (`FlatParams`) so that Adam (`FlatAdam`) and the soft target update are a few calls on
   whole networks, and samples a minibatch as one gather of contiguous replay rows. The

@@ -120,6 +120,10 @@ class TrainSettings:
     """stop after this wall time (0: no limit)."""
     threads: int = 1
     """torch threads (1 is fastest for these network sizes on 2 cores)."""
+    flush_denormals: bool = True
+    """treat subnormal floats as zero (torch.set_flush_denormal, for the whole process):
+    weight decay and Adam's second moments otherwise leave subnormal values in the
+    networks that slow every matrix product, by 10x and more with the paper preset."""
     progress: bool = True
     """show a progress bar."""
 

@@ -73,6 +73,7 @@ class Trainer:
         self.s, self.out = settings, out
         out.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(settings.threads)
+        torch.set_flush_denormal(settings.flush_denormals)
         self.env = TrackingVecEnv(settings.envs, task_config(settings), seed=settings.seed)
         self.eval_task = task_config(settings, evaluation=True)
         self.agent = Agent(self.env.obs_size, 3, settings.agent_config(), seed=settings.seed)
