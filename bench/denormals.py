@@ -43,7 +43,8 @@ def main() -> None:
                     help='paper-preset training steps (not flushed) before timing')
     args = ap.parse_args()
     steps, n, repeats = (2_000, 10, 1) if args.quick else (args.steps, 100, 5)
-    out = Path(tempfile.mkdtemp())
+    tmp = tempfile.TemporaryDirectory()
+    out = Path(tmp.name)
     s = TrainSettings(**{**PRESETS['paper'], 'preset': 'paper', 'task': 'circle',
                          'steps': steps, 'learning_starts': 1000, 'flush_denormals': False,
                          'progress': False, 'out': str(out), 'eval_every': 10 ** 9,
@@ -67,6 +68,7 @@ def main() -> None:
                 t.agent.update(t.buffer.sample(s.batch_size))
             runs[key].append(n / (time.perf_counter() - t0))
     torch.set_flush_denormal(False)
+    tmp.cleanup()
     fig = {k: summary(v) for k, v in runs.items()}
     write('denormals', {
         'description': 'paper-preset DDPG updates/s from a trained state, subnormals '

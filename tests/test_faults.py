@@ -111,22 +111,22 @@ def test_trainer_killed_five_times_resumes_and_finishes(tmp_path):
             '--learning-starts', '1000', '--checkpoint-every', '3000', '--eval-every', '2000',
             '--updates-per-step', '0.5', '--no-progress']
     rng = random.Random(0)
-    kills, reached, resumed_from = 0, 0, []
+    kills, resumed_from = 0, []
     cmd = base + ['--out', str(out)]
     while kills < 5:
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         deadline = time.monotonic() + 120
-        while proc.poll() is None and _checkpoint_step(out) <= reached \
+        seen = _checkpoint_id(out)
+        while proc.poll() is None and _checkpoint_id(out) == seen \
                 and time.monotonic() < deadline:
-            time.sleep(0.05)
+            time.sleep(0.05)  # until this session writes its first checkpoint
         time.sleep(rng.uniform(0.0, 1.5))
         if proc.poll() is not None:
             break
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         kills += 1
-        reached = _checkpoint_step(out)  # never corrupt: it always loads
-        resumed_from.append(reached)
+        resumed_from.append(_checkpoint_step(out))  # never corrupt: it always loads
         cmd = [sys.executable, '-m', 'omni_ddpg_agent.train', '--resume', str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -142,6 +142,15 @@ def test_trainer_killed_five_times_resumes_and_finishes(tmp_path):
     with open(out / 'scalars.csv') as f:
         rows = [int(r['step']) for r in csv.DictReader(f) if r['tag'] == 'eval/rmse_m']
     assert rows == expected
+
+
+def _checkpoint_id(out: Path) -> tuple[int, int] | None:
+    """Changes with every checkpoint written (each is a new file renamed into place)."""
+    try:
+        st = (out / 'checkpoint.pt').stat()
+    except FileNotFoundError:
+        return None
+    return st.st_ino, st.st_mtime_ns
 
 
 def _checkpoint_step(out: Path) -> int:
@@ -229,9 +238,14 @@ def test_recorder_on_a_full_disk_stops_with_an_error(ros_context, executor, tmp_
     sim = SimNode(context=ros_context)
     executor.add_node(sim)
     deadline = time.monotonic() + 60
-    while proc.poll() is None and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    assert proc.poll() == 1, 'the recorder should stop with an error status'
+    try:
+        while proc.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        if proc.poll() is None:  # never leave the recorder running
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, 'the recorder should stop with an error status'
     err = proc.stderr.read()
     assert 'recording stopped' in err and 'File too large' in err
     from omni_msgs_util import bag

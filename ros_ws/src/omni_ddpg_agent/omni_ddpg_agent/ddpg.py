@@ -262,22 +262,20 @@ class FlatParams:
     """
 
     def __init__(self, modules: list[nn.Module], weight_decay: float = 0.0) -> None:
-        params = [p for m in modules for p in m.parameters()]
-        self.flat = torch.cat([p.detach().reshape(-1) for p in params])
+        named = [(n, p) for m in modules for n, p in m.named_parameters()]
+        self.params = [p for _, p in named]
+        self.flat = torch.cat([p.detach().reshape(-1) for p in self.params])
         self.grad = torch.zeros_like(self.flat)
-        decay = torch.zeros_like(self.flat)
-        self.params, self.grads, offset = [], [], 0
-        for m in modules:
-            for name, p in m.named_parameters():
-                n = p.numel()
-                p.data = self.flat[offset:offset + n].view_as(p)
-                p.requires_grad_(False)
-                if name.endswith('weight'):
-                    decay[offset:offset + n] = weight_decay
-                self.params.append(p)
-                self.grads.append(self.grad[offset:offset + n].view_as(p))
-                offset += n
-        self.decay = decay if weight_decay > 0.0 else None
+        self.decay = torch.zeros_like(self.flat) if weight_decay > 0.0 else None
+        self.grads, offset = [], 0
+        for name, p in named:
+            n = p.numel()
+            p.data = self.flat[offset:offset + n].view_as(p)
+            p.requires_grad_(False)
+            if self.decay is not None and name.endswith('weight'):
+                self.decay[offset:offset + n] = weight_decay
+            self.grads.append(self.grad[offset:offset + n].view_as(p))
+            offset += n
 
     def layers(self, first: int, count: int) -> list[tuple[torch.Tensor, ...]]:
         """(weight, bias, weight gradient, bias gradient) of ``count`` linear layers from
@@ -314,7 +312,7 @@ class FlatAdam:
 
     def state_dict(self) -> dict:
         return {'exp_avg': self.exp_avg.clone(), 'exp_avg_sq': self.exp_avg_sq.clone(),
-                'steps': self.steps, 'lr': self.lr, 'betas': list(self.betas), 'eps': self.eps}
+                'steps': self.steps}
 
     def load_state_dict(self, state: dict) -> None:
         if state['exp_avg'].shape != self.exp_avg.shape:
@@ -382,7 +380,6 @@ class Agent:
     def __init__(self, obs_size: int, act_size: int, config: AgentConfig,
                  seed: int = 0) -> None:
         self.config = config
-        self.obs_size, self.act_size = obs_size, act_size
         torch.manual_seed(seed)
         h = config.hidden
         self.actor = Actor(obs_size, act_size, h)

@@ -95,6 +95,8 @@ class Trainer:
         self.best_rmse = math.inf
         self.wall_before = 0.0  # wall time of earlier sessions of a resumed run
         self.stop_reason = ''
+        self._csv_file: Any = None  # the logs, opened by open_logs
+        self._writer: Any = None
 
     # --- checkpoints --------------------------------------------------------------------
 
@@ -110,7 +112,7 @@ class Trainer:
             'evals': json.dumps(self.evals), 'best_rmse': self.best_rmse,
             'wall_time': self.wall_before + (time.monotonic() - self._t0),
         }
-        if getattr(self, '_csv_file', None) is not None and not self._csv_file.closed:
+        if self._csv_file is not None and not self._csv_file.closed:
             self._csv_file.flush()  # the logs are at least as far as the checkpoint
             self._writer.flush()
         atomic_save(state, self.out / 'checkpoint.pt')
