@@ -16,7 +16,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 README = HERE.parent / 'README.md'
 BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate', 'recorder_rate', 'update_throughput',
-              'denormals', 'memory', 'inference_latency', 'time_to_track')
+              'denormals', 'memory', 'inference_latency', 'time_to_track', 'defaults_sweep')
 BEGIN, END = '<!-- bench:begin -->', '<!-- bench:end -->'
 
 
@@ -27,6 +27,12 @@ def load(name: str) -> dict | None:
 
 def fmt(v: float) -> str:
     return f'{v:,.0f}' if v >= 100 else f'{v:.3g}'
+
+
+def wall_cell(v: dict, budget: float) -> str:
+    """A censored median wall time ('>=' when seeds missed within the budget)."""
+    return (f"{'>= ' if v['median_wall_s'] >= budget else ''}"
+            f"{v['median_wall_s']:.0f} s ({v['reached']} seeds)")
 
 
 def table() -> str:
@@ -97,19 +103,30 @@ def table() -> str:
         rows.append(f"| agent_node at 50 Hz, odometry in -> command out | p50 / p99 latency | "
                     f"{a['p50_us']:.0f} / {a['p99_us']:.0f} us (actor) | {p['p50_us']:.0f} / "
                     f"{p['p99_us']:.0f} us (PID) | | |")
-    tt = load('time_to_track')
-    if tt:
+    variants = sorted(p.stem for p in (HERE / 'results').glob('time_to_track.*.json')
+                      if not p.stem.endswith('.quick'))
+    for tt in filter(None, map(load, ['time_to_track', *variants])):
+        changed = ''.join(f', both with {k}={v}' for k, v in tt.get('overrides', {}).items())
+        budget = tt['budget_s']
         for thr, f in tt['figures'].items():
-            def cell(k, f=f):
-                v = f[k]
-                return (f"{'>= ' if v['median_wall_s'] >= tt['budget_s'] else ''}"
-                        f"{v['median_wall_s']:.0f} s ({v['reached']} seeds)")
             sp = f.get('speedup_vs_faster_peer')
             sp_txt = '-' if sp is None else (f"{'>= ' if f.get('speedup_is_lower_bound') else ''}"
                                               f'{sp:.1f}x')
-            rows.append(f"| time to track, circle {thr}, {len(tt['seeds'])} seeds | median "
-                        f"training wall time | {cell('ours')} | {cell('sb3_ddpg')} (SB3 DDPG), "
-                        f"{cell('sb3_td3')} (SB3 TD3) | {sp_txt} | >= 5x |")
+            rows.append(f"| time to track{changed}, circle {thr}, {len(tt['seeds'])} seeds | "
+                        f"median training wall time | {wall_cell(f['ours'], budget)} | "
+                        f"{wall_cell(f['sb3_ddpg'], budget)} (SB3 DDPG), "
+                        f"{wall_cell(f['sb3_td3'], budget)} (SB3 TD3) | {sp_txt} | >= 5x |")
+    ds = load('defaults_sweep')
+    if ds:
+        base_name, *others = ds['figures']
+        seeds = f"seeds {ds['seeds'][0]}-{ds['seeds'][-1]}"
+        for thr, base in ds['figures'][base_name].items():
+            for name in others:
+                other = ds['figures'][name][thr]
+                rows.append(f"| omni-train defaults against {name}, circle {thr}, {seeds} | "
+                            f"median training wall time | {wall_cell(base, ds['budget_s'])} | "
+                            f"{wall_cell(other, ds['budget_s'])} | "
+                            f"{other['median_wall_s'] / base['median_wall_s']:.1f}x | |")
     return '\n'.join(rows)
 
 

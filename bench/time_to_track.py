@@ -3,15 +3,19 @@ the circle reaches RMSE <= 5 cm and <= 2 cm, for omni-train against Stable-Basel
 DDPG and TD3 training on OmniTrack-v0, 3 seeds each, a fixed wall-time budget, in the
 same run.
 
-Same values on both sides: network 128-128, batch 256, gamma 0.99, tau 0.005, learning
-rates 1e-3, Gaussian action noise of 0.1, the same task, reward and observation. SB3
-keeps its documented defaults for everything else (one environment, one gradient step
-per environment step, learning_starts 100, buffer 1e6); ours keeps its defaults (8
-robots, 0.25 updates per step, learning_starts 5000). Both run with one torch thread.
+Same values on both sides, read from omni-train's defaults: network 128-128, batch 128,
+gamma 0.99, tau 0.005, learning rates 1e-3, Gaussian action noise of 0.1, critic updates
+per actor and target update (1 for DDPG, 2 for TD3: SB3's own values too; set on the
+model from ours, since SB3's DDPG constructor takes none), the same task, reward and
+observation. SB3 keeps its documented defaults for everything else (one
+environment, one gradient step per environment step, learning_starts 100, buffer 1e6);
+ours keeps its defaults (8 robots, 0.25 updates per step, learning_starts 5000). Both
+run with one torch thread.
 Evaluations (every 2,500 environment steps on both sides, the same deterministic rollout
 code) are not counted in the wall time.
 
     python bench/time_to_track.py [--quick] [--budget 300] [--seeds 0 1 2]
+        [--set FIELD=VALUE ...]   (the same comparison with other settings on both sides)
 """
 
 from __future__ import annotations
@@ -36,21 +40,29 @@ def _first_hits(evals: list[dict]) -> dict:
     out = {}
     for thr in THRESHOLDS:
         hit = next((e for e in evals if e['rmse_m'] <= thr), None)
-        out[f'{thr:g}'] = None if hit is None else {'wall_s': hit['train_wall_s'],
-                                                    'steps': hit['step']}
+        out[f'{thr:g}'] = None if hit is None else {
+            'wall_s': hit['train_wall_s'], 'steps': hit['step'], 'updates': hit['updates']}
     return out
 
 
-def run_ours(seed: int, budget: float) -> dict:
+def run_ours(seed: int, budget: float, overrides: dict | None = None) -> dict:
+    """omni-train's defaults (and ``overrides``, TrainSettings fields) on the circle until
+    2 cm or ``budget`` s of training wall time."""
     import torch
 
     from omni_ddpg_agent.settings import TrainSettings
     from omni_ddpg_agent.train import Trainer
     torch.set_num_threads(1)
-    out = Path(tempfile.mkdtemp())
-    s = TrainSettings(task='circle', seed=seed, steps=10_000_000, progress=False,
-                      out=str(out), checkpoint_every=10_000_000, eval_every=2_500)
-    t = Trainer(s, out)
+    with tempfile.TemporaryDirectory() as out:
+        s = TrainSettings(task='circle', seed=seed, steps=10_000_000, progress=False,
+                          out=out, checkpoint_every=10_000_000, eval_every=2_500,
+                          **(overrides or {}))
+        s.validate()
+        return _train_until_tracking(Trainer(s, Path(out)), budget)
+
+
+def _train_until_tracking(t, budget: float) -> dict:
+    s = t.s
     t.open_logs()
     evals, train_wall, t0 = [], 0.0, time.monotonic()
     try:
@@ -59,8 +71,8 @@ def run_ours(seed: int, budget: float) -> dict:
             if t.global_step % s.eval_every < s.envs:
                 train_wall += time.monotonic() - t0
                 row = t.evaluate()
-                evals.append({'step': t.global_step, 'train_wall_s': train_wall,
-                              'rmse_m': row['rmse_m']})
+                evals.append({'step': t.global_step, 'updates': t.agent.updates,
+                              'train_wall_s': train_wall, 'rmse_m': row['rmse_m']})
                 if row['rmse_m'] <= min(THRESHOLDS):
                     break
                 t0 = time.monotonic()
@@ -69,7 +81,8 @@ def run_ours(seed: int, budget: float) -> dict:
     return {'evals': evals, 'hits': _first_hits(evals)}
 
 
-def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500) -> dict:
+def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500,
+            overrides: dict | None = None) -> dict:
     import gymnasium as gym
     import numpy as np
     import torch
@@ -79,13 +92,19 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500) -> dic
 
     import omni_sim.envs  # noqa: F401
     from omni_ddpg_agent.rollout import PolicyController, rollout
+    from omni_ddpg_agent.settings import TrainSettings
     from omni_sim.tracking import TaskConfig
     torch.set_num_threads(1)
+    ours = TrainSettings(task='circle', algo=algo, **(overrides or {}))
+    assert ours.actor_lr == ours.critic_lr and ours.noise == 'gaussian'
     env = gym.make('OmniTrack-v0', task='circle')
     cls = TD3 if algo == 'td3' else DDPG
-    model = cls('MlpPolicy', env, policy_kwargs={'net_arch': [128, 128]}, batch_size=256,
-                learning_rate=1e-3, gamma=0.99, tau=0.005, seed=seed, device='cpu',
-                action_noise=NormalActionNoise(np.zeros(3), 0.1 * np.ones(3)), verbose=0)
+    sigma = ours.noise_sigma * np.ones(3)
+    model = cls('MlpPolicy', env, policy_kwargs={'net_arch': list(ours.hidden)},
+                batch_size=ours.batch_size, learning_rate=ours.actor_lr, gamma=ours.gamma,
+                tau=ours.tau, seed=seed, device='cpu',
+                action_noise=NormalActionNoise(np.zeros(3), sigma), verbose=0)
+    model.policy_delay = ours.agent_config().policy_delay  # SB3's DDPG constructor fixes 1
     evals: list[dict] = []
     task = TaskConfig(task='circle')
 
@@ -99,8 +118,8 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500) -> dic
             self.train_wall += time.monotonic() - self.t0
             policy = PolicyController(lambda o: model.predict(o, deterministic=True)[0], 40.0)
             rmse = rollout(policy, task)['metrics']['rmse_m']
-            evals.append({'step': self.num_timesteps, 'train_wall_s': self.train_wall,
-                          'rmse_m': rmse})
+            evals.append({'step': self.num_timesteps, 'updates': model._n_updates,
+                          'train_wall_s': self.train_wall, 'rmse_m': rmse})
             self.t0 = time.monotonic()
             return self.train_wall < budget and rmse > min(THRESHOLDS)
 
@@ -122,7 +141,9 @@ def summarize(table: dict[str, dict], budget: float) -> dict[str, dict]:
                          f'{len(walls)}', 'median_wall_s': med,
                          'median_is_lower_bound': med >= budget,
                          'steps': [r['hits'][thr]['steps'] if r['hits'][thr] else None
-                                   for r in runs.values()]}
+                                   for r in runs.values()],
+                         'updates': [(r['hits'][thr] or {}).get('updates')
+                                     for r in runs.values()]}
         peer = min((row[k] for k in ('sb3_ddpg', 'sb3_td3')), key=lambda v: v['median_wall_s'])
         ours = row['ours']
         row['speedup_vs_faster_peer'] = peer['median_wall_s'] / ours['median_wall_s']
@@ -132,11 +153,41 @@ def summarize(table: dict[str, dict], budget: float) -> dict[str, dict]:
     return figures
 
 
+def target(figures: dict[str, dict]) -> dict[str, Any]:
+    """The issue's target: at least 5x sooner than the faster peer at each threshold."""
+    ratios = {thr: f['speedup_vs_faster_peer'] for thr, f in figures.items()}
+    return {'speedup_min': 5.0, 'measured': ratios,
+            'met': all(r is not None and r >= 5.0 for r in ratios.values())}
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``['batch_size=256', ...]`` -> TrainSettings fields with their types."""
+    from omni_ddpg_agent.settings import TrainSettings
+    defaults, out = TrainSettings(), {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        if not sep or not hasattr(defaults, key):
+            raise SystemExit(f'--set takes FIELD=VALUE with a TrainSettings field, got {item!r}')
+        out[key] = type(getattr(defaults, key))(value)
+    return out
+
+
+def run_jobs(worker, jobs: list[tuple], parallel: int) -> dict[str, dict[str, dict]]:
+    """Run ``worker(job) -> (name, seed, result)`` over ``jobs`` in ``parallel`` spawned
+    processes; the results as ``{name: {seed: result}}``."""
+    with mp.get_context('spawn').Pool(parallel) as pool:
+        results = pool.map(worker, jobs)
+    table: dict[str, dict] = {}
+    for name, seed, r in results:
+        table.setdefault(name, {})[str(seed)] = r
+    return table
+
+
 def _worker(args):
-    kind, seed, budget = args
+    kind, seed, budget, overrides = args
     if kind == 'ours':
-        return kind, seed, run_ours(seed, budget)
-    return kind, seed, run_sb3(kind.split('_')[1], seed, budget)
+        return kind, seed, run_ours(seed, budget, overrides)
+    return kind, seed, run_sb3(kind.split('_')[1], seed, budget, overrides=overrides)
 
 
 def main() -> None:
@@ -145,33 +196,31 @@ def main() -> None:
     ap.add_argument('--budget', type=float, default=300.0, help='training wall s per run')
     ap.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2])
     ap.add_argument('--jobs', type=int, default=2, help='runs in parallel (one core each)')
-    ap.add_argument('--resummarize', action='store_true',
-                    help='recompute the figures of bench/results/time_to_track.json')
+    ap.add_argument('--set', nargs='+', default=[], metavar='FIELD=VALUE',
+                    help='change omni-train settings on both sides (e.g. batch_size=256); '
+                    'the results go to time_to_track.FIELD-VALUE.json')
+    ap.add_argument('--resummarize', metavar='JSON',
+                    help='recompute the figures of a results file')
     args = ap.parse_args()
     if args.resummarize:
-        path = Path(__file__).resolve().parent / 'results' / 'time_to_track.json'
+        path = Path(args.resummarize)
         d = json.loads(path.read_text())
         d['figures'] = summarize(d['runs'], d['budget_s'])
-        two = d['figures']['rmse<=0.02m']['speedup_vs_faster_peer']
-        d['target'] = {'speedup_min': 5.0, 'measured_at_2cm': two, 'met': bool(two >= 5.0)}
+        d['target'] = target(d['figures'])
         path.write_text(json.dumps(d, indent=2) + '\n')
         print(json.dumps(d['figures'], indent=2))
         return
+    overrides = parse_overrides(args.set)
+    name = 'time_to_track' + ''.join(f'.{k}-{v}' for k, v in overrides.items())
     seeds, budget = ([0], 10.0) if args.quick else (args.seeds, args.budget)
-    jobs = [(k, s, budget) for s in seeds for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
-    with mp.get_context('spawn').Pool(args.jobs) as pool:
-        results = pool.map(_worker, jobs)
-    table: dict[str, dict] = {}
-    for kind, seed, r in results:
-        table.setdefault(kind, {})[str(seed)] = r
+    jobs = [(k, s, budget, overrides) for s in seeds for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
+    table = run_jobs(_worker, jobs, args.jobs)
     figures = summarize(table, budget)
-    two = figures['rmse<=0.02m'].get('speedup_vs_faster_peer')
-    write('time_to_track', {
+    write(name, {
         'description': 'wall time to RMSE thresholds on the circle: omni-train vs SB3',
         'versions': versions('torch', 'stable-baselines3', 'gymnasium'),
-        'budget_s': budget, 'seeds': seeds, 'parallel_jobs': args.jobs, 'figures': figures,
-        'target': {'speedup_min': 5.0, 'measured_at_2cm': two,
-                   'met': bool(two is not None and two >= 5.0)},
+        'budget_s': budget, 'seeds': seeds, 'parallel_jobs': args.jobs,
+        'overrides': overrides, 'figures': figures, 'target': target(figures),
         'runs': json.loads(json.dumps(table)),
     }, args.quick)
 

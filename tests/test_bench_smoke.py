@@ -23,6 +23,7 @@ BENCH = Path(__file__).resolve().parents[1] / 'bench'
     ('memory', ('ratio_to_raw', 'target')),
     ('inference_latency', ('actor', 'pid_baseline')),
     ('time_to_track', ('figures', 'target')),
+    ('defaults_sweep', ('figures', 'variants')),
     ('soak', ('missed_ticks', 'bag_complete')),
 ])
 def test_benchmark_quick_run_writes_its_json(name, keys):

@@ -148,16 +148,21 @@ def _autograd_update(nets, opts, batch, cfg, generator, updates):
 @pytest.mark.parametrize('algo,clip,method,wd', [
     ('ddpg', 0.0, 'l2norm', 0.0), ('ddpg', 0.05, 'l2norm', 1e-3),
     ('td3', 0.05, 'global-l2norm', 1e-2), ('td3', 0.0, 'l2norm', 0.0)])
-def test_update_matches_the_autograd_update(algo, clip, method, wd):
-    """The written-out forward/backward passes, flat Adam and flat soft update give what
-    autograd and torch.optim.Adam give, to float64 rounding, over several updates."""
-    from omni_ddpg_agent.ddpg import Actor, QNetwork
+@pytest.mark.parametrize('fused', [True, False], ids=['fused-adam', 'adam-in-seven-calls'])
+def test_update_matches_the_autograd_update(algo, clip, method, wd, fused):
+    """The written-out forward/backward passes, flat Adam (the fused kernel and the
+    fallback) and flat soft update give what autograd and torch.optim.Adam give, to
+    float64 rounding, over several updates."""
+    from omni_ddpg_agent.ddpg import Actor, FlatAdam, QNetwork
     old = torch.get_default_dtype()
     torch.set_default_dtype(torch.float64)
     try:
         cfg = AgentConfig(algo=algo, hidden=(16, 8), tau=0.1, weight_decay=wd, grad_clip=clip,
                           grad_clip_method=method, policy_delay=2 if algo == 'td3' else 1)
         agent = Agent(5, 3, cfg, seed=0)
+        assert agent.critic_optimizer.fused == hasattr(torch, '_fused_adam_')
+        agent.actor_optimizer = FlatAdam(agent.actor_params, cfg.actor_lr, fused=fused)
+        agent.critic_optimizer = FlatAdam(agent.critic_params, cfg.critic_lr, fused=fused)
         actor, actor_t = Actor(5, 3, cfg.hidden), Actor(5, 3, cfg.hidden)
         n_q = len(agent.qfs)
         qfs = torch.nn.ModuleList([QNetwork(5, 3, cfg.hidden) for _ in range(n_q)])
@@ -191,6 +196,25 @@ def test_update_matches_the_autograd_update(algo, clip, method, wd):
         torch.set_default_dtype(old)
 
 
+@pytest.mark.parametrize('algo', ['ddpg', 'td3'])
+def test_an_update_without_its_losses_is_the_same_update(algo):
+    agents = [Agent(4, 3, AgentConfig(algo=algo, hidden=(8, 8)), seed=0) for _ in range(2)]
+    buf = ReplayBuffer(100, 4, 3)
+    rng = np.random.default_rng(0)
+    buf.add(rng.normal(size=(100, 4)), rng.uniform(-1, 1, (100, 3)), rng.normal(size=100),
+            rng.normal(size=(100, 4)), np.zeros(100))
+    for _ in range(4):
+        batch = buf.sample(16)
+        full, bare = agents[0].update(batch), agents[1].update(batch, stats=False)
+        assert math.isfinite(full['qf_loss']) and math.isnan(bare['qf_loss'])
+        assert math.isnan(bare['qf1_values'])
+    for a, b in zip(agents[0].state_dict()['qfs'].values(),
+                    agents[1].state_dict()['qfs'].values()):
+        assert torch.equal(a, b)
+    assert all(torch.equal(a, b) for a, b in zip(actor_params(agents[0]),
+                                                 actor_params(agents[1])))
+
+
 def test_td3_has_twin_critics_and_delays_the_actor():
     agent = Agent(4, 3, AgentConfig(algo='td3', policy_delay=2, hidden=(8,)), seed=0)
     assert len(agent.qfs) == 2
@@ -222,6 +246,19 @@ def test_presets_and_flags():
     with pytest.raises(ValueError):
         settings_from_args(ap.parse_args(['--preset', 'nope']))
     assert settings_from_args(ap.parse_args(['--no-progress'])).progress is False
+
+
+def test_policy_delay_zero_means_the_textbook_value_and_a_flag_overrides_it():
+    ap = build_parser('omni-train', '')
+    delay = {args: settings_from_args(ap.parse_args(args.split())).agent_config().policy_delay
+             for args in ('--algo ddpg', '--algo td3', '--algo ddpg --preset paper',
+                          '--algo td3 --preset paper', '--algo ddpg --policy-delay 2',
+                          '--algo td3 --policy-delay 1')}
+    assert delay == {'--algo ddpg': 1, '--algo td3': 2, '--algo ddpg --preset paper': 1,
+                     '--algo td3 --preset paper': 2, '--algo ddpg --policy-delay 2': 2,
+                     '--algo td3 --policy-delay 1': 1}
+    with pytest.raises(ValueError, match='policy_delay'):
+        settings_from_args(ap.parse_args(['--policy-delay', '-1']))
 
 
 # --- the trainer ------------------------------------------------------------------------------

@@ -19,8 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
 README = ROOT / 'README.md'
 BEGIN, END = '<!-- results:begin -->', '<!-- results:end -->'
-LEARNED = [('DDPG, default preset', 'ddpg'), ('DDPG, paper preset', 'ddpg_paper'),
-           ('TD3, default preset', 'td3')]
+LEARNED = [('DDPG, default preset', 'ddpg_batch128'), ('DDPG, batch 256 (shipped)', 'ddpg'),
+           ('DDPG, paper preset', 'ddpg_paper'), ('TD3, default preset', 'td3')]
 CLASSICAL = [('PID (world frame, feedforward)', 'pid'),
              ('computed torque (nominal model)', 'computed-torque')]
 

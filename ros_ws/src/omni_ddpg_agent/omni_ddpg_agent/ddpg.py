@@ -13,14 +13,15 @@ Design choices, all settings in `AgentConfig`:
 * TD3 (``algo='td3'``): twin critics with the minimum in the target, target policy
   smoothing (clipped Gaussian noise on the target action), delayed actor and target
   updates (every ``policy_delay`` critic updates).
-* Speed: at these sizes (128-128 MLPs, minibatches of 128-256) an autograd update is
-  bound by per-call overhead, not arithmetic. `Agent.update` therefore writes the forward
-  and backward passes of the MLPs out (28 matrix products and about 50 other tensor calls
-  per DDPG update, no graph), keeps each network's parameters in one flat tensor
-  (`FlatParams`) so that Adam (`FlatAdam`) and the soft target update are a few calls on
-  whole networks, and samples a minibatch as one gather of contiguous replay rows. The
-  result equals the textbook autograd update to float64 rounding (a test runs both).
-  The trainer runs it single-threaded (fastest on 2 cores).
+* Speed: at these sizes (128-128 MLPs, minibatches of 128) an autograd update is bound
+  by per-call overhead, not arithmetic. `Agent.update` therefore writes the forward and
+  backward passes of the MLPs out (28 matrix products and about 50 other tensor calls
+  per DDPG update with its actor step, no graph), keeps each network's parameters in one
+  flat tensor (`FlatParams`) so that Adam (`FlatAdam`, PyTorch's fused Adam kernel) and
+  the soft target update are one call each on a whole network, samples a minibatch as
+  one gather of contiguous replay rows, and computes the reported losses only when asked
+  (``stats``). The result equals the textbook autograd update to float64 rounding (a
+  test runs both). The trainer runs it single-threaded (fastest on 2 cores).
 """
 
 from __future__ import annotations
@@ -287,15 +288,22 @@ class FlatParams:
 
 class FlatAdam:
     """Adam (Kingma & Ba; ``torch.optim.Adam``'s update, with L2 weight decay added to the
-    gradient) on one `FlatParams`: a handful of tensor calls per step, whatever the
-    number of layers."""
+    gradient) on one `FlatParams`: one or a handful of tensor calls per step, whatever the
+    number of layers.
+
+    The step is PyTorch's fused Adam kernel (what ``torch.optim.Adam(fused=True)`` calls)
+    where this torch has it, otherwise the same arithmetic in seven tensor calls
+    (``fused=False`` forces those).
+    """
 
     def __init__(self, params: FlatParams, lr: float, betas: tuple[float, float] = (0.9, 0.999),
-                 eps: float = 1e-8) -> None:
+                 eps: float = 1e-8, fused: bool | None = None) -> None:
         self.p, self.lr, self.betas, self.eps = params, lr, betas, eps
         self.exp_avg = torch.zeros_like(params.flat)
         self.exp_avg_sq = torch.zeros_like(params.flat)
-        self._denom = torch.zeros_like(params.flat)
+        self.fused = hasattr(torch, '_fused_adam_') if fused is None else fused
+        self._denom = None if self.fused else torch.zeros_like(params.flat)
+        self._step = torch.zeros((), dtype=params.flat.dtype)  # the fused kernel's step
         self.steps = 0
 
     def step(self) -> None:
@@ -304,6 +312,12 @@ class FlatAdam:
         if self.p.decay is not None:
             grad.addcmul_(flat, self.p.decay)
         self.steps += 1
+        if self.fused:
+            self._step.fill_(self.steps)
+            torch._fused_adam_([flat], [grad], [self.exp_avg], [self.exp_avg_sq], [],
+                               [self._step], amsgrad=False, lr=self.lr, beta1=b1, beta2=b2,
+                               weight_decay=0.0, eps=self.eps, maximize=False)
+            return
         self.exp_avg.lerp_(grad, 1.0 - b1)
         self.exp_avg_sq.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
         torch.sqrt(self.exp_avg_sq, out=self._denom)
@@ -411,8 +425,10 @@ class Agent:
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic action(s) for observation(s)."""
-        return self.actor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+        """Deterministic actions ``(N, act)`` for observations ``(N, obs)``."""
+        x = torch.as_tensor(obs, dtype=torch.float32)
+        out = _forward(self._actor, x.reshape(-1, x.shape[-1]), tanh=True)[-1]
+        return out.reshape(x.shape[:-1] + out.shape[-1:]).numpy()
 
     def _clip(self, params: FlatParams) -> None:
         c = self.config
@@ -427,8 +443,12 @@ class Agent:
             torch._foreach_mul_(params.grads, scale)
 
     @torch.no_grad()
-    def update(self, batch: Batch) -> dict[str, float]:
-        """One gradient step of the critic(s), and of the actor every ``policy_delay``."""
+    def update(self, batch: Batch, stats: bool = True) -> dict[str, float]:
+        """One gradient step of the critic(s), and of the actor every ``policy_delay``.
+
+        Returns the critic loss, the first critic's mean value and the last actor loss;
+        with ``stats=False`` they are not computed (NaN; the trainer asks for them only on
+        the updates whose losses it checks or logs)."""
         c = self.config
         obs, actions, rewards, next_obs, dones = batch
         # target: r + gamma (1 - done) min_k Q'_k(s', mu'(s') [+ clipped noise])
@@ -446,13 +466,14 @@ class Agent:
         # critic(s): mean squared TD error, summed over the critics
         x = torch.cat([obs, actions], dim=1)
         scale = 2.0 / len(obs)
-        qf_loss = 0.0
+        qf_loss = qf1_values = math.nan
         for k, layers in enumerate(self._qfs):
             acts = _forward(layers, x)
-            if k == 0:
-                qf1_values = float(acts[-1].mean())
+            if stats and k == 0:
+                qf1_values, qf_loss = float(acts[-1].mean()), 0.0
             diff = acts[-1].sub_(next_q_value)
-            qf_loss += float(torch.dot(diff.view(-1), diff.view(-1))) / len(obs)
+            if stats:
+                qf_loss += float(torch.dot(diff.view(-1), diff.view(-1))) / len(obs)
             _backward(layers, acts, diff.mul_(scale))
         self._clip(self.critic_params)
         self.critic_optimizer.step()
@@ -462,7 +483,8 @@ class Agent:
             # actor: maximise Q_1(s, mu(s)) with the critic just updated
             pi = _forward(self._actor, obs, tanh=True)
             q_acts = _forward(self._qfs[0], torch.cat([obs, pi[-1]], dim=1))
-            self.last_actor_loss = -float(q_acts[-1].mean())
+            if stats:
+                self.last_actor_loss = -float(q_acts[-1].mean())
             grad_q = torch.full_like(q_acts[-1], -1.0 / len(obs))
             grad_a = _backward(self._qfs[0], q_acts, grad_q, params=False,
                                input_cols=self._act_cols)

@@ -13,7 +13,7 @@ Presets:
   paper gives no network sizes; MATLAB's examples use 400-300, which this preset takes.
 * ``default``: what learns fastest here (see the package README for the measurements):
   a smaller 128-128 network (more updates per second on 2 cores), tau 5e-3 (targets
-  follow 5x sooner), batch 256, Gaussian noise of 0.1, no gradient clipping or weight
+  follow 5x sooner), batch 128, Gaussian noise of 0.1, no gradient clipping or weight
   decay (neither helped), 8 parallel robots with start-pose noise so that the buffer
   holds varied errors from the first episodes.
 """
@@ -72,7 +72,7 @@ class TrainSettings:
     """gradient threshold (0: off)."""
     grad_clip_method: str = 'l2norm'
     """'l2norm' (per tensor, MATLAB) or 'global-l2norm'."""
-    batch_size: int = 256
+    batch_size: int = 128
     """minibatch size."""
     buffer_size: int = 1_000_000
     """replay buffer capacity, transitions."""
@@ -89,7 +89,7 @@ class TrainSettings:
     noise_ts: float = 1.0
     """OU sample time (MATLAB's Ts)."""
     policy_delay: int = 0
-    """critic updates per actor update (0: 1 for DDPG, 2 for TD3)."""
+    """critic updates per actor and target update (0: 1 for DDPG, 2 for TD3)."""
     target_noise: float = 0.2
     """TD3 target smoothing noise std, action units."""
     target_noise_clip: float = 0.5

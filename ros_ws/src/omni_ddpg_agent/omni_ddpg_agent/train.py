@@ -278,7 +278,10 @@ class Trainer:
         self.update_debt += self.s.updates_per_step * self.s.envs
         while self.update_debt >= 1.0:
             self.update_debt -= 1.0
-            self.last_losses = self.agent.update(self.buffer.sample(self.s.batch_size))
+            last = self.update_debt < 1.0  # the losses of the last update are checked
+            losses = self.agent.update(self.buffer.sample(self.s.batch_size), stats=last)
+            if last:
+                self.last_losses = losses
         losses = self.last_losses
         if losses and not all(math.isfinite(v) for k, v in losses.items()
                               if k != 'actor_loss' or self.agent.updates > 1):

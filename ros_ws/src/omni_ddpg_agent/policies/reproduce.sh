@@ -10,7 +10,8 @@ set -euo pipefail
 here=ros_ws/src/omni_ddpg_agent/policies  # run from the repository root
 bin=${VENV:-.venv}/bin
 declare -A CMD=(
-  [circle_ddpg]='--task circle --algo ddpg --seed 0 --steps 250000'
+  [circle_ddpg]='--task circle --algo ddpg --seed 0 --steps 250000 --batch-size 256'
+  [circle_ddpg_batch128]='--task circle --algo ddpg --seed 0 --steps 250000'
   [point_ddpg]='--task point --algo ddpg --seed 0 --steps 150000'
   [circle_td3]='--task circle --algo td3 --seed 0 --steps 250000'
   [point_td3]='--task point --algo td3 --seed 0 --steps 150000'
@@ -18,7 +19,8 @@ declare -A CMD=(
   [point_ddpg_paper]='--task point --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
 )
 names=("$@")
-[ ${#names[@]} -gt 0 ] || names=(circle_ddpg point_ddpg circle_td3 point_td3 circle_ddpg_paper point_ddpg_paper)
+[ ${#names[@]} -gt 0 ] || names=(circle_ddpg circle_ddpg_batch128 point_ddpg circle_td3 point_td3 circle_ddpg_paper
+                                 point_ddpg_paper)
 for name in "${names[@]}"; do
   args=${CMD[$name]:?unknown policy $name}
   out=runs/policies/$name

@@ -192,9 +192,9 @@ class TrackingVecEnv:
     def reference(self) -> RefSample:
         return self.trajectory.sample(self.sim.time)
 
-    def _observe(self) -> np.ndarray:
-        return observe(self.task.observation, self.sim.state, self.reference(),
-                       self.prev_action)
+    def _observe(self, ref: RefSample | None = None) -> np.ndarray:
+        return observe(self.task.observation, self.sim.state,
+                       self.reference() if ref is None else ref, self.prev_action)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         if seed is not None:
@@ -209,10 +209,10 @@ class TrackingVecEnv:
         if not np.isfinite(a).all():
             raise ValueError('action must be finite')
         state = self.sim.step(a * self.action_scale)
-        reward, terminated, info = step_reward(self.task, state, self.reference(), a,
-                                               self.prev_action)
+        ref = self.reference()
+        reward, terminated, info = step_reward(self.task, state, ref, a, self.prev_action)
         self.prev_action = a
-        obs = self._observe()
+        obs = self._observe(ref)
         truncated = (self.sim.steps >= self.max_steps) & ~terminated
         self.episode_return += reward
         info['saturated'] = self.sim.last_saturated

@@ -1,0 +1,75 @@
+"""Why omni-train's defaults: training wall time and environment steps until the
+deterministic evaluation on the circle reaches RMSE <= 5 cm and <= 2 cm, for the
+defaults and for the defaults with one or two settings changed back, on tuning seeds
+(10-15) that the time-to-track benchmark (seeds 0-2) does not use, in the same run.
+
+Each variant is a set of TrainSettings fields over the defaults; the run is the
+time-to-track benchmark's (`time_to_track.run_ours`: evaluations every 2,500 steps, not
+counted in the wall time, two runs at a time on one core each). A seed that misses a
+threshold within the budget counts as the budget in the median.
+
+    python bench/defaults_sweep.py [--quick] [--budget 60] [--seeds 10 11 12 13 14 15]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import versions, write  # noqa: E402
+from time_to_track import THRESHOLDS, run_jobs, run_ours  # noqa: E402
+
+VARIANTS: dict[str, dict] = {
+    'defaults (batch 128)': {},
+    'batch 256 (the earlier default)': {'batch_size': 256},
+    'actor and targets every second critic update': {'policy_delay': 2},
+    'batch 64': {'batch_size': 64},
+}
+
+
+def _worker(job: tuple[str, int, float]) -> tuple[str, int, dict]:
+    name, seed, budget = job
+    return name, seed, run_ours(seed, budget, VARIANTS[name])
+
+
+def summarize(runs: dict[str, dict[str, dict]], budget: float) -> dict[str, dict]:
+    figures = {}
+    for name, by_seed in runs.items():
+        row = {}
+        for thr in (f'{t:g}' for t in THRESHOLDS):
+            hits = [r['hits'][thr] for r in by_seed.values()]
+            walls = [h['wall_s'] if h else None for h in hits]
+            row[f'rmse<={thr}m'] = {
+                'wall_s': walls, 'steps': [h['steps'] if h else None for h in hits],
+                'updates': [h['updates'] if h else None for h in hits],
+                'reached': f'{sum(w is not None for w in walls)}/{len(walls)}',
+                'median_wall_s': statistics.median(budget if w is None else w for w in walls)}
+        figures[name] = row
+    return figures
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--quick', action='store_true', help='two variants, one seed, 5 s budget')
+    ap.add_argument('--budget', type=float, default=60.0, help='training wall s per run')
+    ap.add_argument('--seeds', type=int, nargs='+', default=[10, 11, 12, 13, 14, 15])
+    ap.add_argument('--jobs', type=int, default=2, help='runs in parallel (one core each)')
+    args = ap.parse_args()
+    names = list(VARIANTS)[:2] if args.quick else list(VARIANTS)
+    seeds, budget = ([10], 5.0) if args.quick else (args.seeds, args.budget)
+    jobs = [(n, s, budget) for n in names for s in seeds]
+    runs = run_jobs(_worker, jobs, args.jobs)
+    figures = summarize(runs, budget)
+    write('defaults_sweep', {
+        'description': 'wall time to RMSE thresholds on the circle: defaults vs variants',
+        'versions': versions('torch'), 'budget_s': budget, 'seeds': seeds,
+        'parallel_jobs': args.jobs, 'variants': {n: VARIANTS[n] for n in names},
+        'figures': figures, 'runs': runs,
+    }, args.quick)
+
+
+if __name__ == '__main__':
+    main()
