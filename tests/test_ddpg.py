@@ -342,6 +342,38 @@ def test_stop_criterion_on_a_windowed_average(tmp_path):
 
 # --- policy files ---------------------------------------------------------------------------
 
+def test_an_actor_acts_the_same_whatever_the_process_flushes(tmp_path):
+    """Subnormal weights (weight decay leaves them) are zero in the file and on loading,
+    so an actor gives the same actions with subnormal flushing on and off."""
+    from omni_ddpg_agent.ddpg import Actor
+    from omni_ddpg_agent.policy import export_actor
+    torch.manual_seed(0)
+    actor = Actor(4, 3, (8,))
+    with torch.no_grad():  # the hidden layer sees the input only through subnormal weights
+        w = actor.net[0].weight
+        w[::2], w[1::2] = 1e-40, 0.0
+        actor.net[0].bias.zero_()
+        actor.net[-2].bias.zero_()
+    meta = {'observation': 'error', 'action_scale': 40.0, 'drive_mode': 'velocity',
+            'control_dt': 0.02}
+    export_actor(tmp_path / 'a.pt', actor, meta)
+    stored = safe_load(tmp_path / 'a.pt')['state_dict']['net.0.weight']
+    assert torch.count_nonzero(stored[::2]) == 0 and torch.equal(stored[1::2], w[1::2])
+    raw = {'format': safe_load(tmp_path / 'a.pt')['format'], 'obs_size': 4, 'act_size': 3,
+           'hidden': [8], 'state_dict': actor.state_dict(), **meta}
+    torch.save(raw, tmp_path / 'raw.pt')  # a file written with the subnormals kept
+    obs = np.full((1, 4), 1e30, dtype=np.float32)  # with the subnormals: actions ~1e-10
+    actions = []
+    try:
+        for flush in (False, True):
+            torch.set_flush_denormal(flush)
+            actions += [ActorPolicy(tmp_path / f)(obs) for f in ('a.pt', 'raw.pt')]
+    finally:
+        torch.set_flush_denormal(False)
+    assert all(np.array_equal(actions[0], a) for a in actions[1:])
+    assert torch.count_nonzero(ActorPolicy(tmp_path / 'a.pt').actor.net[-2].weight) > 0
+
+
 def test_exported_actor_loads_and_checks_its_layout(tmp_path):
     t = Trainer(tiny(steps=800), tmp_path / 'run')
     t.run()
@@ -420,11 +452,16 @@ def test_shipped_policies_reproduce_their_recorded_numbers():
     shipped = sorted(root.glob('*.pt'))
     if not shipped:
         pytest.skip('no policies shipped yet')
-    for path in shipped:
-        record = json.loads(path.with_suffix('.eval.json').read_text())
-        from omni_ddpg_agent.evaluate import evaluate
-        from omni_sim.tracking import TaskConfig
-        result = evaluate(str(path), TaskConfig(task=record['task']), record['settle_s'])
-        for key in ('rmse_m', 'final_error_m', 'max_error_m'):
-            assert result['nominal'][key] == pytest.approx(record['nominal'][key], rel=1e-6,
-                                                           abs=1e-9), (path.name, key)
+    from omni_ddpg_agent.evaluate import evaluate
+    from omni_sim.tracking import TaskConfig
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)  # evaluate() runs on one thread whatever the caller's count
+    try:
+        for path in shipped:
+            record = json.loads(path.with_suffix('.eval.json').read_text())
+            result = evaluate(str(path), TaskConfig(task=record['task']), record['settle_s'])
+            for key in ('rmse_m', 'final_error_m', 'max_error_m'):
+                assert result['nominal'][key] == pytest.approx(
+                    record['nominal'][key], rel=1e-6, abs=1e-9), (path.name, key)
+    finally:
+        torch.set_num_threads(threads)

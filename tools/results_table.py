@@ -19,8 +19,11 @@ ROOT = Path(__file__).resolve().parents[1]
 POLICIES = ROOT / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
 README = ROOT / 'README.md'
 BEGIN, END = '<!-- results:begin -->', '<!-- results:end -->'
-LEARNED = [('DDPG, default preset', 'ddpg_batch128'), ('DDPG, batch 256 (shipped)', 'ddpg'),
-           ('DDPG, paper preset', 'ddpg_paper'), ('TD3, default preset', 'td3')]
+LEARNED = [  # (row label, {task: policy file suffix})
+    ('DDPG, default preset', {'circle': 'ddpg_batch128', 'point': 'ddpg'}),
+    ('DDPG, default preset, batch 256 (shipped)', {'circle': 'ddpg'}),
+    ('DDPG, paper preset', {'circle': 'ddpg_paper', 'point': 'ddpg_paper'}),
+    ('TD3, default preset', {'circle': 'td3', 'point': 'td3'})]
 CLASSICAL = [('PID (world frame, feedforward)', 'pid'),
              ('computed torque (nominal model)', 'computed-torque')]
 
@@ -48,9 +51,9 @@ def main() -> None:
             'perturbed RMSE, mean [cm] | perturbed RMSE, worst [cm] | perturbed final, mean '
             '[cm] | file |', '|---|---|---|---|---|---|---|---|---|']
     for task in ('circle', 'point'):
-        for name, suffix in LEARNED:
-            f = POLICIES / f'{task}_{suffix}.eval.json'
-            if f.exists():
+        for name, suffixes in LEARNED:
+            f = POLICIES / f'{task}_{suffixes.get(task, "-")}.eval.json'
+            if task in suffixes and f.exists():
                 rows.append(row(name, task, json.loads(f.read_text()),
                                 f'`policies/{f.name}`'))
         for name, policy in CLASSICAL:

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from omni_sim.metrics import format_table
 from omni_sim.params import RobotParams, SimConfig
@@ -55,6 +56,22 @@ def perturbed_params(seed: int, fraction: float) -> RobotParams:
 def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = False,
              perturb: float = 0.2, odom_noise: float = 0.002, runs: int = 5,
              seed: int = 0) -> dict[str, Any]:
+    """Deterministic rollouts of ``policy`` (nominal, and perturbed plants if ``robust``).
+
+    The actor runs on one torch thread, as in omni-train's evaluations: with more, the
+    matrix products may sum in another order, and a closed loop at millimetre errors
+    carries that into the last digits of the figures, so they would depend on the
+    machine's core count."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _evaluate(policy: str, task: TaskConfig, settle: float, robust: bool, perturb: float,
+              odom_noise: float, runs: int, seed: int) -> dict[str, Any]:
     controller, drive_mode, task = make_controller(policy, task)
     sim_config = SimConfig(drive_mode=drive_mode)
     nominal = rollout(controller, task, Plant(sim_config=sim_config), settle)

@@ -68,12 +68,27 @@ def safe_load(path: str | Path) -> Any:
                               f'format?): {err}') from None
 
 
+def without_subnormals(state: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Copies of the tensors with subnormal values set to zero.
+
+    omni-train flushes subnormals while training and evaluating (``--flush-denormals``),
+    so an actor was judged with them as zero; zeroing them in the file and on loading
+    makes it act the same in every process, whatever that process's flush setting."""
+    out = {}
+    for k, v in state.items():
+        v = v.detach().clone()
+        if v.is_floating_point():
+            v[v.abs() < torch.finfo(v.dtype).tiny] = 0.0
+        out[k] = v
+    return out
+
+
 def export_actor(path: str | Path, actor: Actor, meta: dict[str, Any]) -> None:
     """Write the deployable actor file. ``meta`` needs ``observation``, ``action_scale``,
     ``drive_mode``, ``control_dt`` and may add anything plain (task, settings...)."""
     payload = {'format': ACTOR_FORMAT, 'obs_size': actor.obs_size, 'act_size': actor.act_size,
                'hidden': list(actor.hidden),
-               'state_dict': {k: v.clone() for k, v in actor.state_dict().items()}, **meta}
+               'state_dict': without_subnormals(actor.state_dict()), **meta}
     atomic_save(payload, path)
 
 
@@ -102,8 +117,8 @@ class ActorPolicy:
         self.action_scale = float(d['action_scale'])
         self.actor = Actor(int(d['obs_size']), int(d['act_size']), tuple(d['hidden']))
         try:
-            self.actor.load_state_dict(d['state_dict'])
-        except RuntimeError as err:
+            self.actor.load_state_dict(without_subnormals(d['state_dict']))
+        except (RuntimeError, AttributeError, TypeError) as err:
             raise PolicyFileError(f'{path}: weights do not fit the stated network '
                                   f'sizes: {str(err).splitlines()[0]}') from None
         self.actor.eval()
