@@ -1,7 +1,8 @@
 """omni-demo: train a tracking policy, then drive the ROS nodes with it.
 
 By default it trains DDPG from scratch on the vectorized task (``omni-train``'s trainer,
-fixed seed, stopping once three evaluations average 1.5 cm or less, or at
+fixed seed, minibatches of 256 as the shipped circle actor, which end more precise than
+the default 128, stopping once three evaluations average 1.5 cm or less, or at
 ``--train-steps``), then runs sim_node, reference_node and agent_node in one process on
 real rclpy and DDS (loopback only, as the Makefile sets) with the learned actor, and with
 the PID controller for comparison, and prints the tracking table measured from the
@@ -113,9 +114,9 @@ def shipped_policy(task: str) -> Path:
 def train_policy(task: str, steps: int, out: Path) -> Path:
     from .settings import TrainSettings
     from .train import Trainer
-    s = TrainSettings(task=task, seed=0, steps=steps, out=str(out), stop_threshold=0.015,
-                      stop_window=3, progress=sys.stderr.isatty())
-    print(f'training DDPG on {task} (seed 0, at most {steps} steps) into {out} ...',
+    s = TrainSettings(task=task, seed=0, steps=steps, out=str(out), batch_size=256,
+                      stop_threshold=0.015, stop_window=3, progress=sys.stderr.isatty())
+    print(f'training DDPG on {task} (seed 0, batch 256, at most {steps} steps) into {out} ...',
           flush=True)
     summary = Trainer(s, out).run()
     best = summary['best_eval']
