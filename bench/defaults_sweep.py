@@ -14,13 +14,12 @@ threshold within the budget counts as the budget in the median.
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import versions, write  # noqa: E402
-from time_to_track import THRESHOLDS, run_jobs, run_ours  # noqa: E402
+from time_to_track import THRESHOLDS, run_jobs, run_ours, threshold_figures  # noqa: E402
 
 VARIANTS: dict[str, dict] = {
     'defaults (batch 128)': {},
@@ -36,19 +35,8 @@ def _worker(job: tuple[str, int, float]) -> tuple[str, int, dict]:
 
 
 def summarize(runs: dict[str, dict[str, dict]], budget: float) -> dict[str, dict]:
-    figures = {}
-    for name, by_seed in runs.items():
-        row = {}
-        for thr in (f'{t:g}' for t in THRESHOLDS):
-            hits = [r['hits'][thr] for r in by_seed.values()]
-            walls = [h['wall_s'] if h else None for h in hits]
-            row[f'rmse<={thr}m'] = {
-                'wall_s': walls, 'steps': [h['steps'] if h else None for h in hits],
-                'updates': [h['updates'] if h else None for h in hits],
-                'reached': f'{sum(w is not None for w in walls)}/{len(walls)}',
-                'median_wall_s': statistics.median(budget if w is None else w for w in walls)}
-        figures[name] = row
-    return figures
+    return {name: {f'rmse<={thr:g}m': threshold_figures(by_seed, f'{thr:g}', budget)
+                   for thr in THRESHOLDS} for name, by_seed in runs.items()}
 
 
 def main() -> None:

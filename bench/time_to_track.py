@@ -127,23 +127,25 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500,
     return {'evals': evals, 'hits': _first_hits(evals)}
 
 
+def threshold_figures(runs: dict[str, dict], thr: str, budget: float) -> dict[str, Any]:
+    """One learner's seeds at threshold ``thr``: wall times, steps and updates per seed,
+    and the median wall time with a seed that missed counting as the budget (a censored
+    median: reported as '>=')."""
+    hits = [r['hits'][thr] for r in runs.values()]
+    walls = [h['wall_s'] if h else None for h in hits]
+    med = statistics.median(budget if w is None else w for w in walls)
+    return {'wall_s': walls, 'reached': f'{sum(w is not None for w in walls)}/{len(walls)}',
+            'median_wall_s': med, 'median_is_lower_bound': med >= budget,
+            'steps': [h['steps'] if h else None for h in hits],
+            'updates': [(h or {}).get('updates') for h in hits]}
+
+
 def summarize(table: dict[str, dict], budget: float) -> dict[str, dict]:
-    """Per threshold and learner: wall times per seed and their median, a seed that
-    missed the threshold counting as the budget (a censored median: reported as '>=')."""
+    """Per threshold and learner: `threshold_figures`, and ours against the faster peer."""
     figures = {}
     for thr in (f'{t:g}' for t in THRESHOLDS):
-        row: dict[str, Any] = {}
-        for kind, runs in table.items():
-            walls = [r['hits'][thr]['wall_s'] if r['hits'][thr] else None for r in runs.values()]
-            censored = sorted(w if w is not None else budget for w in walls)
-            med = statistics.median(censored)
-            row[kind] = {'wall_s': walls, 'reached': f'{sum(w is not None for w in walls)}/'
-                         f'{len(walls)}', 'median_wall_s': med,
-                         'median_is_lower_bound': med >= budget,
-                         'steps': [r['hits'][thr]['steps'] if r['hits'][thr] else None
-                                   for r in runs.values()],
-                         'updates': [(r['hits'][thr] or {}).get('updates')
-                                     for r in runs.values()]}
+        row: dict[str, Any] = {kind: threshold_figures(runs, thr, budget)
+                               for kind, runs in table.items()}
         peer = min((row[k] for k in ('sb3_ddpg', 'sb3_td3')), key=lambda v: v['median_wall_s'])
         ours = row['ours']
         row['speedup_vs_faster_peer'] = peer['median_wall_s'] / ours['median_wall_s']
@@ -168,7 +170,13 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
         key, sep, value = item.partition('=')
         if not sep or not hasattr(defaults, key):
             raise SystemExit(f'--set takes FIELD=VALUE with a TrainSettings field, got {item!r}')
-        out[key] = type(getattr(defaults, key))(value)
+        kind = type(getattr(defaults, key))
+        if kind is bool:
+            out[key] = value.lower() in ('1', 'true', 'yes')
+        elif kind is tuple:
+            out[key] = tuple(int(v) for v in value.split(','))
+        else:
+            out[key] = kind(value)
     return out
 
 
@@ -211,7 +219,7 @@ def main() -> None:
         print(json.dumps(d['figures'], indent=2))
         return
     overrides = parse_overrides(args.set)
-    name = 'time_to_track' + ''.join(f'.{k}-{v}' for k, v in overrides.items())
+    name = 'time_to_track' + ''.join('.' + item.replace('=', '-') for item in args.set)
     seeds, budget = ([0], 10.0) if args.quick else (args.seeds, args.budget)
     jobs = [(k, s, budget, overrides) for s in seeds for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
     table = run_jobs(_worker, jobs, args.jobs)
