@@ -12,12 +12,13 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all demo test bench soak lint colcon lock clean help
+.PHONY: all demo test test-slow bench soak lint colcon lock clean help
 all: test
 
 help:
 	@echo 'make demo       run the closed loop (simulator, reference, controller) and print a table'
-	@echo 'make test       the test suite (about 5 minutes on 2 cores; short fault and soak runs)'
+	@echo 'make test       the test suite (about 4 minutes on 2 cores; short fault, bench and soak runs)'
+	@echo 'make test-slow  the long runs left out of make test (five-kill fault loops, whole bench smokes)'
 	@echo 'make bench      every benchmark; results in bench/results/'
 	@echo 'make soak       the full system for 10 minutes (bench/results/soak.json)'
 	@echo 'make colcon     build the workspace with colcon into ros_ws/install'
@@ -40,6 +41,9 @@ demo: $(VENV)/.installed
 
 test: $(VENV)/.installed
 	$(PY) -m pytest -q -m 'not slow' tests
+
+test-slow: $(VENV)/.installed
+	$(PY) -m pytest -q -m slow tests
 
 bench: $(VENV)/.installed
 	$(PY) bench/run_all.py

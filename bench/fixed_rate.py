@@ -24,11 +24,10 @@ from _common import versions, write  # noqa: E402
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randrange(100, 200)))
 
-import rclpy  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
 
+from omni_ddpg_agent.runner import Runner  # noqa: E402
 from omni_msgs_util import conversions as conv  # noqa: E402
 from omni_sim.sim_node import RELIABLE, SimNode  # noqa: E402
 
@@ -39,29 +38,21 @@ def main() -> None:
     ap.add_argument('--seconds', type=float, default=30.0)
     args = ap.parse_args()
     seconds = 3.0 if args.quick else args.seconds
-    ctx = Context()
-    rclpy.init(context=ctx)
     arrivals: list[tuple[int, int]] = []
-    try:
-        sim = SimNode(context=ctx)
-        sub = rclpy.create_node('listener', context=ctx)
+
+    def listener(context) -> Node:
+        sub = Node('listener', context=context)
         sub.create_subscription(
             Odometry, 'odom',
             lambda m: arrivals.append((time.monotonic_ns(), conv.time_to_ns(m.header.stamp))),
             RELIABLE)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(sim)
-        ex.add_node(sub)
-        warm = time.monotonic() + 1.0
-        while time.monotonic() < warm:
-            ex.spin_once(timeout_sec=0.05)
+        return sub
+
+    with Runner(extra=[lambda context: SimNode(context=context), listener]) as r:
+        r.spin_for(1.0)
         arrivals.clear()
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-        period_ns = sim.period_ns
-    finally:
-        rclpy.try_shutdown(context=ctx)
+        r.spin_for(seconds)
+        period_ns = r.node('sim_node').period_ns
     t = np.array([a[0] for a in arrivals], dtype=np.int64)
     stamps = np.array([a[1] for a in arrivals], dtype=np.int64)
     periods_ms = np.diff(t) / 1e6

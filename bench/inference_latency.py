@@ -12,7 +12,6 @@ import argparse
 import os
 import random
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,40 +21,19 @@ from _common import versions, write  # noqa: E402
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randrange(100, 200)))
 
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-
-from omni_ddpg_agent.agent_node import AgentNode  # noqa: E402
-from omni_sim.reference_node import ReferenceNode  # noqa: E402
-from omni_sim.sim_node import SimNode  # noqa: E402
+from omni_ddpg_agent.runner import Runner  # noqa: E402
 
 ACTOR = (Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
          / 'circle_ddpg.pt')
 
 
 def measure(policy: str, seconds: float) -> dict:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        nodes = [SimNode(context=ctx), ReferenceNode(context=ctx),
-                 AgentNode(context=ctx, parameter_overrides=[Parameter('policy', value=policy)])]
-        ex = SingleThreadedExecutor(context=ctx)
-        for n in nodes:
-            ex.add_node(n)
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-        nodes[2].latencies_ns.clear()
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-        lat = np.array(nodes[2].latencies_ns) / 1e3
-        for n in nodes:
-            n.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
+    with Runner('run_policy', {'policy': policy}) as r:  # simulator at 50 Hz
+        agent = r.node('agent_node')
+        r.spin_for(1.0)
+        agent.latencies_ns.clear()
+        r.spin_for(seconds)
+        lat = np.array(agent.latencies_ns) / 1e3
     return {'commands': int(len(lat)), 'p50_us': float(np.percentile(lat, 50)),
             'p99_us': float(np.percentile(lat, 99)), 'max_us': float(lat.max())}
 

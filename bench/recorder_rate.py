@@ -25,13 +25,12 @@ from _common import versions, write  # noqa: E402
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randrange(100, 200)))
 
-import rclpy  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
+from omni_ddpg_agent.runner import Runner  # noqa: E402
 from omni_msgs_util import bag  # noqa: E402
 from omni_msgs_util import conversions as conv  # noqa: E402
 from omni_msgs_util.recorder_node import RecorderNode  # noqa: E402
@@ -40,10 +39,13 @@ QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def publish(rate: float, seconds: float, wait: float) -> None:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    node = rclpy.create_node('bench_pub', context=ctx)
-    pub = node.create_publisher(Odometry, 'odom', QOS)
+    with Runner(extra=[lambda context: Node('bench_pub', context=context)]) as r:
+        send(r.node('bench_pub').create_publisher(Odometry, 'odom', QOS), rate, seconds, wait)
+
+
+def send(pub, rate: float, seconds: float, wait: float) -> None:
+    """Publish ``rate * seconds`` odometries at ``rate`` Hz once a subscriber is there
+    (without spinning: publishing needs none)."""
     writer = conv.OdometryWriter(pose_covariance=[1e-6] * 6, twist_covariance=[1e-6] * 6)
     end = time.monotonic() + wait
     while pub.get_subscription_count() == 0 and time.monotonic() < end:
@@ -59,41 +61,33 @@ def publish(rate: float, seconds: float, wait: float) -> None:
         time.sleep(0.0005)
     print(n, flush=True)
     time.sleep(1.0)
-    rclpy.try_shutdown(context=ctx)
 
 
 def run(kind: str, rate: float, seconds: float) -> tuple[int, int]:
-    ctx = Context()
-    rclpy.init(context=ctx)
     count = [0]
     tmp = Path(tempfile.mkdtemp()) / 'rate.mcap'
-    if kind == 'recorder':
-        node = RecorderNode(context=ctx, parameter_overrides=[
-            Parameter('output', value=str(tmp)), Parameter('topics', value=['/odom'])])
-    else:
-        node = rclpy.create_node('bare', context=ctx)
+
+    def make(context) -> Node:
+        if kind == 'recorder':
+            return RecorderNode(context=context, parameter_overrides=[
+                Parameter('output', value=str(tmp)), Parameter('topics', value=['/odom'])])
+        node = Node('bare', context=context)
         node.create_subscription(Odometry, 'odom', lambda d: count.__setitem__(0, count[0] + 1),
                                  QOS, raw=True)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    proc = subprocess.Popen([sys.executable, __file__, '--publish', str(rate), str(seconds)],
-                            stdout=subprocess.PIPE, text=True)
-    try:
-        while proc.poll() is None:
-            ex.spin_once(timeout_sec=0.01)
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.01)
+        return node
+
+    with Runner(extra=[make]) as r:
+        proc = subprocess.Popen([sys.executable, __file__, '--publish', str(rate), str(seconds)],
+                                stdout=subprocess.PIPE, text=True)
+        r.spin_until(lambda: proc.poll() is not None, float('inf'))
+        r.spin_for(1.0)
         sent = int(proc.stdout.read().strip() or 0)
         if kind == 'recorder':
-            node.close()
+            r.nodes[0].close()
             got = sum(1 for _ in bag.read_messages(tmp))
         else:
             got = count[0]
         return sent, got
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
 
 
 def main() -> None:

@@ -24,15 +24,14 @@ from _common import summary, versions, write  # noqa: E402
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randrange(100, 200)))
 
-import rclpy  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
+from omni_ddpg_agent.runner import Runner  # noqa: E402
 from omni_msgs_util import conversions as conv  # noqa: E402
 from omni_sim.sim_node import RELIABLE, SimNode  # noqa: E402
 
@@ -99,50 +98,25 @@ def measure(agent: MiniAgent, executor, seconds: float) -> float:
 
 
 def one_process(kind: str, executor_name: str, seconds: float) -> float:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    try:
-        server, agent = make_server(kind, ctx), MiniAgent(ctx)
-        ex = EXECUTORS[executor_name](context=ctx)
-        ex.add_node(server)
-        ex.add_node(agent)
-        rate = measure(agent, ex, seconds)
-        ex.shutdown()
-        server.destroy_node()
-        agent.destroy_node()
-        return rate
-    finally:
-        rclpy.try_shutdown(context=ctx)
+    with Runner(extra=[lambda context: make_server(kind, context), MiniAgent],
+                executor=EXECUTORS[executor_name]) as r:
+        return measure(r.node('mini_agent'), r.executor, seconds)
 
 
 def serve(kind: str) -> None:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    node = make_server(kind, ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    try:
-        ex.spin()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        rclpy.try_shutdown(context=ctx)
+    with Runner(extra=[lambda context: make_server(kind, context)]) as r:
+        try:
+            r.executor.spin()
+        except KeyboardInterrupt:
+            pass
 
 
 def two_processes(kind: str, seconds: float) -> float:
     proc = subprocess.Popen([sys.executable, __file__, '--serve', kind],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        ctx = Context()
-        rclpy.init(context=ctx)
-        agent = MiniAgent(ctx)
-        ex = EventsExecutor(context=ctx)
-        ex.add_node(agent)
-        rate = measure(agent, ex, seconds)
-        ex.shutdown()
-        agent.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-        return rate
+        with Runner(extra=[MiniAgent], executor=EventsExecutor) as r:
+            return measure(r.node('mini_agent'), r.executor, seconds)
     finally:
         proc.terminate()
         proc.wait(timeout=10)

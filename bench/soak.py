@@ -21,17 +21,12 @@ from _common import versions, write  # noqa: E402
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randrange(100, 200)))
 
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 
-from omni_ddpg_agent.agent_node import AgentNode  # noqa: E402
+from omni_ddpg_agent.runner import Runner  # noqa: E402
 from omni_msgs_util import bag  # noqa: E402
 from omni_msgs_util.recorder_node import RecorderNode  # noqa: E402
-from omni_sim.reference_node import ReferenceNode  # noqa: E402
-from omni_sim.sim_node import SimNode  # noqa: E402
 
 ACTOR = (Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
          / 'circle_ddpg.pt')
@@ -46,29 +41,23 @@ def rss_mb() -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--quick', action='store_true', help='20 s')
-    ap.add_argument('--minutes', type=float, default=10.0)
+    ap.add_argument('--quick', action='store_true', help='20 s, results in soak.quick.json')
+    ap.add_argument('--minutes', type=float, default=None, help='10 (1/3 with --quick)')
     args = ap.parse_args()
-    seconds = 20.0 if args.quick else 60.0 * args.minutes
+    seconds = 60.0 * (args.minutes or (1 / 3 if args.quick else 10.0))
     path = Path(tempfile.mkdtemp()) / 'soak.mcap'
-    ctx = Context()
-    rclpy.init(context=ctx)
     rss = []
-    try:
-        rec = RecorderNode(context=ctx, parameter_overrides=[
+
+    def recorder(context) -> RecorderNode:  # the topics counted below
+        return RecorderNode(context=context, parameter_overrides=[
             Parameter('output', value=str(path)),
             Parameter('topics', value=['/odom', '/wheel_cmd', '/reference', '/joint_states'])])
-        sim = SimNode(context=ctx)
-        ref = ReferenceNode(context=ctx)
-        agent = AgentNode(context=ctx, parameter_overrides=[Parameter('policy',
-                                                                      value=str(ACTOR))])
-        nodes = [rec, sim, ref, agent]
-        ex = SingleThreadedExecutor(context=ctx)
-        for n in nodes:
-            ex.add_node(n)
-        warm = time.monotonic() + 2.0  # discovery and first episode, then count
-        while time.monotonic() < warm:
-            ex.spin_once(timeout_sec=0.05)
+
+    # the run_policy set-up (simulator at 50 Hz), with the shipped actor
+    with Runner('run_policy', {'policy': str(ACTOR)}, extra=[recorder]) as r:
+        sim, ref, agent = r.node('sim_node'), r.node('reference_node'), r.node('agent_node')
+        rec = r.node('recorder_node')
+        r.spin_for(2.0)  # discovery and first episode, then count
         window_start_ns = time.time_ns()
         base = {'/odom': sim.odom_published, '/wheel_cmd': agent.commands + agent.stale_zeros,
                 '/reference': ref.published}
@@ -76,7 +65,7 @@ def main() -> None:
         next_sample = t0
         tick0 = sim.tick
         while time.monotonic() - t0 < seconds:
-            ex.spin_once(timeout_sec=0.05)
+            r.executor.spin_once(timeout_sec=0.05)
             if time.monotonic() >= next_sample:
                 rss.append((time.monotonic() - t0, rss_mb()))
                 next_sample += max(1.0, seconds / 60)
@@ -85,14 +74,8 @@ def main() -> None:
         now = {'/odom': sim.odom_published, '/wheel_cmd': agent.commands + agent.stale_zeros,
                '/reference': ref.published}
         published = {k: now[k] - base[k] for k in now}  # during the window
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:  # drain what is in flight before counting
-            ex.spin_once(timeout_sec=0.05)
+        r.spin_for(1.0)  # drain what is in flight before counting
         rec.close()
-        for n in nodes:
-            n.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
     counts: dict[str, int] = {}
     stamps = []
     from nav_msgs.msg import Odometry

@@ -104,7 +104,7 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500,
                 batch_size=ours.batch_size, learning_rate=ours.actor_lr, gamma=ours.gamma,
                 tau=ours.tau, seed=seed, device='cpu',
                 action_noise=NormalActionNoise(np.zeros(3), sigma), verbose=0)
-    model.policy_delay = ours.agent_config().policy_delay  # SB3's DDPG constructor fixes 1
+    model.policy_delay = ours.resolved_policy_delay  # SB3's DDPG constructor fixes 1
     evals: list[dict] = []
     task = TaskConfig(task='circle')
 
@@ -164,11 +164,14 @@ def target(figures: dict[str, dict]) -> dict[str, Any]:
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
     """``['batch_size=256', ...]`` -> TrainSettings fields with their types."""
+    from dataclasses import fields
+
     from omni_ddpg_agent.settings import TrainSettings
     defaults, out = TrainSettings(), {}
+    names = {f.name for f in fields(TrainSettings)}
     for item in items:
         key, sep, value = item.partition('=')
-        if not sep or not hasattr(defaults, key):
+        if not sep or key not in names:
             raise SystemExit(f'--set takes FIELD=VALUE with a TrainSettings field, got {item!r}')
         kind = type(getattr(defaults, key))
         if kind is bool:
@@ -201,7 +204,8 @@ def _worker(args):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--quick', action='store_true', help='one seed, 10 s budget')
-    ap.add_argument('--budget', type=float, default=300.0, help='training wall s per run')
+    ap.add_argument('--budget', type=float, default=None,
+                    help='training wall s per run (300; 10 with --quick)')
     ap.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2])
     ap.add_argument('--jobs', type=int, default=2, help='runs in parallel (one core each)')
     ap.add_argument('--set', nargs='+', default=[], metavar='FIELD=VALUE',
@@ -220,7 +224,8 @@ def main() -> None:
         return
     overrides = parse_overrides(args.set)
     name = 'time_to_track' + ''.join('.' + item.replace('=', '-') for item in args.set)
-    seeds, budget = ([0], 10.0) if args.quick else (args.seeds, args.budget)
+    seeds = [0] if args.quick else args.seeds
+    budget = args.budget or (10.0 if args.quick else 300.0)
     jobs = [(k, s, budget, overrides) for s in seeds for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
     table = run_jobs(_worker, jobs, args.jobs)
     figures = summarize(table, budget)

@@ -1,6 +1,6 @@
 """Gradient updates per second: our DDPG and TD3 against Stable-Baselines3's and against a
-plain PyTorch loop of the same update (CleanRL's), same network sizes and batch 128, on
-the CPU with one torch thread, in the same run.
+plain PyTorch loop of the same update (CleanRL's, `omni_ddpg_agent.reference`), same
+network sizes and batch 128, on the CPU with one torch thread, in the same run.
 
 An update = one critic step (and, every ``policy_delay`` critic steps, one actor step and
 the soft target update), sampling its minibatch from a full replay buffer.
@@ -22,6 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import summary, versions, write  # noqa: E402
 
 from omni_ddpg_agent.ddpg import Agent, AgentConfig, ReplayBuffer  # noqa: E402
+from omni_ddpg_agent.reference import ReferenceLearner  # noqa: E402
 
 OBS, ACT, BATCH = 14, 3, 128
 
@@ -32,79 +33,31 @@ def fill(buf_add, n: int = 20_000) -> None:
             rng.normal(size=n), rng.normal(size=(n, OBS)).astype(np.float32), np.zeros(n))
 
 
-def ours(algo: str, hidden: tuple[int, ...], n: int) -> float:
-    agent = Agent(OBS, ACT, AgentConfig(algo=algo, hidden=hidden,
-                                        policy_delay=2 if algo == 'td3' else 1), seed=0)
+def _config(algo: str, hidden: tuple[int, ...]) -> AgentConfig:
+    return AgentConfig(algo=algo, hidden=hidden)  # TD3: actor every 2nd update
+
+
+def _timed(learner: Agent | ReferenceLearner, n: int) -> float:
+    """Updates per second of ``learner`` on minibatches from a full replay buffer."""
     buf = ReplayBuffer(20_000, OBS, ACT)
     fill(buf.add)
     for _ in range(20):
-        agent.update(buf.sample(BATCH))
+        learner.update(buf.sample(BATCH))
     t0 = time.perf_counter()
     for _ in range(n):
-        agent.update(buf.sample(BATCH))
+        learner.update(buf.sample(BATCH))
     return n / (time.perf_counter() - t0)
+
+
+def ours(algo: str, hidden: tuple[int, ...], n: int) -> float:
+    return _timed(Agent(OBS, ACT, _config(algo, hidden), seed=0), n)
 
 
 def plain_torch(algo: str, hidden: tuple[int, ...], n: int) -> float:
-    """CleanRL's update, written out: the floor of a straightforward PyTorch loop."""
-    import torch.nn as nn
-    import torch.nn.functional as F
-
-    def mlp(i, o, tanh=False):
-        layers, d = [], i
-        for h in hidden:
-            layers += [nn.Linear(d, h), nn.ReLU()]
-            d = h
-        layers.append(nn.Linear(d, o))
-        if tanh:
-            layers.append(nn.Tanh())
-        return nn.Sequential(*layers)
-
-    torch.manual_seed(0)
-    actor, actor_t = mlp(OBS, ACT, True), mlp(OBS, ACT, True)
-    n_q = 2 if algo == 'td3' else 1
-    qfs = [mlp(OBS + ACT, 1) for _ in range(n_q)]
-    qfs_t = [mlp(OBS + ACT, 1) for _ in range(n_q)]
-    actor_t.load_state_dict(actor.state_dict())
-    for q, qt in zip(qfs, qfs_t):
-        qt.load_state_dict(q.state_dict())
-    q_opt = torch.optim.Adam([p for q in qfs for p in q.parameters()], lr=1e-3)
-    a_opt = torch.optim.Adam(actor.parameters(), lr=1e-3)
-    rng = np.random.default_rng(0)
-    data = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in {
-        'o': rng.normal(size=(20_000, OBS)), 'a': rng.uniform(-1, 1, (20_000, ACT)),
-        'r': rng.normal(size=20_000), 'o2': rng.normal(size=(20_000, OBS)),
-        'd': np.zeros(20_000)}.items()}
-    delay = 2 if algo == 'td3' else 1
-
-    def step(k):
-        idx = torch.randint(0, 20_000, (BATCH,))
-        o, a, r, o2, d = (data[x][idx] for x in ('o', 'a', 'r', 'o2', 'd'))
-        with torch.no_grad():
-            a2 = actor_t(o2)
-            if algo == 'td3':
-                a2 = (a2 + (torch.randn_like(a2) * 0.2).clamp(-0.5, 0.5)).clamp(-1, 1)
-            tq = torch.min(torch.stack([qt(torch.cat([o2, a2], 1)) for qt in qfs_t]), 0)[0]
-            y = r + (1 - d) * 0.99 * tq.view(-1)
-        loss = sum(F.mse_loss(q(torch.cat([o, a], 1)).view(-1), y) for q in qfs)
-        q_opt.zero_grad()
-        loss.backward()
-        q_opt.step()
-        if k % delay == 0:
-            a_loss = -qfs[0](torch.cat([o, actor(o)], 1)).mean()
-            a_opt.zero_grad()
-            a_loss.backward()
-            a_opt.step()
-            for net, tgt in [(actor, actor_t)] + list(zip(qfs, qfs_t)):
-                for p, tp in zip(net.parameters(), tgt.parameters()):
-                    tp.data.copy_(0.005 * p.data + 0.995 * tp.data)
-
-    for k in range(20):
-        step(k)
-    t0 = time.perf_counter()
-    for k in range(n):
-        step(k)
-    return n / (time.perf_counter() - t0)
+    """The textbook update (`omni_ddpg_agent.reference`, CleanRL's with autograd and
+    torch.optim.Adam, the one the tests check ours against): the floor of a
+    straightforward PyTorch loop."""
+    return _timed(ReferenceLearner(OBS, ACT, _config(algo, hidden), seed=0), n)
 
 
 def sb3(algo: str, hidden: tuple[int, ...], n: int) -> float | None:

@@ -1,5 +1,5 @@
 """Shared fixtures: every test session talks DDS on loopback only, on a domain of its own,
-and node tests get a fresh rclpy context each."""
+and node tests get a fresh `Runner` each (its own rclpy context and executor)."""
 
 from __future__ import annotations
 
@@ -10,25 +10,32 @@ os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.Random(os.getpid()).randrange(1, 100)))
 
 import pytest  # noqa: E402
-import rclpy  # noqa: E402
-from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+from omni_ddpg_agent.runner import Runner  # noqa: E402
 
 
 @pytest.fixture
-def ros_context():
-    """A fresh rclpy context, shut down after the test."""
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+def runner():
+    """A Runner without a set-up: add nodes (``runner.add``, ``runner.add_setup``); every
+    node it spins is destroyed after the test, then its executor and context."""
+    with Runner() as r:
+        yield r
 
 
 @pytest.fixture
-def executor(ros_context):
-    ex = SingleThreadedExecutor(context=ros_context)
-    yield ex
-    for node in list(ex.get_nodes()):
-        ex.remove_node(node)
-        node.destroy_node()
-    ex.shutdown()
+def sim_side():
+    """A second Runner, on a context of its own (for a node that dies and comes back)."""
+    with Runner() as r:
+        yield r
+
+
+@pytest.fixture
+def ros_context(runner):
+    """The runner's rclpy context, shut down after the test."""
+    return runner.context
+
+
+@pytest.fixture
+def executor(runner):
+    """The runner's executor: nodes added to it are destroyed after the test."""
+    return runner.executor

@@ -2,39 +2,22 @@
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from omni_ddpg_agent.runner import spin_for, spin_until  # noqa: F401  (the tests' spin helpers)
+from omni_msgs_util import topics
+from omni_msgs_util.topics import LATCHED
+
+RELIABLE = topics.reliable(100)  # deeper than the nodes' queues: a probe misses nothing
 
 
 def params(**values) -> list[Parameter]:
     return [Parameter(k, value=v) for k, v in values.items()]
-
-
-def spin_until(executor, condition: Callable[[], bool], timeout: float = 10.0) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.01)
-    return condition()
-
-
-def spin_for(executor, seconds: float) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.01)
 
 
 class Probe(Node):
@@ -42,20 +25,22 @@ class Probe(Node):
 
     def __init__(self, context) -> None:
         super().__init__('probe', context=context)
-        self.cmd_pub = self.create_publisher(Float64MultiArray, 'wheel_cmd', RELIABLE)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE)
-        self.episode_pub = self.create_publisher(Header, 'episode_start', LATCHED)
+        self.cmd_pub = self.create_publisher(Float64MultiArray, topics.WHEEL_CMD, RELIABLE)
+        self.odom_pub = self.create_publisher(Odometry, topics.ODOM, RELIABLE)
+        self.episode_pub = self.create_publisher(Header, topics.EPISODE_START, LATCHED)
         self.odom: list[Odometry] = []
         self.odom_bytes: list[bytes] = []
         self.joints: list[JointState] = []
         self.refs: list[MultiDOFJointTrajectory] = []
         self.episodes: list[Header] = []
-        self.create_subscription(Odometry, 'odom', self.odom.append, RELIABLE)
+        self.create_subscription(Odometry, topics.ODOM, self.odom.append, RELIABLE)
         # the wire bytes, as published (no re-serialisation)
-        self.create_subscription(Odometry, 'odom', self.odom_bytes.append, RELIABLE, raw=True)
-        self.create_subscription(JointState, 'joint_states', self.joints.append, RELIABLE)
-        self.create_subscription(MultiDOFJointTrajectory, 'reference', self.refs.append, RELIABLE)
-        self.create_subscription(Header, 'episode_start', self.episodes.append, LATCHED)
+        self.create_subscription(Odometry, topics.ODOM, self.odom_bytes.append, RELIABLE,
+                                 raw=True)
+        self.create_subscription(JointState, topics.JOINT_STATES, self.joints.append, RELIABLE)
+        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self.refs.append,
+                                 RELIABLE)
+        self.create_subscription(Header, topics.EPISODE_START, self.episodes.append, LATCHED)
 
     def send(self, data) -> None:
         self.cmd_pub.publish(Float64MultiArray(data=[float(v) for v in data]))

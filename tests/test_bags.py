@@ -152,6 +152,10 @@ def test_analyze_matches_the_metrics_computed_live(recorded, tmp_path):
     result = analyze(path, settle=5.0, until=8.0)  # the window the live figures cover
     live = summary['metrics']
     for key in ('rmse_m', 'max_error_m', 'final_error_m', 'heading_rmse_rad'):
+        # one process, one metrics function, but the poses reach it by two conversions
+        # (the agent's log, the bag's CDR and quaternions) and the settle window by two
+        # clocks: equal to rounding (measured equal; dropping the last pair moves the RMSE
+        # by 2e-3 and the final error by 5e-3, relative)
         assert result['metrics'][key] == pytest.approx(live[key], rel=1e-9, abs=1e-12), key
     assert result['pairs'] == live['samples']
     proc = subprocess.run([sys.executable, '-m', 'omni_msgs_util.analysis', 'analyze',

@@ -1,5 +1,7 @@
 """Every benchmark runs in its quick form, so none of them rots (timings are not judged
-here: `make bench` measures them)."""
+here: `make bench` measures them). The two longest, time_to_track and soak, run shorter
+still in `make test` (a 1 s training budget with the three runs at once, a 6 s soak) and
+in their whole quick form in `make test-slow`."""
 
 from __future__ import annotations
 
@@ -13,21 +15,29 @@ import pytest
 BENCH = Path(__file__).resolve().parents[1] / 'bench'
 
 
-@pytest.mark.parametrize('name, keys', [
-    ('sim_throughput', ('figures', 'targets')),
-    ('ros_loop', ('figures', 'target')),
-    ('fixed_rate', ('jitter_ms', 'missed_ticks')),
-    ('recorder_rate', ('runs', 'max_lossless_rate_hz')),
-    ('update_throughput', ('figures', 'target')),
-    ('denormals', ('figures', 'ratio_on_to_off')),
-    ('memory', ('ratio_to_raw', 'target')),
-    ('inference_latency', ('actor', 'pid_baseline')),
-    ('time_to_track', ('figures', 'target')),
-    ('defaults_sweep', ('figures', 'variants')),
-    ('soak', ('missed_ticks', 'bag_complete')),
+def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
+    """One benchmark run: ``--quick`` and ``shorter`` (extra arguments), its JSON's keys."""
+    return pytest.param(name, keys, list(shorter), id=name + ('-short' if shorter else ''),
+                        marks=[pytest.mark.slow] if slow else [])
+
+
+@pytest.mark.parametrize('name, keys, shorter', [
+    _case('sim_throughput', ('figures', 'targets')),
+    _case('ros_loop', ('figures', 'target')),
+    _case('fixed_rate', ('jitter_ms', 'missed_ticks')),
+    _case('recorder_rate', ('runs', 'max_lossless_rate_hz')),
+    _case('update_throughput', ('figures', 'target')),
+    _case('denormals', ('figures', 'ratio_on_to_off')),
+    _case('memory', ('ratio_to_raw', 'target')),
+    _case('inference_latency', ('actor', 'pid_baseline')),
+    _case('time_to_track', ('figures', 'target'), '--budget', '1', '--jobs', '3'),
+    _case('time_to_track', ('figures', 'target'), slow=True),
+    _case('defaults_sweep', ('figures', 'variants')),
+    _case('soak', ('missed_ticks', 'bag_complete'), '--minutes', '0.1'),
+    _case('soak', ('missed_ticks', 'bag_complete'), slow=True),
 ])
-def test_benchmark_quick_run_writes_its_json(name, keys):
-    proc = subprocess.run([sys.executable, str(BENCH / f'{name}.py'), '--quick'],
+def test_benchmark_quick_run_writes_its_json(name, keys, shorter):
+    proc = subprocess.run([sys.executable, str(BENCH / f'{name}.py'), '--quick', *shorter],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads((BENCH / 'results' / f'{name}.quick.json').read_text())

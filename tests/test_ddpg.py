@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from train_helpers import tiny
 
+from omni_ddpg_agent import kernels
 from omni_ddpg_agent.ddpg import (
     Agent,
     AgentConfig,
@@ -22,17 +24,9 @@ from omni_ddpg_agent.ddpg import (
     ReplayBuffer,
 )
 from omni_ddpg_agent.policy import ActorPolicy, PolicyFileError, safe_load
-from omni_ddpg_agent.settings import PRESETS, TrainSettings, build_parser, settings_from_args
+from omni_ddpg_agent.settings import PRESETS, build_parser, settings_from_args
 from omni_ddpg_agent.train import Trainer
 from omni_ddpg_agent.train import main as train_main
-
-
-def tiny(**kw) -> TrainSettings:
-    base = dict(task='circle', steps=2400, envs=4, learning_starts=400, batch_size=32,
-                hidden=(16, 16), eval_every=800, checkpoint_every=800, progress=False,
-                episode_length=1.0, updates_per_step=0.5, buffer_size=10_000)
-    base.update(kw)
-    return TrainSettings(**base)
 
 
 def actor_params(agent: Agent) -> list[torch.Tensor]:
@@ -107,91 +101,47 @@ def _spans(module):
     return out
 
 
-def _autograd_update(nets, opts, batch, cfg, generator, updates):
-    """The textbook update (CleanRL's, with torch.optim.Adam and autograd), the reference
-    `Agent.update` must match."""
-    actor, actor_t, qfs, qfs_t = nets
-    obs, actions, rewards, next_obs, dones = batch
-    with torch.no_grad():
-        a2 = actor_t(next_obs)
-        if cfg.algo == 'td3':
-            noise = torch.randn(a2.shape, generator=generator) * cfg.target_noise
-            a2 = (a2 + noise.clamp(-cfg.target_noise_clip, cfg.target_noise_clip)).clamp(-1, 1)
-        tq = torch.stack([q(next_obs, a2) for q in qfs_t]).min(0).values.view(-1)
-        y = rewards + (1 - dones) * cfg.gamma * tq
-    loss = sum(torch.nn.functional.mse_loss(q(obs, actions).view(-1), y) for q in qfs)
-
-    def step(opt, params):
-        if cfg.grad_clip > 0:
-            if cfg.grad_clip_method == 'global-l2norm':
-                torch.nn.utils.clip_grad_norm_(params, cfg.grad_clip)
-            else:
-                for p in params:
-                    torch.nn.utils.clip_grad_norm_([p], cfg.grad_clip)
-        opt.step()
-
-    opts[1].zero_grad()
-    loss.backward()
-    step(opts[1], list(qfs.parameters()))
-    if updates % cfg.policy_delay == 0:
-        a_loss = -qfs[0](obs, actor(obs)).mean()
-        opts[0].zero_grad()
-        a_loss.backward()
-        step(opts[0], list(actor.parameters()))
-        with torch.no_grad():
-            for net, tgt in ((actor, actor_t), (qfs, qfs_t)):
-                for p, tp in zip(net.parameters(), tgt.parameters()):
-                    tp.mul_(1 - cfg.tau).add_(cfg.tau * p)
-    return float(loss.detach())
-
-
 @pytest.mark.parametrize('algo,clip,method,wd', [
     ('ddpg', 0.0, 'l2norm', 0.0), ('ddpg', 0.05, 'l2norm', 1e-3),
     ('td3', 0.05, 'global-l2norm', 1e-2), ('td3', 0.0, 'l2norm', 0.0)])
 @pytest.mark.parametrize('fused', [True, False], ids=['fused-adam', 'adam-in-seven-calls'])
 def test_update_matches_the_autograd_update(algo, clip, method, wd, fused):
     """The written-out forward/backward passes, flat Adam (the fused kernel and the
-    fallback) and flat soft update give what autograd and torch.optim.Adam give, to
-    float64 rounding, over several updates."""
-    from omni_ddpg_agent.ddpg import Actor, FlatAdam, QNetwork
+    fallback) and flat soft update give what autograd and torch.optim.Adam give
+    (`omni_ddpg_agent.reference`), to float64 rounding, over several updates."""
+    from omni_ddpg_agent.ddpg import FlatAdam
+    from omni_ddpg_agent.reference import ReferenceLearner
     old = torch.get_default_dtype()
     torch.set_default_dtype(torch.float64)
     try:
         cfg = AgentConfig(algo=algo, hidden=(16, 8), tau=0.1, weight_decay=wd, grad_clip=clip,
-                          grad_clip_method=method, policy_delay=2 if algo == 'td3' else 1)
+                          grad_clip_method=method)
+        assert cfg.resolved_policy_delay == (2 if algo == 'td3' else 1)
         agent = Agent(5, 3, cfg, seed=0)
-        assert agent.critic_optimizer.fused == hasattr(torch, '_fused_adam_')
+        assert agent.critic_optimizer.fused == (kernels.fused_adam_ is not None)
         agent.actor_optimizer = FlatAdam(agent.actor_params, cfg.actor_lr, fused=fused)
         agent.critic_optimizer = FlatAdam(agent.critic_params, cfg.critic_lr, fused=fused)
-        actor, actor_t = Actor(5, 3, cfg.hidden), Actor(5, 3, cfg.hidden)
-        n_q = len(agent.qfs)
-        qfs = torch.nn.ModuleList([QNetwork(5, 3, cfg.hidden) for _ in range(n_q)])
-        qfs_t = torch.nn.ModuleList([QNetwork(5, 3, cfg.hidden) for _ in range(n_q)])
-        for mine, ref in ((agent.actor, actor), (agent.actor_target, actor_t),
-                          (agent.qfs, qfs), (agent.qf_targets, qfs_t)):
-            ref.load_state_dict(mine.state_dict())
+        ref = ReferenceLearner(5, 3, cfg, seed=0)
 
-        def adam(module, lr):
-            named = list(module.named_parameters())
-            return torch.optim.Adam(
-                [{'params': [p for n, p in named if n.endswith('weight')], 'weight_decay': wd},
-                 {'params': [p for n, p in named if not n.endswith('weight')]}], lr=lr)
-        opts = (adam(actor, cfg.actor_lr), adam(qfs, cfg.critic_lr))
-        generator = torch.Generator()
+        def pairs():
+            return ((agent.actor, ref.actor), (agent.actor_target, ref.actor_target),
+                    (agent.qfs, ref.qfs), (agent.qf_targets, ref.qf_targets))
+        for mine, theirs in pairs():  # the same seed builds the same networks
+            assert all(torch.equal(a, b) for a, b in zip(mine.parameters(),
+                                                         theirs.parameters()))
         rng = np.random.default_rng(1)
-        for k in range(1, 6):
+        for _ in range(5):
             batch = tuple(torch.as_tensor(v) for v in (
                 rng.normal(size=(32, 5)), rng.uniform(-1, 1, (32, 3)), rng.normal(size=32),
                 rng.normal(size=(32, 5)), (rng.random(32) < 0.2).astype(float)))
-            generator.set_state(agent.generator.get_state())
-            ref_loss = _autograd_update((actor, actor_t, qfs, qfs_t), opts, batch, cfg,
-                                        generator, k)
+            ref_loss = ref.update(batch)['qf_loss']
             out = agent.update(batch)
             assert out['qf_loss'] == pytest.approx(ref_loss, rel=1e-12)
-            for mine, ref in ((agent.actor, actor), (agent.actor_target, actor_t),
-                              (agent.qfs, qfs), (agent.qf_targets, qfs_t)):
-                for a, b in zip(mine.parameters(), ref.parameters()):
+            for mine, theirs in pairs():
+                for a, b in zip(mine.parameters(), theirs.parameters()):
+                    assert a.dtype == torch.float64
                     torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-12)
+        assert agent.updates == ref.updates == 5
     finally:
         torch.set_default_dtype(old)
 
@@ -250,7 +200,7 @@ def test_presets_and_flags():
 
 def test_policy_delay_zero_means_the_textbook_value_and_a_flag_overrides_it():
     ap = build_parser('omni-train', '')
-    delay = {args: settings_from_args(ap.parse_args(args.split())).agent_config().policy_delay
+    delay = {args: settings_from_args(ap.parse_args(args.split())).resolved_policy_delay
              for args in ('--algo ddpg', '--algo td3', '--algo ddpg --preset paper',
                           '--algo td3 --preset paper', '--algo ddpg --policy-delay 2',
                           '--algo td3 --policy-delay 1')}
@@ -264,8 +214,10 @@ def test_policy_delay_zero_means_the_textbook_value_and_a_flag_overrides_it():
 # --- the trainer ------------------------------------------------------------------------------
 
 def test_the_trainer_flushes_subnormal_floats_unless_told_not_to(tmp_path):
+    # the setting is process-wide and earlier tests may have built a Trainer: start from off
+    torch.set_flush_denormal(False)
     subnormal = torch.tensor([1e-39])
-    assert float(subnormal[0]) > 0.0
+    assert float((subnormal * 1.0)[0]) > 0.0
     try:
         Trainer(tiny(), tmp_path / 'a')
         assert float((subnormal * 1.0)[0]) == 0.0  # read as zero
@@ -379,6 +331,8 @@ def test_exported_actor_loads_and_checks_its_layout(tmp_path):
     t.run()
     policy = ActorPolicy(tmp_path / 'run' / 'actor_last.pt')
     obs = t.env.reset()
+    # the same weights through two forward codes (nn.Sequential, the trainer's flat one):
+    # equal to float32 rounding (0.0 measured, native MKL kernels and COMPATIBLE)
     np.testing.assert_allclose(policy(obs), t.agent.act(obs), atol=1e-7)
     assert policy.action_scale == 40.0 and policy.observation == 'error'
     with pytest.raises(PolicyFileError, match='paper'):
@@ -447,21 +401,69 @@ def test_eval_cli_refuses_a_bad_policy_file(tmp_path):
     assert proc.returncode == 2 and 'error' in proc.stderr and 'Traceback' not in proc.stderr
 
 
+# Evaluates each shipped actor as omni-eval does and prints {file name: nominal figures}.
+_EVAL_SHIPPED = """
+import json, sys
+from pathlib import Path
+from omni_ddpg_agent.evaluate import evaluate
+from omni_sim.tracking import TaskConfig
+out = {}
+for path in map(Path, sys.argv[1:]):
+    record = json.loads(path.with_suffix('.eval.json').read_text())
+    result = evaluate(str(path), TaskConfig(task=record['task']), record['settle_s'])
+    out[path.name] = {'mkl_cbwr': result['mkl_cbwr'], **result['nominal']}
+print(json.dumps(out))
+"""
+
+
 def test_shipped_policies_reproduce_their_recorded_numbers():
+    """Each shipped actor, evaluated again, gives the figures in its ``*.eval.json``.
+
+    MKL picks its matrix kernels by CPU, and the closed loop carries their rounding into
+    the third digit: the circle actor's RMSE is 0.0058162 m on an AVX-512 Xeon and
+    0.0058190 m on an AVX2 EPYC with MKL's native kernels (the AVX-512 Xeon gives
+    0.0058566 m under MKL_CBWR=AVX2: the same setting is not the same kernel on every
+    CPU). Under MKL_CBWR=COMPATIBLE both gave 0.0057565 m, and on the Xeon every figure of
+    the seven actors was bit-identical under COMPATIBLE, AVX and SSE4_2, with 1, 2 or 4
+    torch threads, ATEN_CPU_CAPABILITY default/avx2/avx512 and oneDNN off (torch's own
+    kernels and oneDNN are not in the path). So the evaluation runs in a process started
+    under COMPATIBLE, as the records are made (``mkl_cbwr`` in the JSON), and compares to
+    rel 1e-5: the EPYC's reading was given to five digits. A broken or other actor is far
+    outside it: the batch-128 circle actor is 183 % off the shipped one's RMSE, and
+    adding 1e-7 to one output bias (of a [-1, 1] action) moves the final error 19 %.
+    """
     root = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
     shipped = sorted(root.glob('*.pt'))
     if not shipped:
         pytest.skip('no policies shipped yet')
+    proc = subprocess.run([sys.executable, '-c', _EVAL_SHIPPED, *map(str, shipped)],
+                          env={**os.environ, 'MKL_CBWR': 'COMPATIBLE'}, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    results = json.loads(proc.stdout)
+    for path in shipped:
+        record = json.loads(path.with_suffix('.eval.json').read_text())
+        assert record['mkl_cbwr'] == results[path.name]['mkl_cbwr'] == 'COMPATIBLE', path.name
+        for key in ('rmse_m', 'final_error_m', 'max_error_m'):
+            assert results[path.name][key] == pytest.approx(
+                record['nominal'][key], rel=1e-5, abs=1e-9), (path.name, key)
+
+
+def test_evaluation_figures_do_not_depend_on_the_callers_thread_count():
+    """evaluate() runs the actor on one torch thread and gives the caller's count back:
+    with MKL's native kernels and two threads, the paper point actor's RMSE moved from
+    0.0013975 to 0.0014113 m (same process, same kernels otherwise)."""
     from omni_ddpg_agent.evaluate import evaluate
     from omni_sim.tracking import TaskConfig
+    path = (Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent'
+            / 'policies' / 'point_ddpg_paper.pt')
     threads = torch.get_num_threads()
-    torch.set_num_threads(2)  # evaluate() runs on one thread whatever the caller's count
     try:
-        for path in shipped:
-            record = json.loads(path.with_suffix('.eval.json').read_text())
-            result = evaluate(str(path), TaskConfig(task=record['task']), record['settle_s'])
-            for key in ('rmse_m', 'final_error_m', 'max_error_m'):
-                assert result['nominal'][key] == pytest.approx(
-                    record['nominal'][key], rel=1e-6, abs=1e-9), (path.name, key)
+        figures = []
+        for n in (2, 1):
+            torch.set_num_threads(n)
+            figures.append(evaluate(str(path), TaskConfig(task='point'))['nominal'])
+            assert torch.get_num_threads() == n
+        assert figures[0] == figures[1]  # bit-exact: one process, one thread, same kernels
     finally:
         torch.set_num_threads(threads)

@@ -1,4 +1,5 @@
-"""Set-ups: the launch files and omni-launch share one description."""
+"""Set-ups: the launch files, omni-launch, ros_train and omni-demo share one description and
+one runner."""
 
 from __future__ import annotations
 
@@ -6,12 +7,21 @@ import ast
 import signal
 import subprocess
 import sys
+import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
+from helpers import LATCHED, Probe
+from nav_msgs.msg import Path as PathMsg
+from rclpy.node import Node
 
+from omni_ddpg_agent.runner import Runner, build
 from omni_ddpg_agent.setups import ARGUMENTS, nodes
+from omni_msgs_util import conversions as conv
+from omni_sim.trajectories import make_trajectory
 
 LAUNCH = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'launch'
 
@@ -34,8 +44,15 @@ def test_set_up_descriptions():
     assert train[0].parameters['lockstep'] and train[2].parameters['mode'] == 'train'
     assert '--task circle --steps 10' == train[2].parameters['train_args']
     run = nodes('run_policy', {'policy': 'computed-torque', 'bag': 'x.mcap'})
-    assert run[0].parameters == {'drive_mode': 'voltage'}
-    assert run[-1].executable == 'recorder_node'
+    assert run[0].executable == 'recorder_node'  # first, so it hears the first messages
+    assert run[1].parameters == {'drive_mode': 'voltage'}
+    assert run[3].parameters == {'policy': 'computed-torque'}
+    demo = nodes('run_policy', {'task': 'point', 'lockstep': 'true', 'reset_on_start': True})
+    assert demo[0].parameters == {'lockstep': True} and demo[1].parameters == {'task': 'point'}
+    assert demo[2].parameters == {'policy': 'pid', 'lockstep': True, 'reset_on_start': True}
+    assert nodes('train', {'resume': 'true'})[2].parameters['train_resume'] is True
+    with pytest.raises(ValueError, match='lockstep must be true or false'):
+        nodes('run_policy', {'lockstep': 'yes'})
     with pytest.raises(ValueError, match='unknown argument'):
         nodes('run_policy', {'polcy': 'pid'})
     with pytest.raises(ValueError, match='bag'):
@@ -51,7 +68,69 @@ def test_omni_launch_runs_a_set_up_in_one_process(tmp_path):
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
-    assert 'sim_node, reference_node, agent_node, recorder_node' in out
     from omni_msgs_util.bag import bag_summary
     topics = {t['name']: t['count'] for t in bag_summary(bag)['topics']}
     assert topics['/odom'] > 100 and topics['/wheel_cmd'] > 100 and topics['/reference'] > 100
+    assert 'recorder_node, sim_node, reference_node, agent_node' in out
+
+
+def test_runner_builds_a_set_up_spins_it_and_tears_it_down():
+    with Runner('run_policy', {'task': 'point', 'lockstep': True, 'reset_on_start': True},
+                extra=[Probe]) as r:
+        sim, probe = r.node('sim_node'), r.node('probe')
+        assert [n.get_name() for n in r.nodes] == ['sim_node', 'reference_node', 'agent_node',
+                                                   'probe']
+        assert r.node('reference_node').task == 'point'
+        assert r.spin_until(lambda: sim.tick >= 20 and len(probe.refs) >= 20, 20.0)
+        context = r.context
+    assert r.nodes == [] and not context.ok()
+
+
+def test_runner_tears_down_after_an_exception():
+    with pytest.raises(RuntimeError, match='boom'):
+        with Runner('run_policy', {}) as r:
+            context, sim = r.context, r.node('sim_node')
+            raise RuntimeError('boom')
+    assert not context.ok() and r.nodes == []
+    with pytest.raises(Exception, match='destruction was requested'):
+        sim.get_node_names()
+    built = []
+
+    def failing(context) -> Node:
+        built.extend(r.nodes)
+        raise RuntimeError('no probe')
+
+    r = Runner('run_policy', {}, extra=[failing])
+    with pytest.raises(RuntimeError, match='no probe'):
+        r.__enter__()
+    assert len(built) == 3 and r.nodes == [] and r.context is None
+    spec = replace(nodes('run_policy', {})[0], parameters={'rate_hz': 0.0})
+    with Runner() as r, pytest.raises(ValueError, match="sim_node: .*'rate_hz'"):
+        build(spec, r.context)
+
+
+def test_ros_train_runs_the_reference_of_its_task(tmp_path):
+    """``ros_train --task point`` trains against the point reference (its reference node
+    once ran the default circle while the agent learnt the point task)."""
+    from omni_ddpg_agent import ros_train
+
+    paths: list[PathMsg] = []
+
+    def listener(context) -> Node:
+        node = Node('path_listener', context=context)
+        node.create_subscription(PathMsg, 'reference_path', paths.append, LATCHED)
+        return node
+
+    with Runner(extra=[listener]) as r:
+        stop = threading.Event()
+        spinner = threading.Thread(target=lambda: r.spin_until(stop.is_set, 600.0))
+        spinner.start()
+        try:
+            assert ros_train.main(['--task', 'point', '--steps', '300',
+                                   '--out', str(tmp_path / 'run')]) == 0
+        finally:
+            stop.set()
+            spinner.join()
+    assert paths, 'no /reference_path heard while ros_train ran'
+    np.testing.assert_allclose(conv.path_poses(paths[-1]),
+                               make_trajectory('point').path(100), atol=1e-9)

@@ -14,13 +14,12 @@ import pytest
 import rclpy
 from helpers import Probe, params, spin_for, spin_until
 from nav_msgs.msg import Odometry
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from omni_ddpg_agent.agent_node import AgentNode
 from omni_ddpg_agent.demo import run_loop
+from omni_ddpg_agent.runner import Runner
 from omni_msgs_util import conversions as conv
 from omni_msgs_util.node_tools import ParameterError
 from omni_sim.kinematics import wheel_speeds
@@ -74,14 +73,9 @@ def test_lockstep_answers_each_command_with_one_odometry(ros_context, executor):
 
 
 def _lockstep_run(seq) -> list[bytes]:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    try:
-        sim = SimNode(context=ctx, parameter_overrides=params(lockstep=True))
-        probe = Probe(ctx)
-        ex.add_node(sim)
-        ex.add_node(probe)
+    with Runner(extra=[lambda c: SimNode(context=c, parameter_overrides=params(lockstep=True)),
+                       Probe]) as r:
+        ex, sim, probe = r.executor, r.node('sim_node'), r.node('probe')
         wait_matched(ex, probe)
         for k, c in enumerate(seq, start=1):
             probe.send(c)
@@ -89,11 +83,6 @@ def _lockstep_run(seq) -> list[bytes]:
         spin_for(ex, 0.2)
         # the initial odometry (tick 0) may come before the probe subscribed: leave it out
         return probe.odom_bytes[-len(seq):]
-    finally:
-        for n in list(ex.get_nodes()):
-            n.destroy_node()
-        ex.shutdown()
-        rclpy.try_shutdown(context=ctx)
 
 
 def test_lockstep_is_bit_identical_across_runs():
@@ -336,16 +325,13 @@ def test_agent_node_refuses_a_bad_policy_file(ros_context, tmp_path):
         AgentNode(context=ros_context, parameter_overrides=params(policy=str(tmp_path / 'bad.pt')))
 
 
-def test_agent_node_trains_over_topics(ros_context, executor, tmp_path):
+def test_agent_node_trains_over_topics(runner, executor, tmp_path):
     out = tmp_path / 'ros-run'
-    sim = SimNode(context=ros_context, parameter_overrides=params(lockstep=True))
-    ref = ReferenceNode(context=ros_context)
-    agent = AgentNode(context=ros_context, parameter_overrides=params(
-        lockstep=True, mode='train', train_out=str(out),
-        train_args='--task circle --steps 1500 --learning-starts 500 --batch-size 32 '
-                   '--hidden 32 32 --eval-every 500 --checkpoint-every 500 '
-                   '--episode-length 4'))
-    start(executor, ros_context, sim, ref, agent)
+    sim, ref, agent = runner.add_setup('train', {
+        'task': 'circle', 'train_out': str(out),
+        'train_args': '--steps 1500 --learning-starts 500 --batch-size 32 '
+                      '--hidden 32 32 --eval-every 500 --checkpoint-every 500 '
+                      '--episode-length 4'})
     assert spin_until(executor, lambda: agent.training_done, 120.0)
     record = json.loads((out / 'ros_train.json').read_text())
     assert record['steps'] == 1500

@@ -1,8 +1,11 @@
-"""The workspace as ROS tools see it: ament index, config files, colcon build."""
+"""The workspace as ROS tools see it: ament index, config files, colcon build, package.xml
+dependencies, the package stack, and which modules stay ROS-free."""
 
 from __future__ import annotations
 
+import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -70,3 +73,130 @@ def test_workspace_builds_with_colcon_and_runs_the_installed_executable(tmp_path
     proc = subprocess.run(['bash', '-c', script], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert "parameter 'rate_hz'" in proc.stderr
+
+
+# --- what each package imports, against its package.xml -------------------------------------
+
+SRC = ROOT / 'ros_ws' / 'src'
+STACK = ('omni_msgs_util', 'omni_sim', 'omni_ddpg_agent')  # bottom to top
+# Python module -> rosdep key. A ROS package's key is its module's name (rclpy, launch_ros,
+# std_msgs, omni_sim), so only the Python packages of the index are listed.
+ROSDEP_KEYS = {
+    'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'numba': 'python3-numba',
+    'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'torch': 'python3-torch',
+    'tensorboard': 'python3-tensorboard-pip', 'gymnasium': 'python3-gymnasium-pip',
+    'mcap_ros2': 'mcap-ros2-support',
+}
+# Imports that pull in another Python package than their first name says.
+SUBMODULE_KEYS = {'torch.utils.tensorboard': 'tensorboard'}
+# Python packages rosdep has no key for: named in a package.xml comment, in requirements.txt.
+NO_ROSDEP_KEY = {'mcap': 'mcap'}
+# Run dependencies no import statement names, with the reason.
+LOADED_BY_NAME = {
+    'omni_msgs_util': {'diagnostic_msgs'},  # recorder_node imports the /diagnostics class by name
+}
+
+
+def package_files(pkg: str) -> list[Path]:
+    """Every Python file a package installs: its modules and its launch files."""
+    files = sorted((SRC / pkg / pkg).glob('*.py')) + sorted((SRC / pkg / 'launch').glob('*.py'))
+    assert files, pkg
+    return files
+
+
+def imported_modules(path: Path) -> set[str]:
+    """Absolute imports anywhere in a file (top level and inside functions), dotted names."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module)
+            names.update(f'{node.module}.{a.name}' for a in node.names)
+    return names
+
+
+def dependencies(pkg: str) -> dict[str, set[str]]:
+    """The distributions a package imports (top-level names, not stdlib, not itself), with
+    the files that import each."""
+    deps: dict[str, set[str]] = {}
+    for path in package_files(pkg):
+        for name in imported_modules(path):
+            top = SUBMODULE_KEYS.get(name, name.split('.')[0])
+            if top in sys.stdlib_module_names or top in ('__future__', pkg):
+                continue
+            deps.setdefault(top, set()).add(path.name)
+    return deps
+
+
+def declared(pkg: str) -> tuple[set[str], str]:
+    """The keys of a package.xml's run dependencies, and its comments."""
+    import xml.etree.ElementTree as ET
+
+    text = (SRC / pkg / 'package.xml').read_text()
+    root = ET.fromstring(text)
+    keys = {e.text.strip() for tag in ('depend', 'exec_depend') for e in root.iter(tag)}
+    comments = ' '.join(re.findall(r'<!--(.*?)-->', text, re.S))
+    return keys, comments
+
+
+@pytest.mark.parametrize('pkg', STACK)
+def test_package_xml_declares_exactly_what_the_package_imports(pkg):
+    deps = dependencies(pkg)
+    keys, comments = declared(pkg)
+    requirements = (ROOT / 'requirements.txt').read_text().lower()
+    needed = {}
+    for name, files in deps.items():
+        if name in NO_ROSDEP_KEY:
+            assert name in comments, f'{pkg}: say in package.xml that {name} has no rosdep key'
+            assert re.search(rf'^{NO_ROSDEP_KEY[name]}==', requirements, re.M), name
+            continue
+        needed[ROSDEP_KEYS.get(name, name)] = files
+    missing = {k: sorted(f) for k, f in needed.items() if k not in keys}
+    assert not missing, f'{pkg}/package.xml lacks <exec_depend> for {missing}'
+    unused = keys - set(needed) - LOADED_BY_NAME.get(pkg, set())
+    assert not unused, f'{pkg}/package.xml declares {sorted(unused)}, which nothing imports'
+
+
+def test_packages_form_a_stack_and_nothing_imports_upward():
+    for level, pkg in enumerate(STACK):
+        for path in package_files(pkg):
+            above = {name for name in imported_modules(path) if name.split('.')[0] in
+                     STACK[level + 1:]}
+            assert not above, f'{pkg}/{path.name} imports {sorted(above)} from above it'
+
+
+# --- the ROS-free core ----------------------------------------------------------------------
+
+# The modules that talk to ROS; every other module of the three packages is core.
+ROS_FACING = {'conversions', 'node_tools', 'topics', 'setups', 'runner', 'demo', 'ros_train'}
+
+
+def core_modules() -> list[str]:
+    """Every module of the three packages but `__init__`, the `*_node` files and ROS_FACING."""
+    return [f'{pkg}.{path.stem}' for pkg in STACK
+            for path in sorted((SRC / pkg / pkg).glob('*.py'))
+            if path.stem != '__init__' and not path.stem.endswith('_node')
+            and path.stem not in ROS_FACING]
+
+
+def test_the_core_module_list_is_discovered():
+    core = core_modules()
+    for name in ('omni_sim.dynamics', 'omni_msgs_util.bag', 'omni_msgs_util.metrics',
+                 'omni_ddpg_agent.ddpg', 'omni_ddpg_agent.train'):
+        assert name in core
+    assert not any(m.endswith(('_node', '.conversions', '.setups')) for m in core)
+
+
+@pytest.mark.parametrize('module', core_modules())
+def test_core_module_imports_no_ros(module):
+    """Each core module, imported alone in a fresh interpreter, pulls in no rclpy and no
+    message, service or interface package."""
+    code = (f'import sys, {module}\n'
+            'top = {m.split(".")[0] for m in sys.modules}\n'
+            "print(*sorted(m for m in top if m in ('rclpy', 'rosidl_runtime_py')\n"
+            "             or m.endswith(('_msgs', '_srvs', '_interfaces'))))\n")
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == [], f'{module} imports {proc.stdout.split()}'

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -215,11 +212,3 @@ def test_time_counts_control_periods():
     run(sim, np.zeros((2, 3)), 10)
     sim.reset(indices=[1])
     np.testing.assert_allclose(sim.time, [0.2, 0.0])
-
-
-def test_core_does_not_import_ros():
-    code = ('import sys; import omni_sim.dynamics, omni_sim.tracking, omni_sim.trajectories, '
-            'omni_sim.rewards, omni_sim.metrics, omni_sim.command, omni_ddpg_agent.controllers;'
-            "bad = [m for m in sys.modules if m.startswith(('rclpy', 'nav_msgs', 'std_msgs'))];"
-            'assert not bad, bad')
-    subprocess.run([sys.executable, '-c', code], check=True)

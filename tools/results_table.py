@@ -2,7 +2,10 @@
 
 Reads the shipped policies' ``*.eval.json`` (written by policies/reproduce.sh), runs
 ``omni-eval --robust`` for the PID and computed-torque controllers (their JSON goes to
-policies/classical/), and writes the table between the README's results markers.
+policies/classical/), and writes the table between the README's results markers. Every
+figure is made under ``MKL_CBWR=COMPATIBLE`` (MKL's kernels for every x86-64 CPU; see
+omni_ddpg_agent/evaluate.py), so the table is the same on any CPU; a policy record made
+otherwise is refused (``reproduce.sh --eval-only NAME`` re-evaluates it).
 
     python tools/results_table.py
 """
@@ -10,6 +13,7 @@ policies/classical/), and writes the table between the README's results markers.
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -26,6 +30,7 @@ LEARNED = [  # (row label, {task: policy file suffix})
     ('TD3, default preset', {'circle': 'td3', 'point': 'td3'})]
 CLASSICAL = [('PID (world frame, feedforward)', 'pid'),
              ('computed torque (nominal model)', 'computed-torque')]
+MKL_CBWR = 'COMPATIBLE'
 
 
 def classical(policy: str, task: str) -> dict:
@@ -34,8 +39,17 @@ def classical(policy: str, task: str) -> dict:
     subprocess.run([sys.executable, '-m', 'omni_ddpg_agent.evaluate', '--policy', policy,
                     '--task', task, '--robust', '--json', '--out', str(out),
                     '--png', str(out.with_suffix('').with_suffix('.png'))],
-                   check=True, stdout=subprocess.DEVNULL)
+                   check=True, stdout=subprocess.DEVNULL,
+                   env={**os.environ, 'MKL_CBWR': MKL_CBWR})
     return json.loads(out.read_text())
+
+
+def learned(path: Path) -> dict:
+    record = json.loads(path.read_text())
+    if record.get('mkl_cbwr') != MKL_CBWR:
+        sys.exit(f'{path.name}: evaluated with MKL_CBWR={record.get("mkl_cbwr")}, not '
+                 f'{MKL_CBWR}; run policies/reproduce.sh --eval-only {path.name[:-10]}')
+    return record
 
 
 def row(name: str, task: str, r: dict, source: str) -> str:
@@ -54,8 +68,7 @@ def main() -> None:
         for name, suffixes in LEARNED:
             f = POLICIES / f'{task}_{suffixes.get(task, "-")}.eval.json'
             if task in suffixes and f.exists():
-                rows.append(row(name, task, json.loads(f.read_text()),
-                                f'`policies/{f.name}`'))
+                rows.append(row(name, task, learned(f), f'`policies/{f.name}`'))
         for name, policy in CLASSICAL:
             rows.append(row(name, task, classical(policy, task),
                             f'`policies/classical/{policy}_{task}.eval.json`'))

@@ -7,7 +7,9 @@
   <maintainer email="maintainers@omni-ddpg.org">omni-ddpg maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Top of the package stack: combines omni_sim and omni_msgs_util. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>omni_sim</exec_depend>
   <exec_depend>omni_msgs_util</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -16,10 +18,11 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <exec_depend>python3-tensorboard-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

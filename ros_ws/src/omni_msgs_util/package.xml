@@ -7,7 +7,9 @@
   <maintainer email="maintainers@omni-ddpg.org">omni-ddpg maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Bottom of the package stack: depends on no other omni package. -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -15,10 +17,14 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- recorder_node records /diagnostics, importing the message class by its name -->
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- The Python mcap library (import mcap) has no rosdep key: install it with pip from
+       requirements.txt. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@omni-ddpg.org">omni-ddpg maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Middle of the package stack: imports omni_msgs_util, never omni_ddpg_agent. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>omni_msgs_util</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -19,7 +20,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-gymnasium-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

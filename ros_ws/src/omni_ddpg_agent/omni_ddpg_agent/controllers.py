@@ -5,12 +5,16 @@ A controller maps the robot state ``[x, y, phi, vx, vy, omega]`` and the referen
 three commands of the simulator's drive: `WorldPID` gives wheel speeds (rad/s, the
 default ``velocity`` drive), `ComputedTorque` gives the model's inputs u (the
 ``voltage`` drive). ``act(obs, state, ref)`` is the interface `rollout` and the agent
-node call.
+node call; ``command_bound`` is the bound of their commands.
+
+`CLASSICAL` names them for ``omni-eval --policy`` and agent_node's ``policy`` parameter;
+`make_classical` builds one with its gains, and each class says in ``drive_mode`` which
+drive of the simulator it needs. Nothing here imports torch.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -42,11 +46,16 @@ class WorldPID:
     wheel_speed_max: float = 40.0
     params: RobotParams = field(default_factory=RobotParams)
 
+    drive_mode = 'velocity'
+
     def __post_init__(self) -> None:
         self._J = wheel_matrix(self.params.r, self.params.L)
         self.reset()
 
-    drive_mode = 'velocity'
+    @property
+    def command_bound(self) -> float:
+        """Bound of the wheel-speed commands, rad/s."""
+        return self.wheel_speed_max
 
     def reset(self) -> None:
         self._integral: np.ndarray | float = 0.0
@@ -94,6 +103,11 @@ class ComputedTorque:
 
     drive_mode = 'voltage'
 
+    @property
+    def command_bound(self) -> float:
+        """Bound of the drive inputs u."""
+        return self.params.u_max
+
     def reset(self) -> None:
         pass
 
@@ -118,3 +132,24 @@ class ComputedTorque:
         # closed form with the desired accelerations added.
         u = np.stack(steady_input(vx, vy, om, a1, a2, a3, b1, b2, dvx, dvy, alpha), axis=-1)
         return np.clip(u, -p.u_max, p.u_max)
+
+
+#: The classical controllers by the name ``omni-eval --policy`` and agent_node use.
+CLASSICAL: dict[str, type[WorldPID] | type[ComputedTorque]] = {
+    'pid': WorldPID,
+    'computed-torque': ComputedTorque,
+}
+
+
+def make_classical(name: str, **gains: float) -> WorldPID | ComputedTorque:
+    """The classical controller ``name`` with ``gains`` (fields of its class, e.g. ``kp``
+    for ``'pid'``); the others keep their defaults. Raises ValueError for an unknown name
+    or gain."""
+    if name not in CLASSICAL:
+        raise ValueError(f'unknown controller {name!r}; known: {sorted(CLASSICAL)}')
+    cls = CLASSICAL[name]
+    known = {f.name for f in fields(cls)} - {'params'}
+    unknown = set(gains) - known
+    if unknown:
+        raise ValueError(f'{name} has no gain(s) {sorted(unknown)}; known: {sorted(known)}')
+    return cls(**gains)

@@ -12,7 +12,9 @@ Design choices, all settings in `AgentConfig`:
   through the optimiser.
 * TD3 (``algo='td3'``): twin critics with the minimum in the target, target policy
   smoothing (clipped Gaussian noise on the target action), delayed actor and target
-  updates (every ``policy_delay`` critic updates).
+  updates (every ``policy_delay`` critic updates; 2 by default, 1 for DDPG).
+* Targets: a soft update by ``tau`` on every actor update, so every ``policy_delay``
+  critic updates.
 * Speed: at these sizes (128-128 MLPs, minibatches of 128) an autograd update is bound
   by per-call overhead, not arithmetic. `Agent.update` therefore writes the forward and
   backward passes of the MLPs out (28 matrix products and about 50 other tensor calls
@@ -20,8 +22,11 @@ Design choices, all settings in `AgentConfig`:
   flat tensor (`FlatParams`) so that Adam (`FlatAdam`, PyTorch's fused Adam kernel) and
   the soft target update are one call each on a whole network, samples a minibatch as
   one gather of contiguous replay rows, and computes the reported losses only when asked
-  (``stats``). The result equals the textbook autograd update to float64 rounding (a
-  test runs both). The trainer runs it single-threaded (fastest on 2 cores).
+  (``stats``). The private PyTorch operators this needs live in
+  `omni_ddpg_agent.kernels` (each checked against one torch version, with a public
+  fallback); the textbook autograd update of the same networks is
+  `omni_ddpg_agent.reference`, and the result equals it to float64 rounding (a test runs
+  both). The trainer runs it single-threaded (fastest on 2 cores).
 """
 
 from __future__ import annotations
@@ -34,13 +39,17 @@ import numpy as np
 import torch
 from torch import nn
 
+from . import kernels
+
 GRAD_CLIP_METHODS = ('l2norm', 'global-l2norm', 'none')
 ALGOS = ('ddpg', 'td3')
 
 
 @dataclass
 class AgentConfig:
-    """Settings of the learner (see the presets in `omni_ddpg_agent.settings`)."""
+    """Settings of the learner. `omni_ddpg_agent.settings.TrainSettings` is this class with
+    the training run's settings added, so each of these fields is defined here only (its
+    presets and ``omni-train`` flags included)."""
 
     algo: str = 'ddpg'
     """'ddpg' or 'td3'."""
@@ -48,26 +57,40 @@ class AgentConfig:
     """hidden layer sizes of actor and critic."""
     gamma: float = 0.99
     """discount factor."""
-    tau: float = 0.005
-    """target smoothing factor, soft update every step."""
+    tau: float = 5e-3
+    """target smoothing factor: on each actor update (every policy_delay critic updates) the
+    targets move this fraction of the way to the networks."""
     actor_lr: float = 1e-3
-    """Adam learning rate of the actor."""
+    """actor learning rate (Adam)."""
     critic_lr: float = 1e-3
-    """Adam learning rate of the critic(s)."""
+    """critic learning rate (Adam; each critic)."""
     weight_decay: float = 0.0
-    """L2 regularisation on the weights (MATLAB's L2RegularizationFactor)."""
+    """L2 regularisation on the weight matrices, not the biases (MATLAB's
+    L2RegularizationFactor)."""
     grad_clip: float = 0.0
-    """gradient threshold; 0 disables clipping."""
+    """gradient threshold (0: off)."""
     grad_clip_method: str = 'l2norm'
-    """'l2norm' (per tensor, MATLAB's default), 'global-l2norm' or 'none'."""
-    policy_delay: int = 1
-    """critic updates per actor update (TD3 uses 2)."""
+    """'l2norm' (each tensor on its own, MATLAB's default), 'global-l2norm' (over a network)
+    or 'none'."""
+    policy_delay: int = 0
+    """critic updates per actor and target update (0: 1 for DDPG, 2 for TD3)."""
     target_noise: float = 0.2
-    """TD3 target policy smoothing: std of the noise on the target action (action units)."""
+    """TD3 target policy smoothing: std of the noise on the target action, normalised action
+    units."""
     target_noise_clip: float = 0.5
-    """TD3: bound of that noise."""
+    """TD3: bound of that noise, normalised action units."""
 
     def __post_init__(self) -> None:
+        self.hidden = tuple(int(h) for h in self.hidden)
+        self.validate()
+
+    @property
+    def resolved_policy_delay(self) -> int:
+        """``policy_delay``, its 0 replaced by the algorithm's value (1 for DDPG, 2 for TD3)."""
+        return self.policy_delay or (2 if self.algo == 'td3' else 1)
+
+    def validate(self) -> None:
+        """Raise ValueError on a setting out of range."""
         if self.algo not in ALGOS:
             raise ValueError(f'algo must be one of {ALGOS}, got {self.algo!r}')
         if self.grad_clip_method not in GRAD_CLIP_METHODS:
@@ -76,11 +99,10 @@ class AgentConfig:
             raise ValueError(f'tau must be in (0, 1], got {self.tau}')
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError(f'gamma must be in [0, 1], got {self.gamma}')
-        if self.policy_delay < 1:
-            raise ValueError('policy_delay must be >= 1')
+        if self.policy_delay < 0:
+            raise ValueError('policy_delay must be >= 0 (0: 1 for DDPG, 2 for TD3)')
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise ValueError(f'hidden must be positive sizes, got {self.hidden}')
-        self.hidden = tuple(int(h) for h in self.hidden)
 
 
 def mlp(sizes: list[int], out_act: nn.Module | None = None) -> nn.Sequential:
@@ -115,6 +137,28 @@ class QNetwork(nn.Module):
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, act], dim=-1))
+
+
+class Networks(NamedTuple):
+    actor: Actor
+    actor_target: Actor
+    qfs: nn.ModuleList
+    qf_targets: nn.ModuleList
+
+
+def make_networks(obs_size: int, act_size: int, config: AgentConfig, seed: int) -> Networks:
+    """The actor, the critic(s) (two for TD3) and their targets, initialised from ``seed``
+    (the targets start as copies); `Agent` and the reference learner build them here, so
+    the same seed gives both the same initial weights."""
+    torch.manual_seed(seed)
+    h = config.hidden
+    actor, actor_target = Actor(obs_size, act_size, h), Actor(obs_size, act_size, h)
+    n_critics = 2 if config.algo == 'td3' else 1
+    qfs = nn.ModuleList([QNetwork(obs_size, act_size, h) for _ in range(n_critics)])
+    qf_targets = nn.ModuleList([QNetwork(obs_size, act_size, h) for _ in range(n_critics)])
+    actor_target.load_state_dict(actor.state_dict())
+    qf_targets.load_state_dict(qfs.state_dict())
+    return Networks(actor, actor_target, qfs, qf_targets)
 
 
 class Batch(NamedTuple):
@@ -291,9 +335,9 @@ class FlatAdam:
     gradient) on one `FlatParams`: one or a handful of tensor calls per step, whatever the
     number of layers.
 
-    The step is PyTorch's fused Adam kernel (what ``torch.optim.Adam(fused=True)`` calls)
-    where this torch has it, otherwise the same arithmetic in seven tensor calls
-    (``fused=False`` forces those).
+    The step is PyTorch's fused Adam kernel (what ``torch.optim.Adam(fused=True)`` calls,
+    `kernels.fused_adam_`) where this torch has the checked one, otherwise the same
+    arithmetic in seven tensor calls (``fused=False`` forces those).
     """
 
     def __init__(self, params: FlatParams, lr: float, betas: tuple[float, float] = (0.9, 0.999),
@@ -301,7 +345,10 @@ class FlatAdam:
         self.p, self.lr, self.betas, self.eps = params, lr, betas, eps
         self.exp_avg = torch.zeros_like(params.flat)
         self.exp_avg_sq = torch.zeros_like(params.flat)
-        self.fused = hasattr(torch, '_fused_adam_') if fused is None else fused
+        self.fused = kernels.fused_adam_ is not None if fused is None else fused
+        if self.fused and kernels.fused_adam_ is None:
+            raise ValueError(f'fused Adam asked for, but torch {torch.__version__} lacks the '
+                             'checked fused Adam kernel (see kernels.py)')
         self._denom = None if self.fused else torch.zeros_like(params.flat)
         self._step = torch.zeros((), dtype=params.flat.dtype)  # the fused kernel's step
         self.steps = 0
@@ -314,9 +361,8 @@ class FlatAdam:
         self.steps += 1
         if self.fused:
             self._step.fill_(self.steps)
-            torch._fused_adam_([flat], [grad], [self.exp_avg], [self.exp_avg_sq], [],
-                               [self._step], amsgrad=False, lr=self.lr, beta1=b1, beta2=b2,
-                               weight_decay=0.0, eps=self.eps, maximize=False)
+            kernels.fused_adam_(flat, grad, self.exp_avg, self.exp_avg_sq, self._step,
+                                lr=self.lr, beta1=b1, beta2=b2, eps=self.eps)
             return
         self.exp_avg.lerp_(grad, 1.0 - b1)
         self.exp_avg_sq.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
@@ -337,8 +383,8 @@ class FlatAdam:
         self.steps = int(state['steps'])
 
 
-_relu_backward = torch.ops.aten.threshold_backward.default
-_tanh_backward = torch.ops.aten.tanh_backward.default
+_relu_backward = kernels.relu_backward
+_tanh_backward = kernels.tanh_backward
 
 
 def _forward(layers: list[tuple[torch.Tensor, ...]], x: torch.Tensor,
@@ -394,16 +440,10 @@ class Agent:
     def __init__(self, obs_size: int, act_size: int, config: AgentConfig,
                  seed: int = 0) -> None:
         self.config = config
-        torch.manual_seed(seed)
         h = config.hidden
-        self.actor = Actor(obs_size, act_size, h)
-        self.actor_target = Actor(obs_size, act_size, h)
-        n_critics = 2 if config.algo == 'td3' else 1
-        self.qfs = nn.ModuleList([QNetwork(obs_size, act_size, h) for _ in range(n_critics)])
-        self.qf_targets = nn.ModuleList([QNetwork(obs_size, act_size, h)
-                                         for _ in range(n_critics)])
-        self.actor_target.load_state_dict(self.actor.state_dict())
-        self.qf_targets.load_state_dict(self.qfs.state_dict())
+        self.actor, self.actor_target, self.qfs, self.qf_targets = make_networks(
+            obs_size, act_size, config, seed)
+        n_critics = len(self.qfs)
         wd = config.weight_decay
         self.actor_params = FlatParams([self.actor], wd)
         self.critic_params = FlatParams(list(self.qfs), wd)
@@ -434,17 +474,18 @@ class Agent:
         c = self.config
         if c.grad_clip <= 0.0 or c.grad_clip_method == 'none':
             return
-        norms = torch._foreach_norm(params.grads)
+        norms = kernels.foreach_norm(params.grads)
         if c.grad_clip_method == 'global-l2norm':
             total = torch.linalg.vector_norm(torch.stack(norms))
             params.grad.mul_((c.grad_clip / (total + 1e-6)).clamp_(max=1.0))
         else:  # per tensor, as torch.nn.utils.clip_grad_norm_ on each tensor alone
             scale = [(c.grad_clip / (n + 1e-6)).clamp_(max=1.0) for n in norms]
-            torch._foreach_mul_(params.grads, scale)
+            kernels.foreach_mul_(params.grads, scale)
 
     @torch.no_grad()
     def update(self, batch: Batch, stats: bool = True) -> dict[str, float]:
-        """One gradient step of the critic(s), and of the actor every ``policy_delay``.
+        """One gradient step of the critic(s), and every ``policy_delay`` of the actor and
+        the soft target update.
 
         Returns the critic loss, the first critic's mean value and the last actor loss;
         with ``stats=False`` they are not computed (NaN; the trainer asks for them only on
@@ -479,7 +520,7 @@ class Agent:
         self.critic_optimizer.step()
         self.updates += 1
         out = {'qf_loss': qf_loss, 'qf1_values': qf1_values}
-        if self.updates % c.policy_delay == 0:
+        if self.updates % c.resolved_policy_delay == 0:
             # actor: maximise Q_1(s, mu(s)) with the critic just updated
             pi = _forward(self._actor, obs, tanh=True)
             q_acts = _forward(self._qfs[0], torch.cat([obs, pi[-1]], dim=1))
@@ -497,7 +538,7 @@ class Agent:
 
     @torch.no_grad()
     def _soft_update(self) -> None:
-        torch._foreach_lerp_(self._targets, self._sources, self.config.tau)
+        kernels.foreach_lerp_(self._targets, self._sources, self.config.tau)
 
     def state_dict(self) -> dict:
         return {'actor': self.actor.state_dict(), 'actor_target': self.actor_target.state_dict(),

@@ -19,78 +19,49 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
 
-from omni_sim.metrics import format_table, tracking_metrics
-from omni_sim.reference_node import ReferenceNode
-from omni_sim.sim_node import SimNode
+from omni_msgs_util.metrics import format_table, tracking_metrics
 
-from .agent_node import AgentNode
-
-
-def _overrides(values: dict) -> list[Parameter]:
-    return [Parameter(k, value=v) for k, v in values.items()]
+from .runner import Runner
 
 
 def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True,
              settle: float = 5.0, timeout: float = 120.0, policy: str = 'pid',
              bag: Path | None = None) -> dict:
-    """Run the three nodes until ``duration`` s of simulated time; return a summary."""
-    ctx = Context()
-    rclpy.init(context=ctx)
-    nodes = []
-    try:
-        sim_params = {'lockstep': lockstep}
-        if policy == 'computed-torque':  # it commands the model's inputs u
-            sim_params['drive_mode'] = 'voltage'
-        sim = SimNode(context=ctx, parameter_overrides=_overrides(sim_params))
-        ref = ReferenceNode(context=ctx, parameter_overrides=_overrides({'task': task}))
-        agent = AgentNode(context=ctx, parameter_overrides=_overrides(
-            {'lockstep': lockstep, 'reset_on_start': True, 'policy': policy}))
-        nodes = [sim, ref, agent]
-        if bag is not None:
-            from omni_msgs_util.recorder_node import RecorderNode
-            nodes.insert(0, RecorderNode(context=ctx, parameter_overrides=_overrides(
-                {'output': str(bag)})))
+    """Run the ``run_policy`` set-up (the agent resets the simulator first) until
+    ``duration`` s of simulated time, or ``timeout`` s of wall time; return a summary."""
+    args = {'task': task, 'policy': policy, 'lockstep': lockstep, 'reset_on_start': True,
+            'bag': str(bag) if bag is not None else ''}
+    with Runner('run_policy', args) as r:
+        sim, ref, agent = r.node('sim_node'), r.node('reference_node'), r.node('agent_node')
         agent.keep_log = True
-        executor = SingleThreadedExecutor(context=ctx)
-        for n in nodes:
-            executor.add_node(n)
         target_ticks = int(round(duration / sim.config.control_dt))
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < timeout:
-            executor.spin_once(timeout_sec=0.05)
+
+        def done() -> bool:
             log = agent.log
-            if log and sim.episode >= 2 and \
-                    (log[-1][0] - sim.episode_start_ns) >= target_ticks * sim.period_ns:
-                break
+            return bool(log) and sim.episode >= 2 and \
+                (log[-1].stamp_ns - sim.episode_start_ns) >= target_ticks * sim.period_ns
+
+        t0 = time.monotonic()
+        r.spin_until(done, timeout)
         wall = time.monotonic() - t0
         if bag is not None:  # let the recorder take what is still in flight, then close
-            settle_end = time.monotonic() + 0.5
-            while time.monotonic() < settle_end:
-                executor.spin_once(timeout_sec=0.05)
-            nodes[0].close()
+            r.spin_for(0.5)
+            r.node('recorder_node').close()
         start = sim.episode_start_ns
         end = start + target_ticks * sim.period_ns
-        log = [row for row in agent.log if start <= row[0] <= end]
+        log = [row for row in agent.log if start <= row.stamp_ns <= end]
         if not log:
             raise RuntimeError('no odometry/reference pair reached the agent')
-        t = np.array([row[0] - start for row in log]) * 1e-9
-        pose = np.array([row[1][:3] for row in log])
-        ref_pose = np.array([row[2] for row in log])
-        cmd = np.array([row[3] for row in log])
+        t = np.array([row.stamp_ns - start for row in log]) * 1e-9
+        pose = np.array([row.state[:3] for row in log])
+        ref_pose = np.array([row.ref_pose for row in log])
+        cmd = np.array([row.command for row in log])
         metrics = tracking_metrics(t, pose, ref_pose, cmd, settle=settle)
         return {'task': task, 'controller': policy, 'lockstep': lockstep,
                 'sim_time_s': float(t[-1]), 'wall_time_s': wall,
                 'metrics': metrics, 'sim_counters': sim.filter.counts(),
                 'commands': agent.commands, 'references': ref.published}
-    finally:
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown(context=ctx)
 
 
 SHIPPED = Path(__file__).resolve().parent.parent / 'policies'

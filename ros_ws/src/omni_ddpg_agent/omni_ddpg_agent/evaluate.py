@@ -10,6 +10,13 @@ u for computed torque). ``--robust`` repeats the evaluation on ``--robust-runs``
 whose mass, inertias and friction are each scaled by a seeded factor in
 [1 - p, 1 + p] (p = ``--perturb``, 0.2), with odometry noise (``--odom-noise``), the
 controllers keeping their nominal model.
+
+The actor's matrix products go through MKL, which picks its kernels by CPU, and the closed
+loop carries their rounding into the third digit of the figures (0.5816 or 0.5757 cm for
+the shipped circle actor). Started with ``MKL_CBWR=COMPATIBLE`` in the environment (read
+by MKL at its first call, so it must be set before the process starts), MKL uses the same
+kernels on every x86-64 CPU and the figures are the same everywhere; the shipped
+``*.eval.json`` are made so. The JSON records the setting as ``mkl_cbwr`` (null: unset).
 """
 
 from __future__ import annotations
@@ -17,30 +24,30 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
-from omni_sim.metrics import format_table
+from omni_msgs_util.metrics import format_table
 from omni_sim.params import RobotParams, SimConfig
 from omni_sim.tracking import TaskConfig
 
-from .controllers import ComputedTorque, WorldPID
-from .policy import ActorPolicy, PolicyFileError
+from .controllers import CLASSICAL, make_classical
 from .rollout import Plant, PolicyController, rollout
 
-CLASSICAL = {'pid': WorldPID, 'computed-torque': ComputedTorque}
 PERTURBED = ('M', 'I_v', 'I_w', 'c')
 
 
 def make_controller(policy: str, task: TaskConfig) -> tuple[Any, str, TaskConfig]:
-    """(controller, drive mode, task) for a policy name or an actor file."""
+    """(controller, drive mode, task) for a policy name or an actor file (only an actor
+    imports torch)."""
     if policy in CLASSICAL:
-        ctrl = CLASSICAL[policy]()
+        ctrl = make_classical(policy)
         return ctrl, ctrl.drive_mode, task
+    from .policy import ActorPolicy
     actor = ActorPolicy(policy)
     task = dataclasses.replace(task, observation=actor.observation)
     return PolicyController(actor, actor.action_scale), actor.meta.get('drive_mode',
@@ -62,6 +69,9 @@ def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = 
     matrix products may sum in another order, and a closed loop at millimetre errors
     carries that into the last digits of the figures, so they would depend on the
     machine's core count."""
+    if policy in CLASSICAL:  # no torch
+        return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed)
+    import torch
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -76,7 +86,8 @@ def _evaluate(policy: str, task: TaskConfig, settle: float, robust: bool, pertur
     sim_config = SimConfig(drive_mode=drive_mode)
     nominal = rollout(controller, task, Plant(sim_config=sim_config), settle)
     out: dict[str, Any] = {'policy': policy, 'task': task.task, 'drive_mode': drive_mode,
-                           'settle_s': settle, 'nominal': nominal['metrics'],
+                           'settle_s': settle, 'mkl_cbwr': os.environ.get('MKL_CBWR'),
+                           'nominal': nominal['metrics'],
                            '_trajectory': nominal}
     if robust:
         per_run = []
@@ -143,10 +154,14 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not 0 <= args.perturb < 1:
         ap.error('--perturb must be in [0, 1)')
+    file_errors: tuple[type[Exception], ...] = ()  # a classical controller reads no file
+    if args.policy not in CLASSICAL:
+        from .policy import PolicyFileError
+        file_errors = (PolicyFileError,)
     try:
         result = evaluate(args.policy, TaskConfig(task=args.task), args.settle, args.robust,
                           args.perturb, args.odom_noise, args.robust_runs, args.seed)
-    except PolicyFileError as err:
+    except file_errors as err:
         print(f'omni-eval: error: {err}', file=sys.stderr)
         return 2
     name = Path(args.policy).stem if args.policy not in CLASSICAL else args.policy

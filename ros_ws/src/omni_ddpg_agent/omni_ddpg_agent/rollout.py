@@ -3,7 +3,7 @@
 A *controller* here is anything with ``act(obs, state, ref) -> wheel speeds (rad/s)``
 for one robot: `PolicyController` wraps a learned actor (it reads the observation), the
 classical ones read the state and the reference. The rollout starts at rest at the
-origin, runs one episode, and measures with `omni_sim.metrics.tracking_metrics`.
+origin, runs one episode, and measures with `omni_msgs_util.metrics.tracking_metrics`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from omni_sim.metrics import tracking_metrics
+from omni_msgs_util.metrics import tracking_metrics
 from omni_sim.params import RobotParams, SimConfig
 from omni_sim.tracking import TaskConfig, TrackingVecEnv, observe
 from omni_sim.trajectories import RefSample
@@ -78,8 +78,9 @@ def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None
         _, reward, term, trunc, _ = env.step((cmd / env.action_scale)[None, :])
         ret += float(reward[0])
         if term[0] or trunc[0]:
-            # the env restarted the episode: record the last state from the kernel's
-            # final step instead (the autoreset happened after measuring).
+            # the env has already restarted the episode (same-step autoreset), so its state
+            # is the next start: this last step is not recorded, and the trajectory ends
+            # one control step before the episode does (the return includes that step).
             break
         state, ref = env.sim.state, env.reference()
         times.append(env.sim.time[0])

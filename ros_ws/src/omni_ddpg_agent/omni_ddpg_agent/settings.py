@@ -1,12 +1,16 @@
 """Training settings: one dataclass, every field documented, and the presets.
 
 `TrainSettings` is what ``omni-train`` exposes as flags (``--actor-lr 1e-4`` and so on);
-a preset fills the fields first and explicit flags override it.
+a preset fills the fields first and explicit flags override it. It is the learner's
+`AgentConfig` (omni_ddpg_agent.ddpg: network sizes, learning rates, tau, TD3...) with the
+training run's settings added: each setting is defined once, in one of the two classes,
+and ``--help`` shows the two groups. A run folder's ``settings.json`` and a checkpoint's
+settings are the flat dictionary of all fields (`to_dict`, `from_dict`).
 
 Presets:
 
 * ``paper``: the paper's DDPG settings (MATLAB R2019a Reinforcement Learning Toolbox):
-  gamma 0.99, minibatch 128, buffer 1e6, tau 1e-3 with a soft update every step,
+  gamma 0.99, minibatch 128, buffer 1e6, tau 1e-3 with a soft target update per gradient step,
   Ornstein-Uhlenbeck noise with theta 1, Ts 1 and sigma 0.1 (so uncorrelated N(0, 0.1^2)
   in action units, the action range being [-1, 1]), Adam 1e-3 for actor and critic,
   gradient threshold 1 with MATLAB's per-tensor "l2norm", L2 regularisation 1e-5. The
@@ -39,13 +43,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 
 @dataclass
-class TrainSettings:
-    """Everything a training run depends on."""
+class TrainSettings(AgentConfig):
+    """Everything a training run depends on: the learner's settings (`AgentConfig`'s
+    fields, first) and the run's."""
 
     task: str = 'circle'
     """'circle' or 'point'."""
-    algo: str = 'ddpg'
-    """'ddpg' or 'td3'."""
     preset: str = 'default'
     """'default' or 'paper' (see the module docstring)."""
     seed: int = 0
@@ -55,23 +58,7 @@ class TrainSettings:
     envs: int = 8
     """robots simulated in parallel."""
     out: str = ''
-    """run folder (default runs/<task>-<algo>-<preset>-s<seed>)."""
-    hidden: tuple[int, ...] = (128, 128)
-    """hidden layer sizes of actor and critic."""
-    gamma: float = 0.99
-    """discount factor."""
-    tau: float = 5e-3
-    """target smoothing factor (soft update every actor update)."""
-    actor_lr: float = 1e-3
-    """actor learning rate (Adam)."""
-    critic_lr: float = 1e-3
-    """critic learning rate (Adam)."""
-    weight_decay: float = 0.0
-    """L2 regularisation on the weights."""
-    grad_clip: float = 0.0
-    """gradient threshold (0: off)."""
-    grad_clip_method: str = 'l2norm'
-    """'l2norm' (per tensor, MATLAB) or 'global-l2norm'."""
+    """run folder ('': runs/<task>-<algo>-<preset>-s<seed>)."""
     batch_size: int = 128
     """minibatch size."""
     buffer_size: int = 1_000_000
@@ -88,14 +75,8 @@ class TrainSettings:
     """OU mean attraction constant."""
     noise_ts: float = 1.0
     """OU sample time (MATLAB's Ts)."""
-    policy_delay: int = 0
-    """critic updates per actor and target update (0: 1 for DDPG, 2 for TD3)."""
-    target_noise: float = 0.2
-    """TD3 target smoothing noise std, action units."""
-    target_noise_clip: float = 0.5
-    """TD3 target smoothing noise bound."""
     observation: str = 'error'
-    """'error' (default) or 'paper'."""
+    """'error' (robot-frame tracking errors) or 'paper' (the paper's observation)."""
     reward: str = 'tracking'
     """'tracking', 'r1' or 'r2'."""
     episode_length: float = 0.0
@@ -128,15 +109,12 @@ class TrainSettings:
     """show a progress bar."""
 
     def agent_config(self) -> AgentConfig:
-        delay = self.policy_delay or (2 if self.algo == 'td3' else 1)
-        return AgentConfig(algo=self.algo, hidden=tuple(self.hidden), gamma=self.gamma,
-                           tau=self.tau, actor_lr=self.actor_lr, critic_lr=self.critic_lr,
-                           weight_decay=self.weight_decay, grad_clip=self.grad_clip,
-                           grad_clip_method=self.grad_clip_method, policy_delay=delay,
-                           target_noise=self.target_noise,
-                           target_noise_clip=self.target_noise_clip)
+        """The learner's settings alone (these settings' `AgentConfig` fields)."""
+        return AgentConfig(**{f.name: getattr(self, f.name) for f in fields(AgentConfig)})
 
     def validate(self) -> None:
+        """Raise ValueError on a setting out of range (also on construction)."""
+        super().validate()
         checks = [
             (self.task in ('circle', 'point'), 'task must be circle or point'),
             (self.preset in PRESETS, f'preset must be one of {sorted(PRESETS)}'),
@@ -157,7 +135,6 @@ class TrainSettings:
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
-        self.agent_config()  # validates the learner's settings
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -168,42 +145,53 @@ class TrainSettings:
         unknown = set(d) - known
         if unknown:
             raise ValueError(f'unknown settings {sorted(unknown)}')
-        s = cls(**d)
-        s.hidden = tuple(s.hidden)
-        return s
+        return cls(**d)
 
 
-def _field_docs() -> dict[str, str]:
-    """The one-line docstrings under each field (read from this file's source)."""
+def _field_docs(cls: type) -> dict[str, str]:
+    """The one-line docstrings under each field of the dataclass ``cls`` and of the
+    dataclasses it derives from (read from their source)."""
     import ast
     import inspect
-    tree = ast.parse(inspect.getsource(TrainSettings))
-    docs, body = {}, tree.body[0].body
-    for node, nxt in zip(body, body[1:]):
-        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) \
-                and isinstance(nxt.value, ast.Constant):
-            docs[node.target.id] = ' '.join(str(nxt.value.value).split())
+    docs: dict[str, str] = {}
+    for klass in reversed(cls.__mro__):
+        if not dataclasses.is_dataclass(klass):
+            continue
+        body = ast.parse(inspect.getsource(klass)).body[0].body
+        for node, nxt in zip(body, body[1:]):
+            if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) \
+                    and isinstance(nxt.value, ast.Constant):
+                docs[node.target.id] = ' '.join(str(nxt.value.value).split())
     return docs
 
 
+AGENT_FIELDS = frozenset(f.name for f in fields(AgentConfig))
+"""The settings of the learner (the rest are the training run's)."""
+
+
 def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=prog, description=description,
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    docs = _field_docs()
+    """A flag per `TrainSettings` field (``--actor-lr`` for ``actor_lr``), each with its
+    docstring and default as help, in two groups; a flag not given is None (the preset's
+    value or the field's default applies, see `settings_from_args`)."""
+    ap = argparse.ArgumentParser(prog=prog, description=description)
+    run = ap.add_argument_group('the training run')
+    learner = ap.add_argument_group('the learner (DDPG/TD3)')
+    docs = _field_docs(TrainSettings)
     defaults = TrainSettings()
     for f in fields(TrainSettings):
         flag = '--' + f.name.replace('_', '-')
         default = getattr(defaults, f.name)
-        kw: dict[str, Any] = {'dest': f.name, 'default': None,
-                              'help': f'{docs.get(f.name, "")} (default: {default!r})'}
+        text = f'{docs[f.name]} (default: {default!r})'.replace('%', '%%')
+        kw: dict[str, Any] = {'dest': f.name, 'default': None, 'help': text}
+        group = learner if f.name in AGENT_FIELDS else run
         if isinstance(default, bool):
-            ap.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
+            group.add_argument(flag, action=argparse.BooleanOptionalAction, **kw)
         elif isinstance(default, tuple):
-            ap.add_argument(flag, type=int, nargs='+', **kw)
+            group.add_argument(flag, type=int, nargs='+', **kw)
         else:
-            ap.add_argument(flag, type=type(default), **kw)
-    ap.add_argument('--resume', metavar='DIR', default=None,
-                    help='continue the run in DIR from its checkpoint')
+            group.add_argument(flag, type=type(default), **kw)
+    run.add_argument('--resume', metavar='DIR', default=None,
+                     help='continue the run in DIR from its checkpoint')
     return ap
 
 
@@ -214,7 +202,4 @@ def settings_from_args(args: argparse.Namespace) -> TrainSettings:
     preset = given.get('preset', 'default')
     if preset not in PRESETS:
         raise ValueError(f'preset must be one of {sorted(PRESETS)}, got {preset!r}')
-    values = {**PRESETS[preset], **given}
-    s = TrainSettings(**{k: (tuple(v) if k == 'hidden' else v) for k, v in values.items()})
-    s.validate()
-    return s
+    return TrainSettings(**{**PRESETS[preset], **given})

@@ -4,28 +4,32 @@ ways to start it:
 * on a ROS 2 install, the launch files (``ros2 launch omni_ddpg_agent run_policy.launch.py
   policy:=...``) build their ``Node`` actions from it;
 * anywhere, ``omni-launch SETUP [name:=value ...]`` runs the same nodes in one process
-  (one executor), for machines without ``ros2 launch``.
+  (one executor, `omni_ddpg_agent.runner`), for machines without ``ros2 launch``; so do
+  ``omni-demo``, ``ros_train``, the benchmarks and the tests.
 
 Set-ups and their arguments:
 
 * ``train``: sim_node in lockstep, reference_node, agent_node ``mode:=train``, recorder
-  (optional). Arguments: task, train_args, train_out, bag.
-* ``run_policy``: sim_node at 50 Hz, reference_node, agent_node running ``policy``,
-  recorder (optional). Arguments: task, policy, bag.
+  (optional). Arguments: task, train_args, train_out, bag, resume.
+* ``run_policy``: sim_node at 50 Hz (or in lockstep), reference_node, agent_node running
+  ``policy``, recorder (optional). Arguments: task, policy, bag, lockstep, reset_on_start
+  (the agent resets the simulator before its first command).
 * ``replay``: player_node on ``bag`` (with /clock). Arguments: bag, rate.
+
+The recorder, when there is one, is built first, so it hears the first messages.
 """
 
 from __future__ import annotations
 
-import importlib
 import sys
-import time
 from dataclasses import dataclass
 from typing import Any
 
 
 @dataclass(frozen=True)
 class NodeSpec:
+    """One node of a set-up: where it lives and its parameter values."""
+
     package: str
     executable: str
     module: str
@@ -35,14 +39,26 @@ class NodeSpec:
 
 ARGUMENTS: dict[str, dict[str, str]] = {
     'train': {'task': 'circle', 'train_args': '--steps 30000', 'train_out': 'runs/ros-train',
-              'bag': ''},
-    'run_policy': {'task': 'circle', 'policy': 'pid', 'bag': ''},
+              'bag': '', 'resume': 'false'},
+    'run_policy': {'task': 'circle', 'policy': 'pid', 'bag': '', 'lockstep': 'false',
+                   'reset_on_start': 'false'},
     'replay': {'bag': '', 'rate': '1.0'},
 }
 
 
-def nodes(setup: str, args: dict[str, str]) -> list[NodeSpec]:
-    """The nodes of ``setup`` for argument values ``args`` (strings, as launch gives)."""
+def flag(name: str, value: Any) -> bool:
+    """A boolean argument: a bool, or 'true'/'false' as ``ros2 launch`` gives it."""
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text not in ('true', 'false'):
+        raise ValueError(f'argument {name} must be true or false, got {value!r}')
+    return text == 'true'
+
+
+def nodes(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
+    """The nodes of ``setup`` for argument values ``args`` (strings, as launch gives, or
+    values), in the order they are built."""
     if setup not in ARGUMENTS:
         raise ValueError(f'unknown set-up {setup!r}; known: {sorted(ARGUMENTS)}')
     unknown = set(args) - set(ARGUMENTS[setup])
@@ -56,24 +72,33 @@ def nodes(setup: str, args: dict[str, str]) -> list[NodeSpec]:
     rec = ('omni_msgs_util', 'recorder_node', 'omni_msgs_util.recorder_node', 'RecorderNode')
     play = ('omni_msgs_util', 'player_node', 'omni_msgs_util.player_node', 'PlayerNode')
     out: list[NodeSpec] = []
+    if setup != 'replay' and a['bag']:
+        out.append(NodeSpec(*rec, {'output': str(a['bag'])}))
     if setup == 'train':
-        out = [NodeSpec(*sim, {'lockstep': True}), NodeSpec(*ref, {'task': a['task']}),
-               NodeSpec(*agent, {'lockstep': True, 'mode': 'train',
-                                 'train_args': f"--task {a['task']} {a['train_args']}",
-                                 'train_out': a['train_out']})]
+        agent_params = {'lockstep': True, 'mode': 'train',
+                        'train_args': f"--task {a['task']} {a['train_args']}",
+                        'train_out': str(a['train_out'])}
+        if flag('resume', a['resume']):
+            agent_params['train_resume'] = True
+        out += [NodeSpec(*sim, {'lockstep': True}), NodeSpec(*ref, {'task': a['task']}),
+                NodeSpec(*agent, agent_params)]
     elif setup == 'run_policy':
-        sim_params: dict[str, Any] = {}
-        if a['policy'] == 'computed-torque':
+        lockstep = flag('lockstep', a['lockstep'])
+        sim_params: dict[str, Any] = {'lockstep': True} if lockstep else {}
+        if a['policy'] == 'computed-torque':  # it commands the model's inputs u
             sim_params['drive_mode'] = 'voltage'
-        out = [NodeSpec(*sim, sim_params), NodeSpec(*ref, {'task': a['task']}),
-               NodeSpec(*agent, {'policy': a['policy']})]
+        agent_params: dict[str, Any] = {'policy': str(a['policy'])}
+        if lockstep:
+            agent_params['lockstep'] = True
+        if flag('reset_on_start', a['reset_on_start']):
+            agent_params['reset_on_start'] = True
+        out += [NodeSpec(*sim, sim_params), NodeSpec(*ref, {'task': a['task']}),
+                NodeSpec(*agent, agent_params)]
     else:
         if not a['bag']:
             raise ValueError('replay needs bag:=PATH')
-        out = [NodeSpec(*play, {'bag': a['bag'], 'rate': float(a['rate']),
+        out = [NodeSpec(*play, {'bag': str(a['bag']), 'rate': float(a['rate']),
                                 'publish_clock': True})]
-    if setup != 'replay' and a.get('bag'):
-        out.append(NodeSpec(*rec, {'output': a['bag']}))
     return out
 
 
@@ -108,44 +133,20 @@ def parse(argv: list[str]) -> tuple[str, dict[str, str]]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """omni-launch SETUP [name:=value ...]: the set-up's nodes in one process."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.parameter import Parameter
+    """omni-launch SETUP [name:=value ...]: the set-up's nodes in one process, until a node
+    is done (training, replay) or Ctrl-C."""
+    from .runner import run
     setup, args = parse(sys.argv[1:] if argv is None else argv)
+
+    def started(r) -> None:
+        print(f"omni-launch {setup}: {', '.join(s.executable for s in r.specs)} "
+              '(Ctrl-C to stop)', flush=True)
+
     try:
-        specs = nodes(setup, args)
+        run(setup, args, on_start=started)
     except ValueError as err:
         print(f'omni-launch: error: {err}', file=sys.stderr)
         return 2
-    rclpy.init()
-    created = []
-    try:
-        for spec in specs:
-            cls = getattr(importlib.import_module(spec.module), spec.cls)
-            try:
-                created.append(cls(parameter_overrides=[
-                    Parameter(k, value=v) for k, v in spec.parameters.items()]))
-            except ValueError as err:
-                print(f'omni-launch: {spec.executable}: {err}', file=sys.stderr)
-                return 2
-        ex = SingleThreadedExecutor()
-        for n in created:
-            ex.add_node(n)
-        print(f"omni-launch {setup}: {', '.join(s.executable for s in specs)} "
-              '(Ctrl-C to stop)', flush=True)
-        while rclpy.ok():
-            ex.spin_once(timeout_sec=0.1)
-            if any(getattr(n, 'training_done', False) or getattr(n, 'done', False)
-                   for n in created):
-                time.sleep(0.2)
-                break
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for n in reversed(created):
-            n.destroy_node()
-        rclpy.try_shutdown()
     return 0
 
 

@@ -6,12 +6,13 @@ writes into the run folder: ``settings.json``, ``scalars.csv`` and TensorBoard e
 (the same scalars), ``eval.jsonl`` (every evaluation), ``checkpoint.pt`` (atomic; all
 that a resume needs), ``actor.pt`` (the best evaluated actor, for deployment),
 ``actor_last.pt``, ``learning_curve.png`` and ``summary.json``.
+
+This module holds the loop (`Trainer`) and the command line; the logs are
+`omni_ddpg_agent.run_log`'s, the checkpoint and resume `omni_ddpg_agent.checkpoint`'s.
 """
 
 from __future__ import annotations
 
-import csv
-import dataclasses
 import json
 import math
 import sys
@@ -25,48 +26,34 @@ import torch
 
 from omni_sim.tracking import TaskConfig, TrackingVecEnv
 
+from . import checkpoint as ckpt
 from .ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, ReplayBuffer
-from .policy import PolicyFileError, atomic_save, export_actor, safe_load
+from .policy import PolicyFileError, export_actor
 from .rollout import PolicyController, rollout
+from .run_log import RunLog, append_eval, plot_learning_curve
 from .settings import TrainSettings, build_parser, settings_from_args
-
-CHECKPOINT_FORMAT = 'omni-ddpg-checkpoint/2'  # 2: flat optimiser state
 
 
 class TrainingDiverged(RuntimeError):
     """A loss became NaN or infinite."""
 
 
-# --- numpy <-> torch for checkpoints (weights_only loading accepts tensors, not arrays) ---
-
-def _pack(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return {'__ndarray__': torch.from_numpy(np.ascontiguousarray(obj).copy())}
-    if isinstance(obj, dict):
-        return {k: _pack(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return type(obj)(_pack(v) for v in obj)
-    return obj
-
-
-def _unpack(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        if set(obj) == {'__ndarray__'}:
-            return obj['__ndarray__'].numpy()
-        return {k: _unpack(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return type(obj)(_unpack(v) for v in obj)
-    return obj
-
-
 def task_config(s: TrainSettings, evaluation: bool = False) -> TaskConfig:
+    """The task of these settings (for evaluation: no start-pose noise)."""
     return TaskConfig(task=s.task, reward=s.reward, observation=s.observation,
                       episode_length=s.episode_length or None,
                       init_pose_noise=0.0 if evaluation else s.init_pose_noise)
 
 
 class Trainer:
-    """The training loop; `run` trains until ``steps``, a stop criterion or the time limit."""
+    """The training loop; `run` trains until ``steps``, a stop criterion or the time limit.
+
+    `run` is `open_logs`, then `step` and `periodic` until done, then `finish` and
+    `close_logs`; a driver of its own (training over topics, the benchmarks) calls those
+    pieces, or `explore`, `record` and `learn` where it steps the robots itself.
+
+    :param settings: the run's settings (validated here). :param out: the run folder.
+    """
 
     def __init__(self, settings: TrainSettings, out: Path) -> None:
         settings.validate()
@@ -93,89 +80,36 @@ class Trainer:
         self.recent_returns: deque[float] = deque(maxlen=20)
         self.evals: list[dict[str, Any]] = []
         self.best_rmse = math.inf
-        self.wall_before = 0.0  # wall time of earlier sessions of a resumed run
+        self.wall_before = 0.0  # wall time of earlier sessions of a resumed run, s
         self.stop_reason = ''
-        self._csv_file: Any = None  # the logs, opened by open_logs
-        self._writer: Any = None
+        self.last_losses: dict[str, float] = {}
+        self._log: RunLog | None = None  # opened by open_logs
+        self._begin_session()
+
+    def _begin_session(self) -> None:
+        """Start this session's clock and the evaluation and checkpoint schedules from the
+        current step (on construction, and again once a resume restored the state)."""
+        s = self.s
+        self._t0 = time.monotonic()
+        self._next_eval = (self.global_step // s.eval_every + 1) * s.eval_every
+        self._next_ckpt = (self.global_step // s.checkpoint_every + 1) * s.checkpoint_every
+        self._sps = (self._t0, self.global_step)
 
     # --- checkpoints --------------------------------------------------------------------
 
     def checkpoint(self) -> None:
-        state = {
-            'format': CHECKPOINT_FORMAT, 'settings': self.s.to_dict(),
-            'agent': self.agent.state_dict(), 'buffer': self.buffer.state_dict(),
-            'noise': self.noise.state_dict(),
-            'env': _pack(self.env.state_dict()), 'obs': torch.from_numpy(self.obs.copy()),
-            'rng': _pack(self.rng.bit_generator.state),
-            'global_step': self.global_step, 'update_debt': self.update_debt,
-            'episodes': self.episodes, 'recent_returns': list(self.recent_returns),
-            'evals': json.dumps(self.evals), 'best_rmse': self.best_rmse,
-            'wall_time': self.wall_before + (time.monotonic() - self._t0),
-        }
-        if self._csv_file is not None and not self._csv_file.closed:
-            self._csv_file.flush()  # the logs are at least as far as the checkpoint
-            self._writer.flush()
-        atomic_save(state, self.out / 'checkpoint.pt')
+        """Write ``checkpoint.pt`` (`omni_ddpg_agent.checkpoint`), the logs flushed first so
+        that they are at least as far as the checkpoint."""
+        if self._log is not None and not self._log.closed:
+            self._log.flush()
+        ckpt.save(self)
 
     @classmethod
     def resume(cls, out: Path, steps: int | None = None) -> Trainer:
-        state = safe_load(out / 'checkpoint.pt')
-        if not isinstance(state, dict) or not str(state.get('format', '')).startswith(
-                'omni-ddpg-checkpoint/'):
-            raise PolicyFileError(f'{out}/checkpoint.pt: not an omni-train checkpoint')
-        if state['format'] != CHECKPOINT_FORMAT:
-            raise PolicyFileError(f'{out}/checkpoint.pt: written in format {state["format"]}, '
-                                  f'this version resumes {CHECKPOINT_FORMAT} only; start the '
-                                  'run again (its exported actors still load)')
-        settings = TrainSettings.from_dict(state['settings'])
-        if steps is not None:
-            settings.steps = steps
-        t = cls(settings, out)
-        try:
-            t.agent.load_state_dict(state['agent'])
-        except (RuntimeError, KeyError) as err:
-            raise PolicyFileError(f'{out}/checkpoint.pt does not fit these settings: '
-                                  f'{str(err).splitlines()[0]}') from None
-        t.buffer.load_state_dict(state['buffer'])
-        t.noise.load_state_dict(state['noise'])
-        t.env.load_state_dict(_unpack(state['env']))
-        t.obs = state['obs'].numpy().copy()
-        t.rng = np.random.default_rng()
-        t.rng.bit_generator.state = _unpack(state['rng'])
-        t.global_step, t.update_debt = int(state['global_step']), float(state['update_debt'])
-        t.episodes = int(state['episodes'])
-        t.recent_returns.extend(state['recent_returns'])
-        t.evals = json.loads(state['evals'])
-        t.best_rmse = float(state['best_rmse'])
-        t.wall_before = float(state['wall_time'])
-        t._trim_logs()
+        """The run in ``out`` as its checkpoint left it (``steps``: a new step budget)."""
+        t = ckpt.resume(cls, out, steps)
+        t._begin_session()
         return t
-
-    def _trim_logs(self) -> None:
-        """Drop the log rows written after the checkpoint by the session that died: the
-        resumed run writes them again, so none is lost and none appears twice."""
-        def keep(path: Path, step_of) -> None:
-            if not path.exists():
-                return
-            lines = path.read_text().splitlines(keepends=True)
-            kept = [ln for ln in lines if step_of(ln) is None or step_of(ln) <= self.global_step]
-            if len(kept) != len(lines):
-                tmp = path.with_suffix(path.suffix + '.tmp')
-                tmp.write_text(''.join(kept))
-                tmp.replace(path)
-
-        def csv_step(line: str) -> int | None:
-            head = line.split(',', 1)[0]
-            return int(head) if head.isdigit() else None
-
-        def jsonl_step(line: str) -> int | None:
-            try:
-                return int(json.loads(line)['step'])
-            except (ValueError, KeyError, TypeError):
-                return None
-
-        keep(self.out / 'scalars.csv', csv_step)
-        keep(self.out / 'eval.jsonl', jsonl_step)
 
     # --- evaluation ---------------------------------------------------------------------
 
@@ -185,8 +119,7 @@ class Trainer:
         m = result['metrics']
         row = {'step': self.global_step, 'wall_time_s': self.wall_time(), **m}
         self.evals.append(row)
-        with open(self.out / 'eval.jsonl', 'a') as f:
-            f.write(json.dumps(row) + '\n')
+        append_eval(self.out, row)
         if m['rmse_m'] < self.best_rmse:
             self.best_rmse = m['rmse_m']
             self.export(self.out / 'actor.pt', row)
@@ -213,41 +146,25 @@ class Trainer:
         return avg >= s.stop_threshold
 
     def wall_time(self) -> float:
+        """Training wall time, s: this session's (since the trainer was built or resumed)
+        and the earlier sessions' of a resumed run."""
         return self.wall_before + (time.monotonic() - self._t0)
 
-    # --- the loop -----------------------------------------------------------------------
-
-    # --- the pieces of the loop (shared with agent_node's train mode) ---------------------
+    # --- the pieces of the loop (also driven by online.py's OnlineLearner, the benches) ----
 
     def open_logs(self) -> None:
-        from torch.utils.tensorboard import SummaryWriter
-        self._t0 = time.monotonic()
-        self._writer = SummaryWriter(str(self.out / 'tb'))
-        csv_new = not (self.out / 'scalars.csv').exists()
-        self._csv_file = open(self.out / 'scalars.csv', 'a', newline='')
-        self._csv = csv.writer(self._csv_file)
-        if csv_new:
-            self._csv.writerow(['step', 'wall_time_s', 'tag', 'value'])
-        s = self.s
-        self._next_eval = (self.global_step // s.eval_every + 1) * s.eval_every
-        self._next_ckpt = (self.global_step // s.checkpoint_every + 1) * s.checkpoint_every
-        self._sps = (time.monotonic(), self.global_step)
-        self.last_losses: dict[str, float] = {}
-        self._bar = None
-        if s.progress:
-            from tqdm import tqdm
-            self._bar = tqdm(total=s.steps, initial=self.global_step, unit='step',
-                             dynamic_ncols=True, file=sys.stderr, mininterval=1.0)
+        """Open the scalar logs and the progress bar (`RunLog`); `close_logs` closes them."""
+        self._log = RunLog(self.out, self.s.progress, self.s.steps, self.global_step)
 
     def close_logs(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-        self._writer.close()
-        self._csv_file.close()
+        if self._log is not None:
+            self._log.close()
 
     def log(self, tag: str, value: float) -> None:
-        self._writer.add_scalar(tag, value, self.global_step)
-        self._csv.writerow([self.global_step, f'{self.wall_time():.3f}', tag, f'{value:.6g}'])
+        """One scalar at the current step (the logs must be open)."""
+        if self._log is None or self._log.closed:
+            raise RuntimeError('the logs are not open: call open_logs() first')
+        self._log.scalar(self.global_step, self.wall_time(), tag, value)
 
     def explore(self, obs: np.ndarray) -> np.ndarray:
         """Uniform random actions until ``learning_starts``, then actor plus noise."""
@@ -268,8 +185,8 @@ class Trainer:
             self.episodes += 1
             self.log('charts/episodic_return', float(r))
         self.global_step += len(obs)
-        if self._bar is not None:
-            self._bar.update(len(obs))
+        if self._log is not None:
+            self._log.advance(len(obs))
 
     def learn(self) -> None:
         """The gradient updates owed for the steps so far; stops on a non-finite loss."""
@@ -287,7 +204,7 @@ class Trainer:
                               if k != 'actor_loss' or self.agent.updates > 1):
             raise TrainingDiverged(
                 f'loss became non-finite at step {self.global_step} ({losses}); the last '
-                f'good checkpoint is kept in {self.out / "checkpoint.pt"}. Lower the '
+                f'good checkpoint is kept in {self.out / ckpt.FILE}. Lower the '
                 'learning rates or enable --grad-clip.')
 
     def periodic(self) -> bool:
@@ -305,10 +222,10 @@ class Trainer:
             self.log('charts/steps_per_s', sps)
             for k, v in self.last_losses.items():
                 self.log(f'losses/{k}', v)
-            if self._bar is not None:
+            if self._log is not None:
                 ret = np.mean(self.recent_returns) if self.recent_returns else math.nan
-                self._bar.set_postfix_str(f'return {ret:.1f}  eval rmse '
-                                          f'{100 * row["rmse_m"]:.2f} cm  {sps:.0f} steps/s')
+                self._log.status(f'return {ret:.1f}  eval rmse {100 * row["rmse_m"]:.2f} cm  '
+                                 f'{sps:.0f} steps/s')
             if self.should_stop():
                 self.stop_reason = (f'stop criterion: windowed {s.stop_metric} passed '
                                     f'{s.stop_threshold}')
@@ -375,34 +292,6 @@ class Trainer:
                 'replay_bytes_per_transition': self.buffer.bytes_per_transition}
 
 
-def plot_learning_curve(out: Path) -> None:
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    rows = [json.loads(line) for line in (out / 'eval.jsonl').read_text().splitlines() if line]
-    returns = []
-    with open(out / 'scalars.csv') as f:
-        for r in csv.DictReader(f):
-            if r['tag'] == 'charts/episodic_return':
-                returns.append((int(r['step']), float(r['value'])))
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    if returns:
-        st, rv = zip(*returns)
-        a1.plot(st, rv, '.', ms=2, alpha=0.4, label='training episodes')
-    a1.plot([r['step'] for r in rows], [r['episode_return'] for r in rows], '-o', ms=3,
-            label='evaluation')
-    a1.set_ylabel('episode return')
-    a1.legend()
-    a2.semilogy([r['step'] for r in rows], [100 * r['rmse_m'] for r in rows], '-o', ms=3)
-    a2.axhline(2.0, color='k', ls='--', lw=0.8, label='2 cm')
-    a2.set_ylabel('evaluation RMSE [cm]')
-    a2.set_xlabel('environment steps')
-    a2.legend()
-    fig.tight_layout()
-    fig.savefig(out / 'learning_curve.png', dpi=110)
-    plt.close(fig)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser('omni-train', __doc__.split('\n')[0])
     args = ap.parse_args(argv)
@@ -415,11 +304,11 @@ def main(argv: list[str] | None = None) -> int:
             s = settings_from_args(args)
             out = Path(s.out or f'runs/{s.task}-{s.algo}-{s.preset}-s{s.seed}')
             s.out = str(out)
-            if (out / 'checkpoint.pt').exists():
+            if (out / ckpt.FILE).exists():
                 raise ValueError(f'{out} already holds a run; use --resume {out} or another '
                                  '--out')
             trainer = Trainer(s, out)
-            (out / 'settings.json').write_text(json.dumps(dataclasses.asdict(s), indent=2))
+            (out / 'settings.json').write_text(json.dumps(s.to_dict(), indent=2))
         summary = trainer.run()
     except (ValueError, PolicyFileError) as err:
         print(f'omni-train: error: {err}', file=sys.stderr)

@@ -1,11 +1,17 @@
 #!/usr/bin/env bash
 # Retrain and re-evaluate the shipped policies from scratch, with their fixed seeds.
-#   bash ros_ws/src/omni_ddpg_agent/policies/reproduce.sh [NAME...]   (from the repository root,
-#   after `make demo` or `make test` created .venv; default: every policy below)
+#   bash ros_ws/src/omni_ddpg_agent/policies/reproduce.sh [--eval-only] [NAME...]
+#   (from the repository root, after `make demo` or `make test` created .venv; default:
+#   every policy below)
 # For each NAME it runs the omni-train command below into runs/policies/NAME, copies the
 # best evaluated actor to NAME.pt, and writes NAME.train.json (the command, the settings and
 # the training summary: steps and wall time to each RMSE threshold) and NAME.eval.json
-# (omni-eval --robust --json: nominal and perturbed plants).
+# (omni-eval --robust --json: nominal and perturbed plants). --eval-only re-evaluates the
+# shipped NAME.pt without training.
+# The evaluation runs under MKL_CBWR=COMPATIBLE (MKL's kernels for every x86-64 CPU), so
+# NAME.eval.json holds the same figures on any CPU and the shipped-policy test can check
+# them anywhere; training keeps MKL's native kernels (a retrain on another CPU kind gives
+# another actor, as one with another seed would).
 set -euo pipefail
 here=ros_ws/src/omni_ddpg_agent/policies  # run from the repository root
 bin=${VENV:-.venv}/bin
@@ -18,19 +24,22 @@ declare -A CMD=(
   [circle_ddpg_paper]='--task circle --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_paper]='--task point --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
 )
+eval_only=0
+if [ "${1:-}" = --eval-only ]; then eval_only=1; shift; fi
 names=("$@")
 [ ${#names[@]} -gt 0 ] || names=(circle_ddpg circle_ddpg_batch128 point_ddpg circle_td3 point_td3 circle_ddpg_paper
                                  point_ddpg_paper)
 for name in "${names[@]}"; do
   args=${CMD[$name]:?unknown policy $name}
-  out=runs/policies/$name
-  rm -rf "$out"
-  echo "== $name: omni-train $args"
-  # shellcheck disable=SC2086
-  "$bin/omni-train" $args --out "$out" --no-progress
-  cp "$out/actor.pt" "$here/$name.pt"
   task=$(sed -E 's/.*--task ([a-z]+).*/\1/' <<< "$args")
-  "$bin/python" - "$name" "$args" "$out" "$here" <<'PY'
+  if [ $eval_only = 0 ]; then
+    out=runs/policies/$name
+    rm -rf "$out"
+    echo "== $name: omni-train $args"
+    # shellcheck disable=SC2086
+    "$bin/omni-train" $args --out "$out" --no-progress
+    cp "$out/actor.pt" "$here/$name.pt"
+    "$bin/python" - "$name" "$args" "$out" "$here" <<'PY'
 import json, sys
 name, args, out, here = sys.argv[1:]
 summary = json.load(open(f'{out}/summary.json'))
@@ -38,7 +47,8 @@ settings = json.load(open(f'{out}/settings.json'))
 json.dump({'command': f'omni-train {args}', 'settings': settings, 'summary': summary},
           open(f'{here}/{name}.train.json', 'w'), indent=2)
 PY
-  "$bin/omni-eval" --policy "$here/$name.pt" --task "$task" --robust --json \
+  fi
+  MKL_CBWR=COMPATIBLE "$bin/omni-eval" --policy "$here/$name.pt" --task "$task" --robust --json \
     --out "$here/$name.eval.json" --png "$here/$name.png" > /dev/null
   echo "   $(grep -m1 -o '"rmse_m": [0-9.e-]*' "$here/$name.eval.json")"
 done

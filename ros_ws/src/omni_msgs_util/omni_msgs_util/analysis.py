@@ -102,7 +102,7 @@ def load_run(path: str | Path) -> dict[str, Any]:
 
 def analyze(path: str | Path, settle: float = 5.0,
             until: float | None = None) -> dict[str, Any]:
-    from omni_sim.metrics import tracking_metrics
+    from .metrics import tracking_metrics
     run = load_run(path)
     names = {t['name'] for t in run['summary']['topics']}
     for needed in ('/odom', '/reference'):

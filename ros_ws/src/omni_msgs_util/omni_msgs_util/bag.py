@@ -356,15 +356,12 @@ def recover(src: str | Path, dst: str | Path) -> int:
     """Rewrite the complete chunks of a truncated bag into a complete one; returns the
     number of messages saved."""
     src = bag_file(src)
-    types: dict[str, str] = {}
-    qos: dict[str, str] = {}
+    qos: dict[str, str] = {}  # each topic's offered QoS, from its channel record
     with open(src, 'rb') as fh:
         try:
             for record in StreamReader(fh, skip_magic=False).records:
                 if isinstance(record, Channel):
                     qos[record.topic] = record.metadata.get('offered_qos_profiles', '')
-                if isinstance(record, Schema):
-                    types[record.id] = record.name
         except (McapError, EOFError, ValueError, KeyError, AssertionError):
             pass
     writer = BagWriter(Path(dst))

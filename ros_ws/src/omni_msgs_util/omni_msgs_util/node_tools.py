@@ -81,8 +81,7 @@ def ensure(condition: bool, name: str, message: str) -> None:
         raise ParameterError(f"parameter '{name}': {message}")
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None,
-             executor_factory: Callable[[], Any] | None = None) -> int:
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """Create the node and spin it until shutdown (the Jazzy pattern).
 
     A `ValueError` from the node's constructor (bad parameter) is printed and gives
@@ -100,10 +99,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         except ValueError as err:
             print(f'error: {err}', file=sys.stderr)
             return 2
-        executor = executor_factory() if executor_factory else \
-            rclpy.executors.SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

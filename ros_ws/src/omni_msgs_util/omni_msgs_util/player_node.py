@@ -5,7 +5,8 @@ Messages go out in log-time order, spaced by their recorded log times divided by
 ``rate``, starting ``start_offset`` s into the bag, over again with ``loop``. With
 ``publish_clock`` it also publishes ``/clock`` with the bag's time (``clock_rate_hz``),
 so that nodes with ``use_sim_time`` follow the replay. Latched topics of the system
-(``/reference_path``, ``/episode_start``) are republished latched.
+(``/reference_path``, ``/episode_start``, see `topics.LATCHED_NAMES`) are republished
+latched.
 """
 
 from __future__ import annotations
@@ -13,13 +14,12 @@ from __future__ import annotations
 import time
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from . import bag
+from . import bag, topics
 from . import conversions as conv
 from .node_tools import ParameterError, check_no_unknown_parameters, declare, ensure, run_node
-from .recorder_node import LATCHED_TOPICS, message_class
+from .recorder_node import message_class
 
 
 class PlayerNode(Node):
@@ -36,9 +36,9 @@ class PlayerNode(Node):
         self.loop = declare(self, 'loop', False, 'start over at the end')
         publish_clock = declare(self, 'publish_clock', False, 'publish /clock with bag time')
         clock_rate = declare(self, 'clock_rate_hz', 100.0, '/clock rate, Hz')
-        topics = declare(self, 'topics', [''], 'topics to play (default: all)')
+        names = declare(self, 'topics', [''], 'topics to play (default: all)')
         check_no_unknown_parameters(self, ('use_sim_time',))
-        wanted = [t for t in topics if t] or None
+        wanted = [t for t in names if t] or None
         try:
             self.messages = list(bag.read_messages(path, wanted))
         except bag.BagError as err:
@@ -50,11 +50,10 @@ class PlayerNode(Node):
         self._pubs = {}
         for m in self.messages:
             if m.topic not in self._pubs:
-                qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-                if m.topic in LATCHED_TOPICS:
-                    qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+                qos = topics.latched(100) if topics.is_latched(m.topic) else topics.reliable(100)
                 self._pubs[m.topic] = self.create_publisher(message_class(m.type), m.topic, qos)
-        self._clock_pub = self.create_publisher(Clock, '/clock', 10) if publish_clock else None
+        self._clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS) \
+            if publish_clock else None
         self.published = 0
         self.loops = 0
         self.done = False

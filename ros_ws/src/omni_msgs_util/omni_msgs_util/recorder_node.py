@@ -16,23 +16,13 @@ from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from . import bag
+from . import bag, topics
 from .node_tools import ParameterError, check_no_unknown_parameters, declare, ensure, run_node
 
-#: The system's topics and their types (see the package README).
-SYSTEM_TOPICS = {
-    '/odom': 'nav_msgs/msg/Odometry',
-    '/joint_states': 'sensor_msgs/msg/JointState',
-    '/wheel_cmd': 'std_msgs/msg/Float64MultiArray',
-    '/reference': 'trajectory_msgs/msg/MultiDOFJointTrajectory',
-    '/reference_path': 'nav_msgs/msg/Path',
-    '/episode_start': 'std_msgs/msg/Header',
-    '/clock': 'rosgraph_msgs/msg/Clock',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
-}
-LATCHED_TOPICS = ('/reference_path', '/episode_start')
+#: The system's topics (in the root namespace) and their types, from `topics.TYPES`.
+SYSTEM_TOPICS = {topics.absolute(name): type_name for name, type_name in topics.TYPES.items()}
 
 
 def message_class(type_name: str):
@@ -49,8 +39,8 @@ class RecorderNode(Node):
         default_out = time.strftime('runs/bag-%Y%m%d-%H%M%S.mcap')
         output = declare(self, 'output', default_out,
                          'bag path: a .mcap file, or a folder with folder:=true')
-        topics = declare(self, 'topics', list(SYSTEM_TOPICS), 'topics to record')
-        ensure(len(topics) > 0, 'topics', 'must name at least one topic')
+        wanted = declare(self, 'topics', list(SYSTEM_TOPICS), 'topics to record')
+        ensure(len(wanted) > 0, 'topics', 'must name at least one topic')
         folder = declare(self, 'folder', False, 'write a bag folder with metadata.yaml')
         compression = declare(self, 'compression', 'none', "'none' or 'zstd' chunks")
         chunk_size = declare(self, 'chunk_size', 262144, 'bytes per MCAP chunk')
@@ -66,7 +56,7 @@ class RecorderNode(Node):
                                         folder=folder)
         except (bag.BagError, OSError) as err:
             raise ParameterError(f"parameter 'output': {err}") from None
-        self.wanted = [t if t.startswith('/') else '/' + t for t in topics]
+        self.wanted = [topics.absolute(t) for t in wanted]
         self.received = dict.fromkeys(self.wanted, 0)
         self.failed: str | None = None
         self._subs = {}
@@ -79,14 +69,12 @@ class RecorderNode(Node):
         try:
             cls = message_class(type_name)
             self.writer.add_topic(topic, type_name, bag.qos_yaml(
-                durability='transient_local' if topic in LATCHED_TOPICS else 'volatile'))
+                durability='transient_local' if topics.is_latched(topic) else 'volatile'))
         except (ImportError, AttributeError, bag.BagError) as err:
             self.get_logger().warn(f'cannot record {topic} ({type_name}): {err}')
             return
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        if topic in LATCHED_TOPICS:
-            qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
-        if topic == '/clock':
+        qos = topics.latched(1000) if topics.is_latched(topic) else topics.reliable(1000)
+        if topic == topics.CLOCK:  # best effort takes clocks from either kind of publisher
             qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
 
         def callback(data: bytes, info: dict, topic: str = topic) -> None:

@@ -62,8 +62,14 @@ class OmniTrackEnv(gym.Env):
     action (3).
 
     ## Rewards
-    ``reward='tracking'`` (default): ``-(10 |e_p| + |e_phi| + 0.05 |a - a_prev|^2)``
-    with ``e_p`` the position error (m) and ``e_phi`` the heading error (rad).
+    ``reward='tracking'`` (default)::
+
+        -(10 |e_p| + ln(1 + |e_p| / 0.01) + 2 |e_phi| + 0.5 ln(1 + |e_phi| / 0.01)
+          + 0.05 |a - a_prev|^2)
+
+    with ``e_p`` the position error (m), ``e_phi`` the heading error (rad) and ``a`` the
+    normalised action (weights in `omni_sim.rewards.TrackingReward`, TaskConfig's
+    ``reward_weights``).
     ``'r1'`` and ``'r2'``: the paper's R1 and R2 as printed (see `omni_sim.rewards`).
     Every reward adds -20 on leaving the 5 m box.
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from omni_msgs_util.metrics import wrap_angle  # noqa: F401  (one definition, shared with metrics)
+
 SQRT3 = float(np.sqrt(3.0))
 
 
@@ -57,8 +59,3 @@ def body_to_world(vec_xy: np.ndarray, phi: np.ndarray) -> np.ndarray:
     c, s = np.cos(phi), np.sin(phi)
     return np.stack([c * vec_xy[..., 0] - s * vec_xy[..., 1],
                      s * vec_xy[..., 0] + c * vec_xy[..., 1]], axis=-1)
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi

@@ -1,6 +1,6 @@
 """reference_node: the reference trajectory (point or circle) on ROS 2 topics.
 
-For every ``/odom`` it publishes one ``/reference`` (trajectory_msgs/MultiDOFJointTrajectory,
+For every ``odom`` it publishes one ``reference`` (trajectory_msgs/MultiDOFJointTrajectory,
 see `omni_msgs_util.conversions`) with **the same stamp**, evaluated at that stamp: a
 consumer pairs the two by equal stamps and can never pair an odometry with a reference
 of another time. The trajectory time is ``stamp - episode start``; episode starts come
@@ -11,20 +11,21 @@ published again, corrected; ``time_from_start`` lets a consumer check which epis
 reference belongs to. With ``rate_hz`` > 0 it also publishes at that rate on its own
 clock (simulated time when ``use_sim_time`` is set), for consumers without odometry.
 
-``/reference_path`` (nav_msgs/Path, latched) holds the whole trajectory for viewers.
+``reference_path`` (nav_msgs/Path, latched) holds the whole trajectory for viewers.
 Service ``~/restart`` (std_srvs/Trigger) restarts the trajectory at the next odometry.
+Names and profiles: `omni_msgs_util.topics`.
 """
 
 from __future__ import annotations
 
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from omni_msgs_util import conversions as conv
+from omni_msgs_util import topics
 from omni_msgs_util.node_tools import (
     ParameterError,
     check_no_unknown_parameters,
@@ -32,12 +33,9 @@ from omni_msgs_util.node_tools import (
     ensure,
     run_node,
 )
+from omni_msgs_util.topics import LATCHED, RELIABLE
 
 from .trajectories import TASKS, make_trajectory
-
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class ReferenceNode(Node):
@@ -78,12 +76,13 @@ class ReferenceNode(Node):
         self.published = 0
         self.corrections = 0
 
-        self.ref_pub = self.create_publisher(MultiDOFJointTrajectory, 'reference', RELIABLE)
-        self.path_pub = self.create_publisher(Path, 'reference_path', LATCHED)
+        self.ref_pub = self.create_publisher(MultiDOFJointTrajectory, topics.REFERENCE,
+                                             RELIABLE)
+        self.path_pub = self.create_publisher(Path, topics.REFERENCE_PATH, LATCHED)
         # Episode starts first: when both are waiting, the executor takes this one first.
-        self.create_subscription(Header, 'episode_start', self._on_episode_start, LATCHED)
-        self.create_subscription(Odometry, 'odom', self._on_odom, RELIABLE)
-        self.create_service(Trigger, '~/restart', self._on_restart)
+        self.create_subscription(Header, topics.EPISODE_START, self._on_episode_start, LATCHED)
+        self.create_subscription(Odometry, topics.ODOM, self._on_odom, RELIABLE)
+        self.create_service(Trigger, topics.REFERENCE_RESTART, self._on_restart)
         if self.rate_hz > 0.0:
             self.create_timer(1.0 / self.rate_hz, self._on_timer)
         self._publish_path(self.get_clock().now().nanoseconds)

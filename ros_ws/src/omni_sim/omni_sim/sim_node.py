@@ -1,11 +1,12 @@
 """sim_node: the simulated robot on ROS 2 topics.
 
-Subscribes ``/wheel_cmd`` (std_msgs/Float64MultiArray, 3 wheel speeds, rad/s) and
-``/initialpose`` (geometry_msgs/PoseWithCovarianceStamped: reset at that pose); publishes
-``/odom``, ``/joint_states``, ``/episode_start``, ``/diagnostics`` and, in lockstep or with
-``publish_clock``, ``/clock``. Service ``~/reset`` (std_srvs/Trigger) puts the robot at
-rest at the ``initial_pose`` parameter. Parameters: see ``config/sim.yaml`` and the
-package README.
+Subscribes ``wheel_cmd`` (std_msgs/Float64MultiArray, 3 wheel speeds, rad/s) and
+``initialpose`` (geometry_msgs/PoseWithCovarianceStamped: reset at that pose); publishes
+``odom``, ``joint_states``, ``episode_start``, ``/diagnostics`` and, in lockstep or with
+``publish_clock``, ``/clock`` (names and profiles in `omni_msgs_util.topics`). Service
+``~/reset`` (std_srvs/Trigger) puts the robot at rest at the ``initial_pose`` parameter
+and replies with the new episode's start (`omni_msgs_util.reset_protocol`). Parameters:
+see ``config/sim.yaml`` and the package README.
 
 Time: the node counts control periods (ticks). Stamps are ``epoch + tick * period``:
 in lockstep the epoch is 0 and one valid command advances one tick; at a fixed rate the
@@ -24,13 +25,13 @@ from geometry_msgs.msg import PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
 from omni_msgs_util import conversions as conv
+from omni_msgs_util import topics
 from omni_msgs_util.node_tools import (
     ParameterError,
     check_no_unknown_parameters,
@@ -38,6 +39,8 @@ from omni_msgs_util.node_tools import (
     ensure,
     run_node,
 )
+from omni_msgs_util.reset_protocol import reset_reply
+from omni_msgs_util.topics import LATCHED, RELIABLE
 
 from .command import CommandFilter
 from .dynamics import OmniSim
@@ -49,9 +52,6 @@ ROBOT_DOCS = {
     'c': 'wheel viscous friction, kg m^2/s', 'I_w': 'wheel moment of inertia, kg m^2',
     'r': 'wheel radius, m', 'u_max': 'bound on each drive input |u_i|',
 }
-RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_CATCH_UP_TICKS = 10
 
 
@@ -125,16 +125,17 @@ class SimNode(Node):
                                          self.twist_cov)
         self._joints = conv.JointStateWriter(self.wheel_joints)
         self._clock = conv.ClockWriter()
-        self.odom_pub = self.create_publisher(Odometry, 'odom', RELIABLE)
-        self.joint_pub = self.create_publisher(JointState, 'joint_states', RELIABLE)
-        self.episode_pub = self.create_publisher(Header, 'episode_start', LATCHED)
-        self.clock_pub = self.create_publisher(ClockMsg, 'clock', QoSProfile(depth=1)) \
+        self.odom_pub = self.create_publisher(Odometry, topics.ODOM, RELIABLE)
+        self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, RELIABLE)
+        self.episode_pub = self.create_publisher(Header, topics.EPISODE_START, LATCHED)
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.CLOCK_QOS) \
             if (self.lockstep or publish_clock) else None
-        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        self.create_subscription(Float64MultiArray, 'wheel_cmd', self._on_cmd, RELIABLE)
-        self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initialpose,
-                                 RELIABLE)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                              topics.DIAGNOSTICS_QOS)
+        self.create_subscription(Float64MultiArray, topics.WHEEL_CMD, self._on_cmd, RELIABLE)
+        self.create_subscription(PoseWithCovarianceStamped, topics.INITIALPOSE,
+                                 self._on_initialpose, RELIABLE)
+        self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         if not self.lockstep:
             self._start_steady_ns = self._steady.now().nanoseconds
@@ -227,7 +228,7 @@ class SimNode(Node):
             return response
         self._start_episode(pose)
         response.success = True
-        response.message = f'episode_start_ns={self.episode_start_ns}'
+        response.message = reset_reply(self.episode_start_ns)
         return response
 
     def _on_initialpose(self, msg: PoseWithCovarianceStamped) -> None:

@@ -1,10 +1,17 @@
-"""Tracking metrics (ROS-free): one definition shared by evaluation, nodes and bag analysis."""
+"""Tracking metrics (ROS-free): one definition shared by evaluation, nodes and bag analysis.
+
+It sits at the bottom of the package stack (omni_msgs_util, omni_sim, omni_ddpg_agent), so the
+simulator's kinematics takes `wrap_angle` from here.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import wrap_angle
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Wrap angles (rad) to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def tracking_metrics(t: np.ndarray, pose: np.ndarray, ref_pose: np.ndarray,

@@ -1,0 +1,201 @@
+"""Nodes in one process: the one way this project starts a set-up without ``ros2 launch``.
+
+`Runner` builds the nodes of a set-up (`omni_ddpg_agent.setups.nodes`) on a context and an
+executor of its own, takes extra nodes (test probes, a recorder), spins until a condition
+holds, and on exit, also after an exception, destroys the nodes in reverse order, then the
+executor, then the context::
+
+    with Runner('train', {'task': 'point', 'train_args': '--steps 3000'}) as r:
+        r.spin_until(lambda: r.node('agent_node').training_done, timeout=600.0)
+
+`run` is ``omni-launch``: a set-up until a node reports it is done, or until Ctrl-C.
+`omni-demo`, ``ros_train``, the benchmarks and the node tests all start their nodes here.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from .setups import NodeSpec, nodes
+
+SPIN_PERIOD = 0.01  # s an executor waits for work per spin_once
+
+
+def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float = 10.0,
+               period: float = SPIN_PERIOD) -> bool:
+    """Spin ``executor`` until ``condition()`` holds or ``timeout`` s (wall) have passed.
+
+    :returns: whether the condition holds at the end.
+    """
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        executor.spin_once(timeout_sec=period)
+    return bool(condition())
+
+
+def spin_for(executor: Executor, seconds: float, period: float = SPIN_PERIOD) -> None:
+    """Spin ``executor`` for ``seconds`` s of wall time."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=period)
+
+
+def build(spec: NodeSpec, context: Context, **extra: Any) -> Node:
+    """The node ``spec`` describes, on ``context``, with parameters ``spec.parameters``
+    updated by ``extra``.
+
+    :raises ValueError: naming the executable, when the node rejects a parameter.
+    """
+    cls = getattr(importlib.import_module(spec.module), spec.cls)
+    values = {**spec.parameters, **extra}
+    try:
+        return cls(context=context,
+                   parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+    except ValueError as err:
+        raise ValueError(f'{spec.executable}: {err}') from err
+
+
+def finished(node: Node) -> bool:
+    """Whether a node reports its job done (a trained agent, a player at the bag's end)."""
+    return bool(getattr(node, 'training_done', False) or getattr(node, 'done', False))
+
+
+class Runner:
+    """A context, an executor and the nodes of a set-up, torn down in reverse order on exit.
+
+    :param setup: a set-up of `omni_ddpg_agent.setups` (None: no set-up nodes, only ``extra``).
+    :param args: the set-up's arguments (strings as ``ros2 launch`` gives them, or values).
+    :param extra: callables ``f(context) -> Node`` built after the set-up's nodes, in order.
+    :param executor: the executor class (default SingleThreadedExecutor).
+
+    Nodes can also join later: `add` (any node), `add_setup` (another set-up's nodes).
+    """
+
+    def __init__(self, setup: str | None = None, args: dict[str, Any] | None = None, *,
+                 extra: Iterable[Callable[[Context], Node]] = (),
+                 executor: type[Executor] = SingleThreadedExecutor) -> None:
+        self.specs: list[NodeSpec] = []
+        self._setup = (setup, nodes(setup, args or {})) if setup is not None else None
+        self._extra = list(extra)
+        self._executor_cls = executor
+        self.context: Context | None = None
+        self.executor: Executor | None = None
+        self.nodes: list[Node] = []
+        self._by_name: dict[str, Node] = {}
+
+    def __enter__(self) -> Runner:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        try:
+            self.executor = self._executor_cls(context=self.context)
+            if self._setup is not None:
+                self._add_specs(self._setup[1])
+            for make in self._extra:
+                self.add(make(self.context))
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _add_specs(self, specs: list[NodeSpec]) -> list[Node]:
+        built = []
+        for spec in specs:
+            built.append(self.add(build(spec, self.context), spec.executable))
+            self.specs.append(spec)
+        return built
+
+    def add_setup(self, setup: str, args: dict[str, Any] | None = None) -> list[Node]:
+        """Build the nodes of ``setup`` now and spin them with the others; they are
+        returned in the set-up's order."""
+        return self._add_specs(nodes(setup, args or {}))
+
+    def add(self, node: Node, name: str | None = None) -> Node:
+        """Spin ``node`` with the others (it is destroyed on exit); ``node(name)`` finds it
+        (default name: the node's)."""
+        self.nodes.append(node)
+        self._by_name.setdefault(name or node.get_name(), node)
+        self.executor.add_node(node)
+        return node
+
+    def remove(self, node: Node) -> None:
+        """Stop spinning ``node`` and destroy it now (a node that dies mid-run)."""
+        self.nodes.remove(node)
+        self._by_name = {k: n for k, n in self._by_name.items() if n is not node}
+        self.executor.remove_node(node)
+        node.destroy_node()
+
+    def node(self, name: str) -> Node:
+        """A node by its executable (``'sim_node'``) or node name."""
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise KeyError(f'no node {name!r}; running: {sorted(self._by_name)}') from None
+
+    def spin_until(self, condition: Callable[[], bool], timeout: float = 10.0) -> bool:
+        """Spin until ``condition()`` holds or ``timeout`` s (wall) pass; whether it holds."""
+        return spin_until(self.executor, condition, timeout)
+
+    def spin_for(self, seconds: float) -> None:
+        """Spin for ``seconds`` s of wall time."""
+        spin_for(self.executor, seconds)
+
+    def ok(self) -> bool:
+        """Whether the context is still up (Ctrl-C shuts it down)."""
+        return self.context is not None and self.context.ok()
+
+    def close(self) -> None:
+        """Destroy the nodes (last built first, then any other node the executor spins), the
+        executor and the context; idempotent."""
+        others = [] if self.executor is None else \
+            [n for n in self.executor.get_nodes() if n not in self.nodes]
+        for node in list(reversed(self.nodes)) + others:
+            if self.executor is not None:
+                self.executor.remove_node(node)
+            node.destroy_node()
+        self.nodes, self._by_name = [], {}
+        if self.executor is not None:
+            self.executor.shutdown()
+            self.executor = None
+        if self.context is not None:
+            rclpy.try_shutdown(context=self.context)
+            self.context = None
+
+
+def run(setup: str, args: dict[str, Any] | None = None,
+        until: Callable[[Runner], bool] | None = None, timeout: float | None = None,
+        on_start: Callable[[Runner], None] | None = None) -> bool:
+    """Run ``setup`` until ``until(runner)`` holds (default: a node is `finished`), the
+    ``timeout`` (s, wall) passes, or Ctrl-C.
+
+    :param on_start: called once the nodes are built, before spinning.
+    :returns: whether it stopped because the condition held.
+    :raises ValueError: on an unknown set-up or argument, or a rejected parameter.
+    """
+    until = until or (lambda r: any(finished(n) for n in r.nodes))
+    end = None if timeout is None else time.monotonic() + timeout
+    try:
+        with Runner(setup, args) as r:
+            if on_start is not None:
+                on_start(r)
+            while r.ok() and (end is None or time.monotonic() < end):
+                r.executor.spin_once(timeout_sec=0.1)
+                if until(r):
+                    r.spin_for(0.2)  # what is still in flight (a recorder's last messages)
+                    return True
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    return False

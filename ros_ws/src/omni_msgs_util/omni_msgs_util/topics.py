@@ -1,0 +1,80 @@
+"""The system's topics and services: names, message types and QoS profiles, in one place.
+
+Every node of the stack (sim_node, reference_node, agent_node, recorder_node,
+player_node) takes its names and profiles from here. Names without a leading slash are
+relative: they resolve in the node's namespace (``/robot1/odom`` for a node in
+``/robot1``), so several robots can run side by side. ``/clock`` and ``/diagnostics``
+are global, as ROS expects them. Profiles:
+
+* `RELIABLE`: reliable, volatile, keep the last 10: the data streams (odometry, joint
+  states, references, wheel commands). A command topic keeps the last few rather than
+  queueing a backlog.
+* `LATCHED`: reliable, transient local, depth 1: state that a late subscriber must still
+  get (`EPISODE_START`, `REFERENCE_PATH`).
+* `CLOCK_QOS`, `DIAGNOSTICS_QOS`: depth 1 and 10, reliable, volatile.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+ODOM = 'odom'
+JOINT_STATES = 'joint_states'
+EPISODE_START = 'episode_start'
+WHEEL_CMD = 'wheel_cmd'
+INITIALPOSE = 'initialpose'
+REFERENCE = 'reference'
+REFERENCE_PATH = 'reference_path'
+CLOCK = '/clock'
+DIAGNOSTICS = '/diagnostics'
+
+#: sim_node's reset service (std_srvs/Trigger), private to the node; its reply is
+#: written and read by `omni_msgs_util.reset_protocol`.
+SIM_RESET = '~/reset'
+#: where agent_node finds it by default (sim_node in the root namespace).
+SIM_RESET_DEFAULT = '/sim_node/reset'
+#: reference_node's restart service (std_srvs/Trigger).
+REFERENCE_RESTART = '~/restart'
+
+#: Message type of each topic (the names as above).
+TYPES = {
+    ODOM: 'nav_msgs/msg/Odometry',
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    WHEEL_CMD: 'std_msgs/msg/Float64MultiArray',
+    REFERENCE: 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+    REFERENCE_PATH: 'nav_msgs/msg/Path',
+    EPISODE_START: 'std_msgs/msg/Header',
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+}
+#: Topics published with `LATCHED`.
+LATCHED_NAMES = frozenset({REFERENCE_PATH, EPISODE_START})
+
+
+def reliable(depth: int = 10) -> QoSProfile:
+    """Reliable, volatile, keep the last ``depth`` messages."""
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def latched(depth: int = 1) -> QoSProfile:
+    """Reliable and transient local: a late subscriber gets the last ``depth`` messages."""
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def absolute(name: str, namespace: str = '/') -> str:
+    """``name`` resolved in ``namespace`` (a relative name gets the namespace prepended)."""
+    if name.startswith('/'):
+        return name
+    return namespace.rstrip('/') + '/' + name
+
+
+def is_latched(name: str) -> bool:
+    """Whether topic ``name`` (relative, or absolute in any namespace) is latched."""
+    return name.rsplit('/', 1)[-1] in LATCHED_NAMES
+
+
+RELIABLE = reliable()
+LATCHED = latched()
+CLOCK_QOS = reliable(1)
+DIAGNOSTICS_QOS = reliable(10)
