@@ -131,7 +131,7 @@ def test_online_learner_trains_over_a_lockstep_robot_and_writes_its_record(tmp_p
     assert learner.before['step'] == 0 and learner.before['rmse_m'] > 0
     # what sim_node (lockstep) and reference_node would publish, one period per command
     task = TaskConfig(task='point', episode_length=1.0)
-    trajectory, sim = task.trajectory(), OmniSim()
+    trajectory, sim = task.make_trajectory(), OmniSim()
     dt = sim.config.control_dt
     resets = commands = ticks = 0
     step = Step(None)

@@ -1,4 +1,5 @@
-"""Trajectories, rewards, and the OmniTrack-v0 environment and its vector form."""
+"""Rewards, and the OmniTrack-v0 environment and its vector form (the trajectories are
+tests/test_trajectories.py's)."""
 
 from __future__ import annotations
 
@@ -12,55 +13,7 @@ from omni_sim.kinematics import wheel_speeds
 from omni_sim.params import RobotParams
 from omni_sim.rewards import paper_r1, paper_r2, tracking_reward
 from omni_sim.tracking import ERROR_OBS_NAMES, PAPER_OBS_NAMES, TaskConfig, TrackingVecEnv, observe
-from omni_sim.trajectories import Circle, PointToPoint, make_trajectory
-
-# --- trajectories -------------------------------------------------------------------------
-
-
-def _finite_difference_check(traj, times):
-    h = 1e-5
-    s = traj.sample(times)
-    vel = (traj.sample(times + h).pose - traj.sample(times - h).pose) / (2 * h)
-    acc = (traj.sample(times + h).velocity - traj.sample(times - h).velocity) / (2 * h)
-    np.testing.assert_allclose(s.velocity, vel, atol=1e-6)
-    np.testing.assert_allclose(s.acceleration, acc, atol=1e-5)
-
-
-def test_circle_is_the_papers_formula():
-    c = Circle(radius=1.0, omega=0.5)
-    t = np.linspace(0, 20, 41)
-    s = c.sample(t)
-    np.testing.assert_allclose(s.pose[:, 0], np.sin(0.5 * t))
-    np.testing.assert_allclose(s.pose[:, 1], np.cos(0.5 * t))
-    np.testing.assert_allclose(np.hypot(s.velocity[:, 0], s.velocity[:, 1]), 0.5)
-    _finite_difference_check(c, np.linspace(0.1, 10, 17))
-    # Starting at the origin, the initial error equals R (the paper's set-up).
-    assert np.hypot(*c.sample(0.0).pose[:2]) == pytest.approx(1.0)
-
-
-def test_point_to_point_runs_a_straight_line_and_stops_at_the_goal():
-    p = PointToPoint(goal=(1.0, 1.0), duration=3.0)
-    t = np.linspace(0, 3, 31)
-    pose = p.sample(t).pose
-    np.testing.assert_allclose(pose[:, 0], pose[:, 1])  # on the line y = x
-    np.testing.assert_allclose(p.sample(0.0).pose, [0, 0, 0])
-    np.testing.assert_allclose(p.sample(3.0).pose, [1, 1, 0])
-    np.testing.assert_allclose(p.sample(10.0).pose, [1, 1, 0])
-    np.testing.assert_allclose(p.sample(np.array([0.0, 3.0, 5.0])).velocity, 0.0, atol=1e-12)
-    _finite_difference_check(p, np.linspace(0.1, 2.9, 11))
-    step = PointToPoint(duration=0.0)
-    np.testing.assert_allclose(step.sample(0.0).pose, [1, 1, 0])
-
-
-@pytest.mark.parametrize('task, kwargs, match', [
-    ('circle', {'radius': -1.0}, 'radius'), ('circle', {'omega': 0.0}, 'omega'),
-    ('point', {'duration': -1.0}, 'duration'), ('point', {'goal': (1.0,)}, 'goal'),
-    ('spiral', {}, 'task'),
-])
-def test_bad_trajectory_parameters_are_named(task, kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        make_trajectory(task, **kwargs)
-
+from omni_sim.trajectories import Circle
 
 # --- rewards ------------------------------------------------------------------------------
 

@@ -232,7 +232,8 @@ def test_reference_matches_the_trajectory_at_each_odometry_stamp(ros_context, ex
 def test_reference_restarts_with_the_episode_and_corrects_a_late_episode_start(
         ros_context, executor):
     ref, probe = start(executor, ros_context, ReferenceNode(
-        context=ros_context, parameter_overrides=params(task='point', point_duration=2.0)),
+        context=ros_context, parameter_overrides=params(task='point', point_duration=2.0,
+                                                    check_feasible=False)),
         Probe(ros_context))
     assert spin_until(executor, lambda: probe.odom_pub.get_subscription_count() > 1, 10.0)
     second = 1_000_000_000

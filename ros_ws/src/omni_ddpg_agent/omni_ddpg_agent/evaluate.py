@@ -3,6 +3,7 @@
     omni-eval --policy runs/circle/actor.pt --task circle [--json] [--png traj.png]
     omni-eval --policy pid --task point
     omni-eval --policy computed-torque --task circle --robust
+    omni-eval --suite --policy pid --robust --out runs/suite-pid [--entries circle,figure8]
 
 Metrics (after ``--settle`` s): position RMSE, maximum and final error, heading RMSE,
 control effort (RMS and maximum command, in the drive's units: rad/s for wheel speeds,
@@ -17,6 +18,10 @@ the shipped circle actor). Started with ``MKL_CBWR=COMPATIBLE`` in the environme
 by MKL at its first call, so it must be set before the process starts), MKL uses the same
 kernels on every x86-64 CPU and the figures are the same everywhere; the shipped
 ``*.eval.json`` are made so. The JSON records the setting as ``mkl_cbwr`` (null: unset).
+
+``--suite`` runs the evaluation suite (`omni_ddpg_agent.suite`: the paper's two tasks and
+the references a user tests a tracker on) instead of one task, and writes ``suite.md``,
+``suite.json`` and ``suite.png`` into ``--out`` (a folder there).
 """
 
 from __future__ import annotations
@@ -143,7 +148,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--task', choices=('circle', 'point'), default='circle')
     ap.add_argument('--settle', type=float, default=5.0, help='s left out of the RMSE')
     ap.add_argument('--json', action='store_true', help='print a JSON object')
-    ap.add_argument('--out', type=Path, default=None, help='also write the JSON here')
+    ap.add_argument('--out', type=Path, default=None,
+                    help='also write the JSON here (with --suite: the output folder, '
+                         'default suite-<policy>)')
     ap.add_argument('--png', type=Path, default=None,
                     help='trajectory plot (default: eval-<policy>-<task>.png)')
     ap.add_argument('--robust', action='store_true', help='also on perturbed plants')
@@ -151,9 +158,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--odom-noise', type=float, default=0.002, help='std, m / rad / (m/s)')
     ap.add_argument('--robust-runs', type=int, default=5)
     ap.add_argument('--seed', type=int, default=0, help='seeds the perturbations')
-    args = ap.parse_args(argv)
+    ap.add_argument('--suite', action='store_true',
+                    help='run the evaluation suite instead of --task (omni_ddpg_agent.suite)')
+    ap.add_argument('--entries', default=None,
+                    help='with --suite: comma-separated entry names (default: all)')
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     if not 0 <= args.perturb < 1:
         ap.error('--perturb must be in [0, 1)')
+    if args.entries is not None and not args.suite:
+        ap.error('--entries needs --suite')
+    if args.suite:
+        return _main_suite(args, sys.argv[1:] if argv is None else argv)
     file_errors: tuple[type[Exception], ...] = ()  # a classical controller reads no file
     if args.policy not in CLASSICAL:
         from .policy import PolicyFileError
@@ -178,6 +193,40 @@ def main(argv: list[str] | None = None) -> int:
             rows[f'{name} / {args.task} / perturbed worst'] = result['perturbed']['worst']
         print(format_table(rows))
         print(f'trajectory plot: {png}')
+    return 0
+
+
+def _main_suite(args: argparse.Namespace, argv: list[str]) -> int:
+    from . import suite
+    names = [n for n in args.entries.split(',') if n] if args.entries else None
+    try:
+        suite.entries(names)
+    except ValueError as err:
+        print(f'omni-eval: error: {err}', file=sys.stderr)
+        return 2
+    file_errors: tuple[type[Exception], ...] = ()
+    if args.policy not in CLASSICAL:
+        from .policy import PolicyFileError
+        file_errors = (PolicyFileError,)
+    try:
+        result = suite.run_suite(args.policy, names, args.settle, args.robust, args.perturb,
+                                 args.odom_noise, args.robust_runs, args.seed,
+                                 progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+    except file_errors as err:
+        print(f'omni-eval: error: {err}', file=sys.stderr)
+        return 2
+    result['mkl_cbwr'] = os.environ.get('MKL_CBWR')
+    name = Path(args.policy).stem if args.policy not in CLASSICAL else args.policy
+    out = args.out or Path(f'suite-{name}')
+    files = suite.write_outputs(result, out, ' '.join(['omni-eval', *argv]))
+    skipped = [e['name'] for e in result['entries'] if e['status'] != 'ok']
+    if skipped:
+        print(f'omni-eval: not run (see suite.md): {", ".join(skipped)}', file=sys.stderr)
+    if args.json:
+        print(json.dumps(suite.public(result), indent=2))
+    else:
+        print(suite.markdown(result), end='')
+    print('wrote ' + ', '.join(map(str, files)), file=sys.stderr if args.json else sys.stdout)
     return 0
 
 

@@ -2,8 +2,9 @@
 
 A *controller* here is anything with ``act(obs, state, ref) -> wheel speeds (rad/s)``
 for one robot: `PolicyController` wraps a learned actor (it reads the observation), the
-classical ones read the state and the reference. The rollout starts at rest at the
-origin, runs one episode, and measures with `omni_msgs_util.metrics.tracking_metrics`.
+classical ones read the state and the reference. The rollout starts at rest where the
+task starts the robot (``TaskConfig.start``: the origin, or on the reference), runs one
+episode, and measures with `omni_msgs_util.metrics.tracking_metrics`.
 """
 
 from __future__ import annotations
@@ -59,7 +60,8 @@ class Plant:
 
 def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None,
             settle: float = 5.0) -> dict[str, Any]:
-    """One deterministic episode from rest at the origin; metrics and the trajectory."""
+    """One deterministic episode from rest at the task's start pose (no start-pose noise);
+    metrics and the trajectory."""
     plant = plant or Plant()
     task = dataclasses.replace(task, init_pose_noise=0.0)
     env = TrackingVecEnv(1, task, plant.params, plant.sim_config, plant.drive_params)

@@ -48,7 +48,11 @@ class TrainSettings(AgentConfig):
     fields, first) and the run's."""
 
     task: str = 'circle'
-    """'circle' or 'point'."""
+    """the reference's kind: 'circle' or 'point' (the paper's), or any of
+    omni_sim.trajectories.kinds() ('figure8', 'square', 'lane_change', ...)."""
+    trajectory: str = ''
+    """the kind's parameters as a JSON or YAML mapping, e.g. '{"a": 1.2, "period": 25}'
+    ('': the kind's defaults)."""
     preset: str = 'default'
     """'default' or 'paper' (see the module docstring)."""
     seed: int = 0
@@ -116,7 +120,6 @@ class TrainSettings(AgentConfig):
         """Raise ValueError on a setting out of range (also on construction)."""
         super().validate()
         checks = [
-            (self.task in ('circle', 'point'), 'task must be circle or point'),
             (self.preset in PRESETS, f'preset must be one of {sorted(PRESETS)}'),
             (self.steps > 0, 'steps must be positive'),
             (self.envs > 0, 'envs must be positive'),
@@ -135,9 +138,30 @@ class TrainSettings(AgentConfig):
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
+        from omni_sim.tracking import TaskConfig  # the task's own validation
+        TaskConfig(task=self.task, trajectory=self.trajectory_params())
+
+    def trajectory_params(self) -> dict[str, Any]:
+        """``trajectory`` parsed: the kind's parameters by name."""
+        if not self.trajectory.strip():
+            return {}
+        import yaml  # JSON is YAML too
+        try:
+            params = yaml.safe_load(self.trajectory)
+        except yaml.YAMLError as err:
+            raise ValueError(f'trajectory is not a JSON or YAML mapping: {err}') from None
+        if not isinstance(params, dict):
+            raise ValueError(f'trajectory must be a mapping of parameters, got '
+                             f'{self.trajectory!r}')
+        return params
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """All fields; ``trajectory`` only when given, so that the settings of a run with
+        the kind's defaults read as they did before the field existed."""
+        d = dataclasses.asdict(self)
+        if not d['trajectory']:
+            del d['trajectory']
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainSettings:

@@ -40,7 +40,8 @@ class TrainingDiverged(RuntimeError):
 
 def task_config(s: TrainSettings, evaluation: bool = False) -> TaskConfig:
     """The task of these settings (for evaluation: no start-pose noise)."""
-    return TaskConfig(task=s.task, reward=s.reward, observation=s.observation,
+    return TaskConfig(task=s.task, trajectory=s.trajectory_params(), reward=s.reward,
+                      observation=s.observation,
                       episode_length=s.episode_length or None,
                       init_pose_noise=0.0 if evaluation else s.init_pose_noise)
 

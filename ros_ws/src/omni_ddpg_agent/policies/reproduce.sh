@@ -8,6 +8,11 @@
 # the training summary: steps and wall time to each RMSE threshold) and NAME.eval.json
 # (omni-eval --robust --json: nominal and perturbed plants). --eval-only re-evaluates the
 # shipped NAME.pt without training.
+#   bash ros_ws/src/omni_ddpg_agent/policies/reproduce.sh --suite
+# rebuilds only the evaluation-suite records suite/<controller>/ (omni-eval --suite --robust:
+# suite.md, suite.json, suite.png) of the PID and computed-torque controllers and the shipped
+# circle actor, and the README's table of them; a run with no NAME rebuilds them too, after
+# the policies.
 # The evaluation runs under MKL_CBWR=COMPATIBLE (MKL's kernels for every x86-64 CPU), so
 # NAME.eval.json holds the same figures on any CPU and the shipped-policy test can check
 # them anywhere; training keeps MKL's native kernels (a retrain on another CPU kind gives
@@ -24,12 +29,16 @@ declare -A CMD=(
   [circle_ddpg_paper]='--task circle --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_paper]='--task point --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
 )
-eval_only=0
+eval_only=0 suite=0
 if [ "${1:-}" = --eval-only ]; then eval_only=1; shift; fi
+if [ "${1:-}" = --suite ]; then suite=1; shift; fi
 names=("$@")
-[ ${#names[@]} -gt 0 ] || names=(circle_ddpg circle_ddpg_batch128 point_ddpg circle_td3 point_td3 circle_ddpg_paper
-                                 point_ddpg_paper)
-for name in "${names[@]}"; do
+if [ ${#names[@]} -eq 0 ] && [ $suite = 0 ]; then
+  suite=1
+  names=(circle_ddpg circle_ddpg_batch128 point_ddpg circle_td3 point_td3 circle_ddpg_paper
+         point_ddpg_paper)
+fi
+for name in "${names[@]+"${names[@]}"}"; do
   args=${CMD[$name]:?unknown policy $name}
   task=$(sed -E 's/.*--task ([a-z]+).*/\1/' <<< "$args")
   if [ $eval_only = 0 ]; then
@@ -52,3 +61,15 @@ PY
     --out "$here/$name.eval.json" --png "$here/$name.png" > /dev/null
   echo "   $(grep -m1 -o '"rmse_m": [0-9.e-]*' "$here/$name.eval.json")"
 done
+if [ $suite = 1 ]; then
+  for policy in pid computed-torque "$here/circle_ddpg.pt"; do
+    name=$(basename "$policy" .pt)
+    echo "== suite: $name"
+    MKL_CBWR=COMPATIBLE "$bin/omni-eval" --suite --policy "$policy" --robust \
+      --out "$here/suite/$name" > /dev/null
+  done
+  "$bin/python" -m omni_ddpg_agent.suite --readme README.md "PID=$here/suite/pid/suite.json" \
+    "computed torque=$here/suite/computed-torque/suite.json" \
+    "DDPG circle actor=$here/suite/circle_ddpg/suite.json" > /dev/null
+  echo "   README.md: the suite table rebuilt"
+fi

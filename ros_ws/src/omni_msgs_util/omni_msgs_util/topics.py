@@ -35,6 +35,9 @@ SIM_RESET = '~/reset'
 SIM_RESET_DEFAULT = '/sim_node/reset'
 #: reference_node's restart service (std_srvs/Trigger).
 REFERENCE_RESTART = '~/restart'
+#: reference_node's input of paths to follow (nav_msgs/Path, reliable), private to the node
+#: (``/reference_node/path``); not in `TYPES`, which lists the recorded system topics.
+PATH = '~/path'
 
 #: Message type of each topic (the names as above).
 TYPES = {

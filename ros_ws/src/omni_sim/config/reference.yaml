@@ -1,14 +1,23 @@
-# reference_node parameters; see the package README.
+# reference_node parameters; see the package README (table of kinds and of these parameters).
 reference_node:
   ros__parameters:
-    task: circle            # circle or point
-    circle_radius: 1.0      # R, m
-    circle_omega: 0.5       # w, rad/s
-    circle_center: [0.0, 0.0]  # m
-    point_start: [0.0, 0.0]    # m
-    point_goal: [1.0, 1.0]     # m
-    point_duration: 3.0     # s to reach the goal (0: a step)
-    heading: 0.0            # reference heading, rad
+    task: circle            # trajectory kind: point, circle, step, figure8, ..., waypoints, random
+    trajectory: ''          # the kind's parameters, a YAML mapping, e.g. "{radius: 0.3, omega: 2.0}"
+    circle_radius: 1.0      # R, m (task circle)
+    circle_omega: 0.5       # w, rad/s (task circle)
+    circle_center: [0.0, 0.0]  # m (task circle)
+    point_start: [0.0, 0.0]    # m (task point)
+    point_goal: [1.0, 1.0]     # m (task point)
+    point_duration: 3.0     # s to reach the goal (0: a step) (task point)
+    heading: 0.0            # reference heading, rad (any kind; trajectory's heading wins)
     frame_id: odom
     rate_hz: 0.0            # > 0: also publish at this rate on the node clock, Hz
     path_points: 100        # poses in /reference_path
+    max_speed: 0.5          # speed limit of a path received on ~/path, m/s
+    max_accel: 0.5          # its acceleration limit, m/s^2
+    path_corner_radius: 0.2    # largest blend radius at a path's corners, m
+    path_stop_at_waypoints: false  # stop at every pose of a path instead of blending
+    path_min_length: 0.05   # shorter paths are rejected, m
+    wheel_speed_max: 40.0   # wheel-speed bound references are checked against, rad/s
+    u_max: 20.0             # drive-input bound references are checked against
+    check_feasible: true    # refuse a configured reference past these bounds (paths always are)

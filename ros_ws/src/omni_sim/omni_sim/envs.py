@@ -5,6 +5,7 @@ Importing this module registers ``OmniTrack-v0``::
     import gymnasium as gym
     import omni_sim.envs  # noqa: F401
     env = gym.make('OmniTrack-v0', task='circle')
+    env = gym.make('OmniTrack-v0', task='figure8', trajectory={'a': 1.2}, start='reference')
 
 or, without the import, ``gym.make('omni_sim.envs:OmniTrack-v0', task='point')``.
 Gymnasium is needed only here; the trainer uses `omni_sim.tracking.TrackingVecEnv`.
@@ -41,7 +42,8 @@ def _spaces(core: TrackingVecEnv) -> tuple[spaces.Box, spaces.Box]:
 
 
 class OmniTrackEnv(gym.Env):
-    """A 3-wheel omnidirectional robot (paper, Table 1) tracking a point or a circle.
+    """A 3-wheel omnidirectional robot (paper, Table 1) tracking a reference trajectory:
+    the paper's point or circle, or any kind of `omni_sim.trajectories` (``kinds()``).
 
     ## Action Space
     ``Box(-1, 1, (3,), float32)``: the three wheel angular-velocity setpoints divided by
@@ -74,19 +76,23 @@ class OmniTrackEnv(gym.Env):
     Every reward adds -20 on leaving the 5 m box.
 
     ## Starting State
-    At rest at the origin with heading 0 (the paper), or with Gaussian noise of standard
+    At rest at the origin with heading 0 (``start='origin'``, the paper), or on the
+    reference's pose at t = 0 (``start='reference'``); with Gaussian noise of standard
     deviation ``init_pose_noise`` on x, y (m) and heading (rad).
 
     ## Episode End
     Terminated when |x| or |y| reaches ``bound`` (5 m); truncated after
-    ``episode_length`` s (8 s point, 15 s circle) of 0.02 s steps.
+    ``episode_length`` s (8 s point, 15 s circle, one pass of the reference plus 5 s and
+    at least 8 s for the other kinds) of 0.02 s steps.
 
     ## Arguments
-    ``task`` ('point' | 'circle'), ``reward``, ``observation``, ``episode_length``,
-    ``circle_radius`` (1 m), ``circle_omega`` (0.5 rad/s), ``point_goal`` ((1, 1) m),
-    ``point_duration`` (3 s; 0: a step), ``bound``, ``init_pose_noise``,
-    ``reward_weights``, and ``params`` (`RobotParams`), ``sim_config`` (`SimConfig`),
-    ``drive_params``.
+    ``task`` (a kind: 'point', 'circle', 'figure8', 'square', ... see
+    ``omni_sim.trajectories.kinds()``), ``trajectory`` (the kind's parameters, a dict),
+    ``reward``, ``observation``, ``episode_length``, ``circle_radius`` (1 m),
+    ``circle_omega`` (0.5 rad/s), ``point_goal`` ((1, 1) m), ``point_duration`` (3 s; 0:
+    a step), ``bound``, ``init_pose_noise``, ``start`` ('origin' | 'reference'),
+    ``reward_weights`` (all `omni_sim.tracking.TaskConfig`'s), and ``params``
+    (`RobotParams`), ``sim_config`` (`SimConfig`), ``drive_params``.
     """
 
     metadata: dict[str, Any] = {'render_modes': []}

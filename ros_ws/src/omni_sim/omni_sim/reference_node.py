@@ -1,4 +1,4 @@
-"""reference_node: the reference trajectory (point or circle) on ROS 2 topics.
+"""reference_node: the reference trajectory on ROS 2 topics, and path following.
 
 For every ``odom`` it publishes one ``reference`` (trajectory_msgs/MultiDOFJointTrajectory,
 see `omni_msgs_util.conversions`) with **the same stamp**, evaluated at that stamp: a
@@ -7,9 +7,16 @@ of another time. The trajectory time is ``stamp - episode start``; episode start
 from ``/episode_start`` (the simulator's, latched), or, if none is heard, the first
 odometry's stamp. Should an episode start arrive after an odometry of the same or a later
 stamp (topics are not ordered with each other), the reference for that stamp is
-published again, corrected; ``time_from_start`` lets a consumer check which episode a
-reference belongs to. With ``rate_hz`` > 0 it also publishes at that rate on its own
-clock (simulated time when ``use_sim_time`` is set), for consumers without odometry.
+published again, corrected; ``time_from_start`` (always the time since the episode start)
+lets a consumer check which episode a reference belongs to. With ``rate_hz`` > 0 it also
+publishes at that rate on its own clock (simulated time when ``use_sim_time`` is set).
+
+The reference is any kind of `omni_sim.trajectories` (``task``, its parameters in
+``trajectory``), or a path sent at run time on ``~/path`` (nav_msgs/Path): it becomes a
+``'waypoints'`` reference from the robot's latest odometry pose (`omni_sim.paths.
+PathFollower`), followed from that odometry's stamp on (a later episode start restarts
+it). A bad path is rejected with a logged reason, counted per reason in
+``path_rejections``, and the previous reference stays.
 
 ``reference_path`` (nav_msgs/Path, latched) holds the whole trajectory for viewers.
 Service ``~/restart`` (std_srvs/Trigger) restarts the trajectory at the next odometry.
@@ -18,6 +25,7 @@ Names and profiles: `omni_msgs_util.topics`.
 
 from __future__ import annotations
 
+import numpy as np
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from std_msgs.msg import Header
@@ -35,7 +43,10 @@ from omni_msgs_util.node_tools import (
 )
 from omni_msgs_util.topics import LATCHED, RELIABLE
 
-from .trajectories import TASKS, make_trajectory
+from .feasibility import check_feasible
+from .params import RobotParams, SimConfig
+from .paths import PathFollower, PathRejected, reference_from_parameters
+from .trajectories import kinds
 
 
 class ReferenceNode(Node):
@@ -43,36 +54,58 @@ class ReferenceNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('reference_node', **kwargs)
-        task = declare(self, 'task', 'circle', "'point' or 'circle'")
-        ensure(task in TASKS, 'task', f'must be one of {TASKS}')
-        radius = declare(self, 'circle_radius', 1.0, 'circle radius R, m')
-        omega = declare(self, 'circle_omega', 0.5, 'rate along the circle w, rad/s')
-        center = declare(self, 'circle_center', [0.0, 0.0], 'circle centre, m')
-        goal = declare(self, 'point_goal', [1.0, 1.0], 'point-to-point goal (x, y), m')
-        start = declare(self, 'point_start', [0.0, 0.0], 'point-to-point start (x, y), m')
-        duration = declare(self, 'point_duration', 3.0, 'time to reach the goal, s (0: step)')
-        heading = declare(self, 'heading', 0.0, 'reference heading, rad')
+        task = declare(self, 'task', 'circle', f'trajectory kind, one of {kinds()}')
+        text = declare(self, 'trajectory', '', "the kind's parameters, a YAML mapping")
+        legacy = {
+            'circle_radius': declare(self, 'circle_radius', 1.0, 'circle radius R, m'),
+            'circle_omega': declare(self, 'circle_omega', 0.5, 'rate along the circle, rad/s'),
+            'circle_center': declare(self, 'circle_center', [0.0, 0.0], 'circle centre, m'),
+            'point_goal': declare(self, 'point_goal', [1.0, 1.0], 'point goal (x, y), m'),
+            'point_start': declare(self, 'point_start', [0.0, 0.0], 'point start (x, y), m'),
+            'point_duration': declare(self, 'point_duration', 3.0, 'time to the goal, s'),
+            'heading': declare(self, 'heading', 0.0, 'reference heading, rad'),
+        }
         self.frame_id = declare(self, 'frame_id', 'odom', 'frame of the reference pose')
         self.rate_hz = declare(self, 'rate_hz', 0.0,
                                'also publish at this rate on the node clock, Hz (0: off)')
         ensure(self.rate_hz >= 0.0, 'rate_hz', 'must be >= 0')
         path_points = declare(self, 'path_points', 100, 'poses in /reference_path')
         ensure(path_points >= 2, 'path_points', 'must be >= 2')
+        follow = {'max_speed': declare(self, 'max_speed', 0.5, 'path speed limit, m/s'),
+                  'max_accel': declare(self, 'max_accel', 0.5, 'path acceleration limit, m/s^2'),
+                  'corner_radius': declare(self, 'path_corner_radius', 0.2,
+                                           'largest corner blend radius of a path, m'),
+                  'min_length': declare(self, 'path_min_length', 0.05, 'shortest path, m')}
+        stop = declare(self, 'path_stop_at_waypoints', False, 'stop at every path pose')
+        for name, key in (('max_speed', 'max_speed'), ('max_accel', 'max_accel'),
+                          ('path_corner_radius', 'corner_radius')):
+            ensure(follow[key] > 0.0, name, 'must be positive')
+        ensure(follow['min_length'] >= 0.0, 'path_min_length', 'must be >= 0')
+        wheel_max = declare(self, 'wheel_speed_max', 40.0, 'wheel-speed bound checked, rad/s')
+        u_max = declare(self, 'u_max', 20.0, 'drive-input bound checked')
+        ensure(wheel_max > 0.0, 'wheel_speed_max', 'must be positive')
+        ensure(u_max > 0.0, 'u_max', 'must be positive')
+        feasible = declare(self, 'check_feasible', True,
+                           'refuse a reference past wheel_speed_max or u_max')
         check_no_unknown_parameters(self, ('use_sim_time',))
+        robot, drive = RobotParams(u_max=u_max), SimConfig(wheel_speed_max=wheel_max)
         try:
-            if task == 'circle':
-                self.trajectory = make_trajectory('circle', radius=radius, omega=omega,
-                                                  center=tuple(center), heading=heading)
-            else:
-                self.trajectory = make_trajectory('point', start=tuple(start), goal=tuple(goal),
-                                                  duration=duration, heading=heading)
-        except (ValueError, TypeError) as err:
+            self.trajectory = reference_from_parameters(task, text, legacy)
+            if feasible:
+                check_feasible(self.trajectory, robot, drive)
+        except ValueError as err:
             raise ParameterError(f'reference parameters: {err}') from None
         self.task = task
+        self.follower = PathFollower(stop_at_waypoints=stop, params=robot, config=drive,
+                                     **follow)
+        self.path_rejections = self.follower.rejected  # reason -> count
         self._path_points = path_points
         self.episode_start_ns: int | None = None
+        self.path_start_ns: int | None = None
         self._restart_pending = False
         self._last_stamp_ns: int | None = None
+        self._pose: np.ndarray | None = None
+        self._odom_frame = ''
         self.published = 0
         self.corrections = 0
 
@@ -82,17 +115,23 @@ class ReferenceNode(Node):
         # Episode starts first: when both are waiting, the executor takes this one first.
         self.create_subscription(Header, topics.EPISODE_START, self._on_episode_start, LATCHED)
         self.create_subscription(Odometry, topics.ODOM, self._on_odom, RELIABLE)
+        self.create_subscription(Path, topics.PATH, self._on_path, RELIABLE)
         self.create_service(Trigger, topics.REFERENCE_RESTART, self._on_restart)
         if self.rate_hz > 0.0:
             self.create_timer(1.0 / self.rate_hz, self._on_timer)
         self._publish_path(self.get_clock().now().nanoseconds)
 
+    @property
+    def paths_accepted(self) -> int:
+        return self.follower.accepted
+
     def reference_msg(self, stamp_ns: int) -> MultiDOFJointTrajectory:
         """The reference for ``stamp_ns`` in the current episode."""
-        t_ns = max(0, stamp_ns - (self.episode_start_ns or 0))
-        ref = self.trajectory.sample(t_ns * 1e-9)
-        return conv.reference(stamp_ns, t_ns, ref.pose, ref.velocity, ref.acceleration,
-                              self.frame_id)
+        start = self.episode_start_ns or 0
+        origin = start if self.path_start_ns is None else max(start, self.path_start_ns)
+        ref = self.trajectory.sample(max(0, stamp_ns - origin) * 1e-9)
+        return conv.reference(stamp_ns, max(0, stamp_ns - start), ref.pose, ref.velocity,
+                              ref.acceleration, self.frame_id)
 
     def _publish(self, stamp_ns: int) -> None:
         self.ref_pub.publish(self.reference_msg(stamp_ns))
@@ -112,13 +151,28 @@ class ReferenceNode(Node):
             self._publish(self._last_stamp_ns)
 
     def _on_odom(self, msg: Odometry) -> None:
-        stamp = conv.time_to_ns(msg.header.stamp)
+        stamp, state = conv.odometry_state(msg)
+        self._pose, self._odom_frame = state[:3], msg.header.frame_id
         if self.episode_start_ns is None or self._restart_pending:
             self.episode_start_ns = stamp
             self._restart_pending = False
             self._publish_path(stamp)
         self._last_stamp_ns = stamp
         self._publish(stamp)
+
+    def _on_path(self, msg: Path) -> None:
+        try:
+            traj = self.follower.plan(conv.path_poses(msg), msg.header.frame_id,
+                                      (self._odom_frame,), self._pose)
+        except PathRejected as err:
+            self.get_logger().warn(f'rejected the path on ~/path ({err}); the reference stays '
+                                   f'({self.path_rejections[err.reason]} rejected so far '
+                                   'for this reason)')
+            return
+        self.trajectory, self.path_start_ns = traj, self._last_stamp_ns
+        self._publish_path(self.path_start_ns)
+        self.get_logger().info(f'following a path of {len(traj.points)} points, '
+                               f'{traj.duration:.2f} s')
 
     def _on_timer(self) -> None:
         now = self.get_clock().now().nanoseconds

@@ -8,18 +8,25 @@ spaces, rewards and episode rules.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 from .dynamics import OmniSim
+from .feasibility import check_feasible
 from .kinematics import wrap_angle
 from .params import RobotParams, SimConfig
 from .rewards import REWARDS, TrackingReward, out_of_bounds, paper_r1, paper_r2, tracking_reward
-from .trajectories import TASKS, RefSample, make_trajectory
+from .trajectories import PlanarTrajectory, RefSample, kinds, make_trajectory
 
 OBSERVATIONS = ('error', 'paper')
+#: where an episode starts: at the origin (the paper) or on the reference's first pose.
+STARTS = ('origin', 'reference')
+#: TaskConfig's shorthands for the paper tasks' trajectory parameters, per task.
+PAPER_FIELDS = {'point': {'goal': 'point_goal', 'duration': 'point_duration'},
+                'circle': {'radius': 'circle_radius', 'omega': 'circle_omega'}}
 #: Scales that bring each observation to order one: m, rad, m/s, rad/s, m/s^2.
 POS_SCALE, HEADING_SCALE, VEL_SCALE, RATE_SCALE, ACC_SCALE = 0.25, 0.5, 0.5, 1.0, 0.5
 ERROR_OBS_NAMES = (
@@ -34,19 +41,36 @@ PAPER_OBS_NAMES = (
 class TaskConfig:
     """What the robot must do and how it is scored.
 
-    :param task: ``'point'`` (to ``point_goal`` along a line) or ``'circle'``.
+    :param task: the reference's kind, one of `omni_sim.trajectories.kinds` (``'point'``,
+        ``'circle'``, ``'step'``, ``'figure8'``, ``'lissajous'``, ``'square'``,
+        ``'polygon'``, ``'lane_change'``, ...); ``'point'`` (to ``point_goal`` along a
+        line) and ``'circle'`` are the paper's.
+    :param trajectory: the kind's parameters, as `make_trajectory` takes them (e.g.
+        ``{'a': 1.2, 'period': 25.0}`` for ``'figure8'``, ``{'heading': 'tangent'}``);
+        the kind's defaults for those not given. JSON-serialisable as long as the values
+        are.
     :param reward: ``'tracking'`` (default), ``'r1'`` or ``'r2'`` (the paper's).
     :param observation: ``'error'`` (default, robot-frame errors) or ``'paper'``.
-    :param episode_length: s; ``None`` takes 8 s for point and 15 s for circle.
+    :param episode_length: s; ``None`` takes 8 s for point, 15 s for circle, and for the
+        other kinds one pass (a lap for periodic kinds) plus 5 s, at least 8 s
+        (``max(8, duration + 5)``).
     :param circle_radius: m. :param circle_omega: rad/s.
     :param point_goal: (x, y), m. :param point_duration: s (0: a step).
+        These four are the paper tasks' shorthands for ``trajectory``'s ``radius``,
+        ``omega``, ``goal`` and ``duration``; either may be given (not both, differing),
+        and they are refused with any other task.
     :param bound: |x| or |y| at or past this ends the episode with -20, m.
     :param init_pose_noise: standard deviation of the start pose (x, y in m, phi in rad)
-        around the origin; 0 starts every episode at rest at the origin (the paper).
+        around the start; 0 starts every episode at rest exactly there.
+    :param start: ``'origin'`` (default, the paper: at rest at the origin, heading 0) or
+        ``'reference'`` (at rest on the reference's pose at t = 0).
     :param reward_weights: weights of the ``tracking`` reward.
+    :param check_feasible: refuse a reference the default robot cannot drive
+        (`omni_sim.feasibility.InfeasibleReference`, a ValueError naming the limit).
     """
 
     task: str = 'circle'
+    trajectory: Mapping[str, Any] = field(default_factory=dict)
     reward: str = 'tracking'
     observation: str = 'error'
     episode_length: float | None = None
@@ -56,11 +80,17 @@ class TaskConfig:
     point_duration: float = 3.0
     bound: float = 5.0
     init_pose_noise: float = 0.0
+    start: str = 'origin'
     reward_weights: TrackingReward = field(default_factory=TrackingReward)
+    check_feasible: bool = True
 
     def __post_init__(self) -> None:
-        if self.task not in TASKS:
-            raise ValueError(f'task must be one of {TASKS}, got {self.task!r}')
+        if self.task not in kinds():
+            raise ValueError(f'task must be one of {kinds()}, got {self.task!r}')
+        if not isinstance(self.trajectory, Mapping):
+            raise ValueError('trajectory must be a mapping of the parameters of '
+                             f'{self.task!r}, got {self.trajectory!r}')
+        object.__setattr__(self, 'trajectory', dict(self.trajectory))
         if self.reward not in REWARDS:
             raise ValueError(f'reward must be one of {REWARDS}, got {self.reward!r}')
         if self.observation not in OBSERVATIONS:
@@ -73,19 +103,57 @@ class TaskConfig:
             raise ValueError(f'bound must be positive, got {self.bound!r}')
         if not math.isfinite(self.init_pose_noise) or self.init_pose_noise < 0.0:
             raise ValueError(f'init_pose_noise must be >= 0, got {self.init_pose_noise!r}')
-        self.trajectory()  # validates the trajectory parameters
+        if self.start not in STARTS:
+            raise ValueError(f'start must be one of {STARTS}, got {self.start!r}')
+        # Validates the kind and its parameters, and refuses a reference the robot
+        # cannot drive (`omni_sim.feasibility`) unless told not to check.
+        traj = self.make_trajectory()
+        if self.check_feasible:
+            check_feasible(traj)
 
     @property
     def length_s(self) -> float:
+        """The episode length, s (see ``episode_length``)."""
         if self.episode_length is not None:
             return float(self.episode_length)
-        return 8.0 if self.task == 'point' else 15.0
-
-    def trajectory(self):
         if self.task == 'point':
-            return make_trajectory('point', goal=tuple(self.point_goal),
-                                   duration=self.point_duration)
-        return make_trajectory('circle', radius=self.circle_radius, omega=self.circle_omega)
+            return 8.0
+        if self.task == 'circle':
+            return 15.0
+        return max(8.0, self.make_trajectory().duration + 5.0)
+
+    def make_trajectory(self) -> PlanarTrajectory:
+        """The reference: ``task``'s kind with ``trajectory``'s parameters (and the paper
+        tasks' shorthand fields)."""
+        params = dict(self.trajectory)
+        for kind, shorthands in PAPER_FIELDS.items():
+            for name, attr in shorthands.items():
+                value = getattr(self, attr)
+                if _same(value, _DEFAULTS[attr]):
+                    if kind == self.task:
+                        params.setdefault(name, value)
+                elif kind != self.task:
+                    raise ValueError(f'{attr} applies to task {kind!r} only; give the '
+                                     f'parameters of {self.task!r} in trajectory')
+                elif name in params and not _same(params[name], value):
+                    raise ValueError(f'{attr}={value!r} and trajectory {name!r}='
+                                     f'{params[name]!r} disagree: give one of them')
+                else:
+                    params[name] = value
+        if self.task == 'point':
+            params['goal'] = tuple(params['goal'])
+        return make_trajectory(self.task, **params)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Whether two parameter values are equal (numbers, or pairs as tuples or lists)."""
+    try:
+        return bool(np.array_equal(np.asarray(a, dtype=float), np.asarray(b, dtype=float)))
+    except (TypeError, ValueError):
+        return a == b
+
+
+_DEFAULTS = {f.name: f.default for f in fields(TaskConfig)}
 
 
 def observation_size(kind: str) -> int:
@@ -156,7 +224,7 @@ class TrackingVecEnv:
         self.task = task or TaskConfig()
         self.sim = OmniSim(params, sim_config, num_robots=num_envs, drive_params=drive_params)
         self.num_envs = num_envs
-        self.trajectory = self.task.trajectory()
+        self.trajectory = self.task.make_trajectory()
         self.dt = self.sim.config.control_dt
         self.max_steps = max(1, int(round(self.task.length_s / self.dt)))
         self.obs_size = observation_size(self.task.observation)
@@ -172,6 +240,8 @@ class TrackingVecEnv:
         pose = np.zeros((len(idx), 3))
         if self.task.init_pose_noise > 0.0:
             pose = self.rng.normal(0.0, self.task.init_pose_noise, size=(len(idx), 3))
+        if self.task.start == 'reference':
+            pose = pose + self.trajectory.sample(0.0).pose
         self.sim.reset(pose, indices=idx)
         self.prev_action[idx] = 0.0
         self.episode_return[idx] = 0.0

@@ -1,0 +1,168 @@
+"""The evaluation suite (`omni-eval --suite`) and the command-smoothness metrics."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from omni_ddpg_agent import suite
+from omni_ddpg_agent.controllers import CLASSICAL, WorldPID
+from omni_ddpg_agent.evaluate import evaluate
+from omni_ddpg_agent.rollout import rollout
+from omni_msgs_util.metrics import command_smoothness, tracking_metrics
+from omni_sim.params import SimConfig
+from omni_sim.tracking import TaskConfig
+
+POLICIES = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
+
+
+# --- smoothness metrics ----------------------------------------------------------------------
+
+def _wheels(signal: np.ndarray) -> np.ndarray:
+    return np.stack([signal, -0.5 * signal, 2.0 * signal], axis=1)
+
+
+def test_share_above_5_hz_of_pure_sines():
+    t = np.arange(0.0, 15.0, 0.02)  # 50 Hz
+    slow = command_smoothness(t, _wheels(3.0 + np.sin(2 * np.pi * 1.0 * t)))
+    fast = command_smoothness(t, _wheels(3.0 + np.sin(2 * np.pi * 10.0 * t)))
+    assert slow['command_hf_share'] < 1e-6
+    assert fast['command_hf_share'] > 1 - 1e-6
+    # a 1 Hz sine of amplitude a travels 4a per period: 4 * (1 + 0.5 + 2) per second
+    assert slow['command_tv_per_s'] == pytest.approx(14.0, rel=0.01)
+    assert command_smoothness(t, np.full((len(t), 3), 7.0)) == {
+        'command_tv_per_s': 0.0, 'command_hf_share': 0.0}
+
+
+def test_total_variation_of_a_ramp_after_settling():
+    t = np.arange(0.0, 10.0, 0.02)
+    ramp = np.where(t < 5.0, 100.0 * np.sin(40 * t), 2.0 * t)  # chatter only before settling
+    m = command_smoothness(t, _wheels(ramp), settle=5.0)
+    assert m['command_tv_per_s'] == pytest.approx(2.0 * (1 + 0.5 + 2))  # rad/s^2
+    assert m['command_hf_share'] < 0.05  # a ramp's mean-removed energy is low-frequency
+    assert command_smoothness(t, _wheels(ramp), settle=0.0)['command_tv_per_s'] > 1000.0
+    # tracking_metrics carries them when it gets the commands
+    pose = np.zeros((len(t), 3))
+    assert tracking_metrics(t, pose, pose, _wheels(ramp))['command_tv_per_s'] == \
+        pytest.approx(m['command_tv_per_s'])
+    with pytest.raises(ValueError, match='times'):
+        command_smoothness(t[:-1], _wheels(ramp))
+
+
+class ChatteringPID(WorldPID):
+    """PID plus +-5 rad/s on every wheel, alternating each control step."""
+
+    def reset(self) -> None:
+        super().reset()
+        self._sign = 1.0
+
+    def act(self, obs, state, ref):
+        self._sign = -self._sign
+        return super().act(obs, state, ref) + 5.0 * self._sign
+
+
+def test_a_chattering_controller_scores_worse_smoothness_than_pid():
+    task = TaskConfig(task='circle')
+    pid = rollout(WorldPID(), task)['metrics']
+    chatter = rollout(ChatteringPID(), task)['metrics']
+    assert chatter['rmse_m'] < 2 * pid['rmse_m']  # tracks about as well...
+    assert chatter['command_tv_per_s'] > 10 * pid['command_tv_per_s']  # ...but chatters
+    # the circle's own wheel-speed sines (about 20 rad/s) hold most of the energy
+    assert chatter['command_hf_share'] > 0.05 > 20 * pid['command_hf_share']
+
+
+# --- the suite -------------------------------------------------------------------------------
+
+def test_the_suite_has_named_entries_that_build_and_are_feasible():
+    assert len(suite.SUITE) >= 10
+    names = [e.name for e in suite.SUITE]
+    assert len(set(names)) == len(names)
+    kinds = set()
+    for entry in suite.SUITE:
+        assert entry.name.isidentifier() and entry.description
+        task = entry.config()
+        kinds.add(task.task)
+        for name in CLASSICAL:  # each controller's drive
+            suite.check_entry(entry, CLASSICAL[name].drive_mode)
+    assert {'circle', 'point', 'figure8', 'square', 'lane_change', 'waypoints',
+            'random'} <= kinds
+    seeds = [e.trajectory['seed'] for e in suite.SUITE if e.task == 'random']
+    assert len(seeds) >= 3 and min(seeds) >= suite.EVAL_SEED_MIN
+    # the paper's two are today's tasks exactly
+    assert suite.entries(['circle'])[0].config() == TaskConfig(task='circle')
+    assert suite.entries(['point'])[0].config() == TaskConfig(task='point')
+    with pytest.raises(ValueError, match='unknown suite entry'):
+        suite.entries(['circel'])
+
+
+def test_paper_entries_give_omni_evals_figures():
+    result = suite.run_suite('pid', ['circle', 'point'])
+    for row in result['entries']:
+        assert row['nominal'] == evaluate('pid', TaskConfig(task=row['name']))['nominal']
+    record = json.loads((POLICIES / 'classical' / 'pid_circle.eval.json').read_text())
+    for key in ('rmse_m', 'max_error_m', 'final_error_m', 'heading_rmse_rad'):
+        assert result['entries'][0]['nominal'][key] == pytest.approx(record['nominal'][key],
+                                                                     rel=1e-6, abs=1e-9)
+
+
+def test_an_entry_the_controller_cannot_drive_is_a_marked_row(tmp_path):
+    too_fast = suite.SuiteEntry('too_fast', 'circle at 3 m/s', 'circle',
+                                {'radius': 1.5, 'omega': 2.0}, 10.0)
+    result = suite.run_suite('pid', [too_fast, 'circle'])
+    bad, good = result['entries']
+    assert bad['status'] == 'not run' and 'wheel' in bad['reason'] and good['status'] == 'ok'
+    result['mkl_cbwr'] = None
+    files = suite.write_outputs(result, tmp_path, 'omni-eval --suite')
+    assert '| too_fast | - |' in files[0].read_text() and '**not run**' in files[0].read_text()
+    assert json.loads(files[1].read_text())['entries'][0]['reason'] == bad['reason']
+
+
+def _eval_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'omni_ddpg_agent.evaluate', *args],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_suite_cli_writes_the_table_the_json_and_the_figure(tmp_path):
+    proc = _eval_cli('--suite', '--policy', 'pid', '--entries', 'circle,figure8', '--robust',
+                     '--robust-runs', '2', '--out', str(tmp_path / 'pid'))
+    assert proc.returncode == 0, proc.stderr
+    assert '[1/2] circle: RMSE' in proc.stderr and '[2/2] figure8: RMSE' in proc.stderr
+    assert str(tmp_path / 'pid' / 'suite.png') in proc.stdout
+    md = (tmp_path / 'pid' / 'suite.md').read_text()
+    rows = [line.split(' | ')[0] for line in md.splitlines() if line.startswith('| ')]
+    assert rows == ['| entry', '| circle', '| figure8'] * 2  # nominal, perturbed
+    record = json.loads((tmp_path / 'pid' / 'suite.json').read_text())
+    assert record['command'].startswith('omni-eval --suite --policy pid')
+    assert 'mkl_cbwr' in record and record['robust']['runs'] == 2
+    assert [e['name'] for e in record['entries']] == ['circle', 'figure8']
+    for e in record['entries']:
+        assert e['status'] == 'ok' and len(e['perturbed']['per_run']) == 2
+        assert {'rmse_m', 'max_error_m', 'final_error_m', 'heading_rmse_rad',
+                'command_tv_per_s', 'command_hf_share'} <= set(e['nominal'])
+    assert (tmp_path / 'pid' / 'suite.png').stat().st_size > 10_000
+
+
+def test_suite_cli_errors_are_clear(tmp_path):
+    proc = _eval_cli('--suite', '--policy', 'pid', '--entries', 'circle,nope')
+    assert proc.returncode == 2 and "unknown suite entry ['nope']" in proc.stderr
+    (tmp_path / 'x.pt').write_text('not torch')
+    proc = _eval_cli('--suite', '--policy', str(tmp_path / 'x.pt'), '--entries', 'circle')
+    assert proc.returncode == 2 and 'omni-eval: error:' in proc.stderr and 'x.pt' in proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+def test_an_actor_of_another_observation_is_a_marked_row(tmp_path):
+    from omni_ddpg_agent.ddpg import Actor
+    from omni_ddpg_agent.policy import export_actor
+    path = tmp_path / 'other.pt'
+    export_actor(path, Actor(20, 3, (8,)), {'observation': 'lookahead', 'action_scale': 40.0,
+                                             'drive_mode': 'velocity', 'control_dt': 0.02})
+    result = suite.run_suite(str(path), ['circle'])
+    row = result['entries'][0]
+    assert row['status'] == 'not run' and 'observation' in row['reason']
+    assert SimConfig().control_dt == 0.02  # the rate the >5 Hz share is read at
