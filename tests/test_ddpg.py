@@ -101,21 +101,25 @@ def _spans(module):
     return out
 
 
-@pytest.mark.parametrize('algo,clip,method,wd', [
-    ('ddpg', 0.0, 'l2norm', 0.0), ('ddpg', 0.05, 'l2norm', 1e-3),
-    ('td3', 0.05, 'global-l2norm', 1e-2), ('td3', 0.0, 'l2norm', 0.0)])
+@pytest.mark.parametrize('algo,clip,method,wd,caps', [
+    ('ddpg', 0.0, 'l2norm', 0.0, (0.0, 0.0)), ('ddpg', 0.05, 'l2norm', 1e-3, (0.0, 0.0)),
+    ('td3', 0.05, 'global-l2norm', 1e-2, (0.0, 0.0)), ('td3', 0.0, 'l2norm', 0.0, (0.0, 0.0)),
+    ('ddpg', 0.0, 'l2norm', 0.0, (0.3, 0.0)), ('ddpg', 0.05, 'l2norm', 1e-3, (0.0, 0.5)),
+    ('td3', 0.0, 'l2norm', 0.0, (0.3, 0.5)), ('ddpg', 0.0, 'global-l2norm', 0.0, (2.0, 1.0))])
 @pytest.mark.parametrize('fused', [True, False], ids=['fused-adam', 'adam-in-seven-calls'])
-def test_update_matches_the_autograd_update(algo, clip, method, wd, fused):
+def test_update_matches_the_autograd_update(algo, clip, method, wd, caps, fused):
     """The written-out forward/backward passes, flat Adam (the fused kernel and the
     fallback) and flat soft update give what autograd and torch.optim.Adam give
-    (`omni_ddpg_agent.reference`), to float64 rounding, over several updates."""
+    (`omni_ddpg_agent.reference`), to float64 rounding, over several updates; also with
+    the CAPS smoothness terms (temporal, spatial weights ``caps``) in the actor loss."""
     from omni_ddpg_agent.ddpg import FlatAdam
     from omni_ddpg_agent.reference import ReferenceLearner
     old = torch.get_default_dtype()
     torch.set_default_dtype(torch.float64)
     try:
         cfg = AgentConfig(algo=algo, hidden=(16, 8), tau=0.1, weight_decay=wd, grad_clip=clip,
-                          grad_clip_method=method)
+                          grad_clip_method=method, caps_temporal=caps[0],
+                          caps_spatial=caps[1], caps_sigma=0.3)
         assert cfg.resolved_policy_delay == (2 if algo == 'td3' else 1)
         agent = Agent(5, 3, cfg, seed=0)
         assert agent.critic_optimizer.fused == (kernels.fused_adam_ is not None)

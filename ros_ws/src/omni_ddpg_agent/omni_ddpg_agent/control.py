@@ -89,16 +89,15 @@ class Tracker:
 
 def actor_tracker(path: str) -> Tracker:
     """A `Tracker` running the actor exported in ``path`` on one torch thread (a small
-    MLP: fastest, and its sums in one fixed order). Imports torch; raises
+    MLP: fastest, and its sums in one fixed order), with its base controller if it is a
+    residual actor (`omni_ddpg_agent.residual`). Imports torch; raises
     `omni_ddpg_agent.policy.PolicyFileError` for a file it cannot use."""
     import torch
 
     from .policy import ActorPolicy
-    from .rollout import PolicyController
     torch.set_num_threads(1)
     actor = ActorPolicy(path)
-    return Tracker(PolicyController(actor, actor.action_scale), actor.observation,
-                   actor.action_scale)
+    return Tracker(actor.controller(), actor.observation, actor.action_scale)
 
 
 class LatencyMeter:

@@ -32,6 +32,12 @@ class WorldPID:
     rotated into the robot frame and turned into wheel speeds with eqs. 13-15, then
     clipped to ``wheel_speed_max``: what a ROS user would put in front of the robot.
 
+    One robot (``state`` of shape (6,)) or N at once (``(N, 6)``, the references
+    ``(N, 3)``): the integral and the previous error are kept per robot, and
+    ``reset(mask)`` clears those of some robots only (`omni_ddpg_agent.residual` runs
+    it on the training robots). With all gains 0 it is the feedforward alone: the
+    reference velocity rotated into the robot frame and mapped to wheel speeds.
+
     :param kp: position gain, 1/s. :param ki: integral gain, 1/s^2. :param kd: derivative
         gain (on the error), dimensionless. :param kp_phi: heading gain, 1/s.
     :param dt: control period, s (for the integral and derivative).
@@ -57,9 +63,29 @@ class WorldPID:
         """Bound of the wheel-speed commands, rad/s."""
         return self.wheel_speed_max
 
-    def reset(self) -> None:
-        self._integral: np.ndarray | float = 0.0
-        self._prev_error: np.ndarray | None = None
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Clear the integral and the previous error: of every robot, or (N robots) of
+        those where the boolean ``mask`` ``(N,)`` is true."""
+        if mask is None:
+            self._integral: np.ndarray | float = 0.0
+            self._prev_error: np.ndarray | None = None
+            return
+        if self._prev_error is None:  # no step since the last reset: nothing to clear
+            return
+        self._integral = np.array(self._integral, dtype=float)
+        self._integral[mask] = 0.0
+        self._prev_error[mask] = np.nan  # no previous error: no derivative on the next step
+
+    def state_dict(self) -> dict[str, np.ndarray | float | None]:
+        """The controller's memory (a resumed training run continues it exactly)."""
+        return {'integral': np.copy(self._integral),
+                'prev_error': None if self._prev_error is None else self._prev_error.copy()}
+
+    def load_state_dict(self, state: dict) -> None:
+        integral = np.asarray(state['integral'], dtype=float)
+        self._integral = float(integral) if integral.ndim == 0 else integral.copy()
+        prev = state['prev_error']
+        self._prev_error = None if prev is None else np.array(prev, dtype=float)
 
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
         return self(state, ref.pose, ref.velocity, ref.acceleration)
@@ -70,7 +96,11 @@ class WorldPID:
         e = np.asarray(ref_pose, dtype=float)[..., :2] - state[..., :2]
         ephi = wrap_angle(np.asarray(ref_pose)[..., 2] - state[..., 2])
         self._integral = self._integral + e * self.dt
-        de = np.zeros_like(e) if self._prev_error is None else (e - self._prev_error) / self.dt
+        if self._prev_error is None:
+            de = np.zeros_like(e)
+        else:  # NaN: a robot reset since (reset(mask))
+            de = (e - self._prev_error) / self.dt
+            de[np.isnan(self._prev_error)] = 0.0
         self._prev_error = e
         v = np.asarray(ref_vel, dtype=float)[..., :2] + self.kp * e + self.ki * self._integral \
             + self.kd * de

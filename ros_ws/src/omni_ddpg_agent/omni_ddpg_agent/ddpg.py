@@ -15,6 +15,9 @@ Design choices, all settings in `AgentConfig`:
   updates (every ``policy_delay`` critic updates; 2 by default, 1 for DDPG).
 * Targets: a soft update by ``tau`` on every actor update, so every ``policy_delay``
   critic updates.
+* Smoothness (CAPS, Mysore et al. 2021): ``caps_temporal`` and ``caps_spatial`` add
+  ``mean ||mu(s) - mu(s')||^2`` and ``mean ||mu(s) - mu(s + N(0, caps_sigma^2))||^2`` to
+  the actor loss (0: off, and the update is then the one without them).
 * Speed: at these sizes (128-128 MLPs, minibatches of 128) an autograd update is bound
   by per-call overhead, not arithmetic. `Agent.update` therefore writes the forward and
   backward passes of the MLPs out (28 matrix products and about 50 other tensor calls
@@ -79,6 +82,14 @@ class AgentConfig:
     units."""
     target_noise_clip: float = 0.5
     """TD3: bound of that noise, normalised action units."""
+    caps_temporal: float = 0.0
+    """CAPS temporal smoothness weight lambda_T on mean ||pi(s) - pi(s')||^2 in the actor
+    loss, s' the transition's next observation (normalised action units squared; 0: off)."""
+    caps_spatial: float = 0.0
+    """CAPS spatial smoothness weight lambda_S on mean ||pi(s) - pi(s + N(0, caps_sigma^2))||^2
+    in the actor loss (0: off)."""
+    caps_sigma: float = 0.05
+    """CAPS spatial term: std of the observation perturbation, observation units."""
 
     def __post_init__(self) -> None:
         self.hidden = tuple(int(h) for h in self.hidden)
@@ -103,6 +114,11 @@ class AgentConfig:
             raise ValueError('policy_delay must be >= 0 (0: 1 for DDPG, 2 for TD3)')
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise ValueError(f'hidden must be positive sizes, got {self.hidden}')
+        for name in ('caps_temporal', 'caps_spatial'):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
+        if not self.caps_sigma > 0.0:
+            raise ValueError(f'caps_sigma must be positive, got {self.caps_sigma}')
 
 
 def mlp(sizes: list[int], out_act: nn.Module | None = None) -> nn.Sequential:
@@ -487,6 +503,11 @@ class Agent:
         """One gradient step of the critic(s), and every ``policy_delay`` of the actor and
         the soft target update.
 
+        The actor loss is ``-mean Q_1(s, mu(s))`` plus, where their weights are set, the
+        CAPS smoothness terms (Mysore et al. 2021) ``caps_temporal * mean ||mu(s) -
+        mu(s')||^2`` and ``caps_spatial * mean ||mu(s) - mu(s~)||^2``, s~ = s + N(0,
+        caps_sigma^2) drawn from the learner's generator.
+
         Returns the critic loss, the first critic's mean value and the last actor loss;
         with ``stats=False`` they are not computed (NaN; the trainer asks for them only on
         the updates whose losses it checks or logs)."""
@@ -521,14 +542,36 @@ class Agent:
         self.updates += 1
         out = {'qf_loss': qf_loss, 'qf1_values': qf1_values}
         if self.updates % c.resolved_policy_delay == 0:
-            # actor: maximise Q_1(s, mu(s)) with the critic just updated
-            pi = _forward(self._actor, obs, tanh=True)
-            q_acts = _forward(self._qfs[0], torch.cat([obs, pi[-1]], dim=1))
+            # actor: maximise Q_1(s, mu(s)) with the critic just updated (and the CAPS
+            # terms: one forward pass on the rows [s; s'; s~], one backward pass)
+            n = len(obs)
+            caps = [w for w in (c.caps_temporal, c.caps_spatial) if w > 0.0]
+            rows = [obs]
+            if c.caps_temporal > 0.0:
+                rows.append(next_obs)
+            if c.caps_spatial > 0.0:
+                noise = torch.randn(obs.shape, generator=self.generator)
+                rows.append(noise.mul_(c.caps_sigma).add_(obs))
+            pi = _forward(self._actor, torch.cat(rows) if caps else obs, tanh=True)
+            mu = pi[-1][:n] if caps else pi[-1]
+            q_acts = _forward(self._qfs[0], torch.cat([obs, mu], dim=1))
             if stats:
                 self.last_actor_loss = -float(q_acts[-1].mean())
-            grad_q = torch.full_like(q_acts[-1], -1.0 / len(obs))
+            grad_q = torch.full_like(q_acts[-1], -1.0 / n)
             grad_a = _backward(self._qfs[0], q_acts, grad_q, params=False,
                                input_cols=self._act_cols)
+            if caps:  # d/d mu of w mean ||mu - mu_k||^2 is 2 w (mu - mu_k) / n, -that for mu_k
+                grad_pi = torch.empty_like(pi[-1])
+                grad_pi[:n] = grad_a
+                for k, w in enumerate(caps, start=1):
+                    diff = torch.sub(mu, pi[-1][k * n:(k + 1) * n])
+                    if stats:
+                        self.last_actor_loss += w * float(torch.dot(diff.view(-1),
+                                                                    diff.view(-1))) / n
+                    diff.mul_(2.0 * w / n)
+                    grad_pi[:n] += diff
+                    torch.neg(diff, out=grad_pi[k * n:(k + 1) * n])
+                grad_a = grad_pi
             _backward(self._actor, pi, _tanh_backward(grad_a, pi[-1]))
             self._clip(self.actor_params)
             self.actor_optimizer.step()

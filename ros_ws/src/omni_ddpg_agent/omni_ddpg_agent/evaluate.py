@@ -37,13 +37,11 @@ from typing import Any
 import numpy as np
 
 from omni_msgs_util.metrics import format_table
-from omni_sim.params import RobotParams, SimConfig
+from omni_sim.params import PERTURBED, RobotParams, SimConfig, perturbed_params
 from omni_sim.tracking import TaskConfig
 
 from .controllers import CLASSICAL, make_classical
-from .rollout import Plant, PolicyController, rollout
-
-PERTURBED = ('M', 'I_v', 'I_w', 'c')
+from .rollout import Plant, rollout
 
 
 def make_controller(policy: str, task: TaskConfig) -> tuple[Any, str, TaskConfig]:
@@ -55,14 +53,7 @@ def make_controller(policy: str, task: TaskConfig) -> tuple[Any, str, TaskConfig
     from .policy import ActorPolicy
     actor = ActorPolicy(policy)
     task = dataclasses.replace(task, observation=actor.observation)
-    return PolicyController(actor, actor.action_scale), actor.meta.get('drive_mode',
-                                                                       'velocity'), task
-
-
-def perturbed_params(seed: int, fraction: float) -> RobotParams:
-    rng = np.random.default_rng(seed)
-    return RobotParams().scaled(**{n: float(rng.uniform(1 - fraction, 1 + fraction))
-                                   for n in PERTURBED})
+    return actor.controller(), actor.meta.get('drive_mode', 'velocity'), task
 
 
 def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = False,

@@ -61,6 +61,9 @@ class OnlineLearner:
     def __init__(self, trainer: Trainer, logger: Any = None) -> None:
         if trainer.s.envs != 1:
             raise ValueError(f'online training steps one robot, not {trainer.s.envs}')
+        if trainer.s.residual != 'none':
+            raise ValueError('online training runs --residual none only; train a residual '
+                             'actor with omni-train')
         self.trainer = trainer
         self.logger = logger or logging.getLogger(__name__)
         self.observation = trainer.s.observation

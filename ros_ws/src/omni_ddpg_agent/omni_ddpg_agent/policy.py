@@ -3,7 +3,9 @@
 The file is a ``torch.save`` of tensors and plain values only, read back with
 ``torch.load(weights_only=True)``, which refuses anything that would run code. It holds
 the format tag, the observation layout it was trained on, the action scale, the
-network sizes and the weights; `ActorPolicy` checks all of them on loading.
+network sizes and the weights, and for a residual actor its base controller
+(`omni_ddpg_agent.residual`: ``residual``, ``residual_scale``, ``residual_base``; a file
+without them is ``'none'``); `ActorPolicy` checks all of them on loading.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 import torch
 
 from .ddpg import Actor
+from .residual import Residual
 
 ACTOR_FORMAT = 'omni-ddpg-actor/1'
 
@@ -113,6 +116,11 @@ class ActorPolicy:
                 f"{path}: trained on the '{d['observation']}' observation, but "
                 f"'{expect_observation}' was asked for; use the matching observation setting")
         self.meta = {k: v for k, v in d.items() if k != 'state_dict'}
+        try:
+            #: the base controller the actor's action is added to (``kind`` 'none': none).
+            self.residual = Residual.from_meta(self.meta)
+        except ValueError as err:
+            raise PolicyFileError(f'{path}: inconsistent residual settings: {err}') from None
         self.observation: str = d['observation']
         self.action_scale = float(d['action_scale'])
         self.actor = Actor(int(d['obs_size']), int(d['act_size']), tuple(d['hidden']))
@@ -123,6 +131,11 @@ class ActorPolicy:
                                   f'sizes: {str(err).splitlines()[0]}') from None
         self.actor.eval()
         self.obs_size = int(d['obs_size'])
+
+    def controller(self) -> Any:
+        """This actor as the controller to run (`omni_ddpg_agent.rollout.PolicyController`:
+        wheel speeds in rad/s), with a fresh base controller for a residual actor."""
+        return self.residual.controller(self, self.action_scale)
 
     @torch.no_grad()
     def __call__(self, obs: np.ndarray) -> np.ndarray:

@@ -3,9 +3,10 @@
 `ReferenceLearner` is CleanRL's update (``ddpg_continuous_action.py``, ``td3_continuous_
 action.py``) on the networks of `omni_ddpg_agent.ddpg` (`Actor`, `QNetwork`) with the
 same `AgentConfig`: the weight decay, gradient clipping and TD3 settings mean what they
-mean for `Agent`. Built with the same seed, it starts from the same weights as `Agent`
-and draws the same TD3 target noise, so after the same minibatches the two hold the same
-networks to rounding: the test of `Agent.update` runs both in float64, and
+mean for `Agent`, the CAPS smoothness terms too. Built with the same seed, it starts
+from the same weights as `Agent` and draws the same TD3 target noise and CAPS
+perturbations, so after the same minibatches the two hold the same networks to
+rounding: the test of `Agent.update` runs both in float64, and
 ``bench/update_throughput.py`` times this one as the plain PyTorch loop.
 """
 
@@ -57,8 +58,9 @@ class ReferenceLearner:
         optimizer.step()
 
     def update(self, batch: Batch) -> dict[str, float]:
-        """One critic step, and every ``policy_delay`` critic steps one actor step and the
-        soft target update; returns the critic loss (summed over the critics)."""
+        """One critic step, and every ``policy_delay`` critic steps one actor step (with
+        the CAPS smoothness terms where their weights are set) and the soft target update;
+        returns the critic loss (summed over the critics)."""
         c = self.config
         obs, actions, rewards, next_obs, dones = batch
         rewards, dones = rewards.reshape(-1), dones.reshape(-1)
@@ -78,7 +80,17 @@ class ReferenceLearner:
         self._step(self.critic_optimizer, list(self.qfs.parameters()))
         self.updates += 1
         if self.updates % c.resolved_policy_delay == 0:
-            actor_loss = -self.qfs[0](obs, self.actor(obs)).mean()
+            mu = self.actor(obs)
+            actor_loss = -self.qfs[0](obs, mu).mean()
+            # CAPS (Mysore et al. 2021): temporal and spatial smoothness of the policy
+            if c.caps_temporal > 0.0:
+                actor_loss = actor_loss + c.caps_temporal * (
+                    (mu - self.actor(next_obs)) ** 2).sum(1).mean()
+            if c.caps_spatial > 0.0:
+                noise = torch.randn(obs.shape, generator=self.generator)
+                perturbed = obs + c.caps_sigma * noise
+                actor_loss = actor_loss + c.caps_spatial * (
+                    (mu - self.actor(perturbed)) ** 2).sum(1).mean()
             self.actor_optimizer.zero_grad()
             actor_loss.backward()
             self._step(self.actor_optimizer, list(self.actor.parameters()))

@@ -29,16 +29,31 @@ class Controller(Protocol):
 
 
 class PolicyController:
-    """A policy on normalised actions (``obs -> [-1, 1]^3``) as a controller."""
+    """A policy on normalised actions (``obs -> [-1, 1]^3``) as a controller.
 
-    def __init__(self, policy: Callable[[np.ndarray], np.ndarray], action_scale: float) -> None:
+    :param policy: the policy. :param action_scale: command per unit of action (rad/s).
+    :param base: a residual policy's base controller (`omni_ddpg_agent.residual`): the
+        command is then ``clip(base.act(...) + residual_scale * action_scale * policy(obs),
+        -action_scale, action_scale)``; None: ``action_scale * policy(obs)``.
+    :param residual_scale: the residual's share of the command range.
+    """
+
+    def __init__(self, policy: Callable[[np.ndarray], np.ndarray], action_scale: float,
+                 base: Controller | None = None, residual_scale: float = 1.0) -> None:
         self.policy, self.action_scale = policy, action_scale
+        self.base, self.residual_scale = base, residual_scale
 
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
-        return np.asarray(self.policy(obs), dtype=np.float64) * self.action_scale
+        action = np.asarray(self.policy(obs), dtype=np.float64)
+        if self.base is None:
+            return action * self.action_scale
+        a = np.clip(action, -1.0, 1.0)
+        cmd = self.base.act(obs, state, ref) + self.residual_scale * self.action_scale * a
+        return np.clip(cmd, -self.action_scale, self.action_scale)
 
     def reset(self) -> None:
-        pass
+        if self.base is not None:
+            self.base.reset()
 
 
 @dataclass

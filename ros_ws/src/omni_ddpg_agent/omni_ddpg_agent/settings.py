@@ -30,6 +30,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from .ddpg import AgentConfig
+from .residual import RESIDUALS
 
 PRESETS: dict[str, dict[str, Any]] = {
     'paper': {
@@ -83,10 +84,26 @@ class TrainSettings(AgentConfig):
     """'error' (robot-frame tracking errors) or 'paper' (the paper's observation)."""
     reward: str = 'tracking'
     """'tracking', 'r1' or 'r2'."""
+    residual: str = 'none'
+    """residual learning: the action is added to a classical controller's command, 'pid'
+    (controllers.WorldPID) or 'feedforward' (the reference velocity through the inverse
+    kinematics); 'none': the action is the command (see omni_ddpg_agent.residual)."""
+    residual_scale: float = 0.25
+    """residual: a full action adds this fraction of the wheel-speed bound (0.25: 10 rad/s)."""
     episode_length: float = 0.0
     """s per episode (0: the task's default)."""
     init_pose_noise: float = 0.05
     """std of the training start pose around the origin (m, rad); evaluation starts at 0."""
+    resample: bool = True
+    """with task 'random': every episode of every robot a new reference from the training
+    distribution, started up to 0.5 m and 0.5 rad off it (init_pose_noise does not apply;
+    trajectory holds omni_sim.distribution.ReferenceDistribution's ranges; evaluations on
+    the validation references, see omni_ddpg_agent.train.eval_tasks); --no-resample:
+    the one 'random' reference that trajectory gives."""
+    domain_randomization: bool = False
+    """per robot and episode: mass, inertias and friction scaled in [0.8, 1.2], odometry
+    noise (0.002) on the observation, one control period of command latency with
+    probability 0.5 (omni_sim.distribution.DomainRandomization); evaluations stay nominal."""
     eval_every: int = 10_000
     """environment steps between deterministic evaluations."""
     settle: float = 5.0
@@ -134,12 +151,20 @@ class TrainSettings(AgentConfig):
              'stop_metric must be rmse, reward or none'),
             (self.stop_window > 0, 'stop_window must be positive'),
             (self.threads > 0, 'threads must be positive'),
+            (self.residual in RESIDUALS, f'residual must be one of {RESIDUALS}'),
+            (self.residual_scale > 0, 'residual_scale must be positive'),
         ]
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
         from omni_sim.tracking import TaskConfig  # the task's own validation
-        TaskConfig(task=self.task, trajectory=self.trajectory_params())
+        TaskConfig(task=self.task, trajectory=self.trajectory_params(),
+                   resample=self.resamples())
+
+    def resamples(self) -> bool:
+        """Whether training draws a new reference every episode (task 'random' with
+        ``resample``)."""
+        return self.task == 'random' and self.resample
 
     def trajectory_params(self) -> dict[str, Any]:
         """``trajectory`` parsed: the kind's parameters by name."""
@@ -156,11 +181,21 @@ class TrainSettings(AgentConfig):
         return params
 
     def to_dict(self) -> dict[str, Any]:
-        """All fields; ``trajectory`` only when given, so that the settings of a run with
-        the kind's defaults read as they did before the field existed."""
+        """All fields; ``trajectory`` only when given, the residual's and the CAPS terms'
+        settings only when they are on, ``resample`` only with task 'random' and
+        ``domain_randomization`` only when on, so that the settings of a run without them
+        read as they did before those fields existed."""
         d = dataclasses.asdict(self)
         if not d['trajectory']:
             del d['trajectory']
+        if self.residual == 'none':
+            del d['residual'], d['residual_scale']
+        if self.caps_temporal == 0.0 and self.caps_spatial == 0.0:
+            del d['caps_temporal'], d['caps_spatial'], d['caps_sigma']
+        if self.task != 'random':
+            del d['resample']
+        if not self.domain_randomization:
+            del d['domain_randomization']
         return d
 
     @classmethod

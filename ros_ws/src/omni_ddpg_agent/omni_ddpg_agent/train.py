@@ -24,12 +24,14 @@ from typing import Any
 import numpy as np
 import torch
 
+from omni_sim.distribution import VALIDATION_SEEDS
 from omni_sim.tracking import TaskConfig, TrackingVecEnv
 
 from . import checkpoint as ckpt
 from .ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, ReplayBuffer
 from .policy import PolicyFileError, export_actor
-from .rollout import PolicyController, rollout
+from .residual import Residual, wrap
+from .rollout import rollout
 from .run_log import RunLog, append_eval, plot_learning_curve
 from .settings import TrainSettings, build_parser, settings_from_args
 
@@ -39,11 +41,37 @@ class TrainingDiverged(RuntimeError):
 
 
 def task_config(s: TrainSettings, evaluation: bool = False) -> TaskConfig:
-    """The task of these settings (for evaluation: no start-pose noise)."""
+    """The task of these settings (for evaluation: no start-pose noise, no domain
+    randomisation). With task 'random' and ``resample`` the training task draws a new
+    reference every episode (`omni_sim.distribution`); its evaluation tasks are
+    `eval_tasks`'."""
+    if s.resamples() and evaluation:
+        raise ValueError("a resampling task is evaluated on eval_tasks' references")
     return TaskConfig(task=s.task, trajectory=s.trajectory_params(), reward=s.reward,
                       observation=s.observation,
                       episode_length=s.episode_length or None,
-                      init_pose_noise=0.0 if evaluation else s.init_pose_noise)
+                      init_pose_noise=0.0 if evaluation or s.resamples() else s.init_pose_noise,
+                      resample=s.resamples(),
+                      randomize=s.domain_randomization and not evaluation)
+
+
+def eval_tasks(s: TrainSettings) -> list[TaskConfig]:
+    """What `Trainer.evaluate` rolls out (deterministically, nominal plant): the training
+    task without start-pose noise; for a resampling 'random' task, the references of
+    `omni_sim.distribution.VALIDATION_SEEDS` (800001-800005: drawn from the same
+    distribution, never trained on, below the suite's 900000) each from rest on its first
+    pose, for the episode length of training."""
+    if not s.resamples():
+        return [task_config(s, evaluation=True)]
+    train = task_config(s)
+    dist = train.reference_distribution()
+    out = []
+    for seed in VALIDATION_SEEDS:
+        traj = dist.draw(seed)
+        out.append(TaskConfig(task=traj.kind, trajectory=traj.params(), reward=s.reward,
+                              observation=s.observation, episode_length=train.length_s,
+                              start='reference'))
+    return out
 
 
 class Trainer:
@@ -63,7 +91,12 @@ class Trainer:
         torch.set_num_threads(settings.threads)
         torch.set_flush_denormal(settings.flush_denormals)
         self.env = TrackingVecEnv(settings.envs, task_config(settings), seed=settings.seed)
-        self.eval_task = task_config(settings, evaluation=True)
+        # residual learning: the learner's actions are added to a base controller's
+        self.residual = Residual.for_robot(settings.residual, settings.residual_scale,
+                                           self.env.dt, self.env.action_scale)
+        self.env = wrap(self.env, self.residual)
+        self.eval_tasks = eval_tasks(settings)
+        self.eval_task = self.eval_tasks[0]
         self.agent = Agent(self.env.obs_size, 3, settings.agent_config(), seed=settings.seed)
         self.buffer = ReplayBuffer(settings.buffer_size,
                                    self.env.obs_size, 3, seed=settings.seed + 2)
@@ -115,9 +148,18 @@ class Trainer:
     # --- evaluation ---------------------------------------------------------------------
 
     def evaluate(self) -> dict[str, Any]:
-        controller = PolicyController(self.agent.act, self.env.action_scale)
-        result = rollout(controller, self.eval_task, settle=self.s.settle)
-        m = result['metrics']
+        """One deterministic rollout per evaluation task (`eval_tasks`), logged to
+        ``eval.jsonl``; ``rmse_m`` (what the stop criterion and the best actor go by) is
+        the RMSE after ``settle`` s, for a resampling task the median over the validation
+        references (each metric is the median; ``rmse_per_reference_m`` lists them)."""
+        controller = self.residual.controller(self.agent.act, self.env.action_scale)
+        runs = [rollout(controller, task, settle=self.s.settle)['metrics']
+                for task in self.eval_tasks]
+        m = runs[0]
+        if len(runs) > 1:
+            m = {k: float(np.median([r[k] for r in runs])) for k in runs[0]
+                 if isinstance(runs[0][k], (int, float))}
+            m['rmse_per_reference_m'] = [r['rmse_m'] for r in runs]
         row = {'step': self.global_step, 'wall_time_s': self.wall_time(), **m}
         self.evals.append(row)
         append_eval(self.out, row)
@@ -133,7 +175,7 @@ class Trainer:
             'control_dt': self.env.sim.config.control_dt, 'task': self.s.task,
             'algo': self.s.algo, 'preset': self.s.preset, 'seed': self.s.seed,
             'step': self.global_step, 'evaluation': json.dumps(evaluation),
-            'settings': json.dumps(self.s.to_dict())})
+            'settings': json.dumps(self.s.to_dict()), **self.residual.meta()})
 
     def should_stop(self) -> bool:
         s = self.s

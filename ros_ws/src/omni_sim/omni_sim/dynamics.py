@@ -80,16 +80,20 @@ def _step_kernel(S, Z, cmd, U, W, sat, plant, drive, h, substeps, velocity_mode)
     S: (N, 9) states; Z: (N, 3) drive integrators; cmd: (N, 3) commands;
     U: (N, 3) out, the inputs of the last substep; W: (N, 3) out, the wheel speeds at
     the end; sat: (N,) out, how many substeps hit
-    the input bound; plant: a1, a2, a3, b1, b2, r, L, u_max;
+    the input bound; plant: (1, 8) shared by all robots or (N, 8) one row per robot,
+    each a1, a2, a3, b1, b2, r, L, u_max;
     drive: kp, ki, feedforward flag, then the drive model's a1, a2, a3, b1, b2.
     """
-    a1, a2, a3, b1, b2, r, L, umax = (plant[0], plant[1], plant[2], plant[3], plant[4],
-                                      plant[5], plant[6], plant[7])
+    per_robot = plant.shape[0] > 1
     kp, ki, ff = drive[0], drive[1], drive[2]
     da1, da2, da3, db1, db2 = drive[3], drive[4], drive[5], drive[6], drive[7]
     half = 0.5 * h
     sixth = h / 6.0
     for n in range(S.shape[0]):
+        # the same values either way: the shared path computes exactly as before
+        p = n if per_robot else 0
+        a1, a2, a3, b1, b2, r, L, umax = (plant[p, 0], plant[p, 1], plant[p, 2], plant[p, 3],
+                                          plant[p, 4], plant[p, 5], plant[p, 6], plant[p, 7])
         x, y, phi, vx, vy, om = S[n, 0], S[n, 1], S[n, 2], S[n, 3], S[n, 4], S[n, 5]
         t1, t2, t3 = S[n, 6], S[n, 7], S[n, 8]
         c1, c2, c3 = cmd[n, 0], cmd[n, 1], cmd[n, 2]
@@ -170,6 +174,11 @@ class OmniSim:
     :param drive_params: the model the drive's feedforward is computed on (default: the
         plant's own parameters).
 
+    All robots share ``params`` until `set_robot_params` gives some their own (domain
+    randomisation): the kernel then reads one row of plant parameters per robot; the
+    drive's feedforward keeps ``drive_params`` for all. The shared path computes exactly
+    as it did with one parameter set (same operations on the same values).
+
     State order: ``x, y`` (m, world), ``phi`` (rad), ``vx, vy`` (m/s, robot frame),
     ``omega`` (rad/s). Time is kept per robot as an integer count of control periods,
     so stamps derived from it are exact.
@@ -195,11 +204,12 @@ class OmniSim:
         self._sat = np.zeros(n, dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
         p, d = self.params, self.drive_params
-        self._plant = np.array([p.a1, p.a2, p.a3, p.b1, p.b2, p.r, p.L, p.u_max])
+        self._plant = _plant_row(p)[None, :]  # (1, 8) shared, or (N, 8) per robot
         self._drive = np.array([self.config.drive_kp, self.config.drive_ki,
                                 float(self.config.drive_feedforward),
                                 d.a1, d.a2, d.a3, d.b1, d.b2])
         self._velocity_mode = self.config.drive_mode == 'velocity'
+        self._own = False  # whether set_robot_params gave robots parameters of their own
 
     @property
     def num_robots(self) -> int:
@@ -224,12 +234,37 @@ class OmniSim:
         return self._out(self._w)
 
     def _update_wheel_speeds(self) -> None:
-        p = self.params
+        r, L = self._plant[:, 5], self._plant[:, 6]  # (1,) shared or (N,) per robot
         v = self._s[:, 3:6]
-        lw = p.L * v[:, 2]
+        lw = L * v[:, 2]
         self._w[:] = np.stack([-0.5 * v[:, 0] + 0.5 * SQRT3 * v[:, 1] + lw,
                                -0.5 * v[:, 0] - 0.5 * SQRT3 * v[:, 1] + lw,
-                               v[:, 0] + lw], axis=-1) / p.r
+                               v[:, 0] + lw], axis=-1) / r[:, None]
+
+    @property
+    def per_robot_params(self) -> bool:
+        """Whether some robots have parameters of their own (`set_robot_params`)."""
+        return self._own
+
+    @property
+    def plant_coefficients(self) -> np.ndarray:
+        """Per robot ``a1, a2, a3, b1, b2, r, L, u_max`` of its plant, shape ``(N, 8)``."""
+        return np.broadcast_to(self._plant, (self.num_robots, 8)).copy()
+
+    def set_robot_params(self, params: RobotParams | list[RobotParams],
+                         indices: np.ndarray | None = None) -> None:
+        """Give robots ``indices`` (default all) plant parameters of their own: one
+        `RobotParams` for all of them or one per index. The drive's feedforward model is
+        unchanged."""
+        idx = np.arange(self.num_robots) if indices is None else np.asarray(indices)
+        rows = np.array([_plant_row(p) for p in (
+            [params] * len(idx) if isinstance(params, RobotParams) else params)])
+        if rows.shape != (len(idx), 8):
+            raise ValueError(f'give one RobotParams or {len(idx)}, got {len(rows)}')
+        if self._plant.shape[0] != self.num_robots:
+            self._plant = np.repeat(self._plant, self.num_robots, axis=0)
+        self._plant[idx] = rows
+        self._own = True
 
     @property
     def last_input(self) -> np.ndarray:
@@ -278,8 +313,12 @@ class OmniSim:
     _ARRAYS = ('_s', '_z', '_u', '_w', '_sat', 'steps')
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        """Everything that evolves (states, drive integrators, counters), as copies."""
-        return {name: getattr(self, name).copy() for name in self._ARRAYS}
+        """Everything that evolves (states, drive integrators, counters), as copies; and
+        the per-robot plant parameters (``'plant'``) once `set_robot_params` gave some."""
+        out = {name: getattr(self, name).copy() for name in self._ARRAYS}
+        if self._own:
+            out['plant'] = self.plant_coefficients
+        return out
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         for name in self._ARRAYS:
@@ -288,6 +327,14 @@ class OmniSim:
                 raise ValueError(f'simulator state {name} has shape {value.shape}, '
                                  f'expected {getattr(self, name).shape}')
             getattr(self, name)[...] = value
+        if 'plant' in state:
+            plant = np.array(state['plant'], dtype=float)
+            if plant.shape != (self.num_robots, 8):
+                raise ValueError(f'simulator state plant has shape {plant.shape}, '
+                                 f'expected {(self.num_robots, 8)}')
+            self._plant, self._own = plant, True
+        else:
+            self._plant, self._own = _plant_row(self.params)[None, :], False
 
     def step(self, command: np.ndarray) -> np.ndarray:
         """Hold ``command`` (wheel speeds, rad/s, or u) for one control period.
@@ -306,6 +353,11 @@ class OmniSim:
                      self.config.physics_dt, self.config.substeps, self._velocity_mode)
         self.steps += 1
         return self.state
+
+
+def _plant_row(p: RobotParams) -> np.ndarray:
+    """The kernel's plant parameters of ``p``: a1, a2, a3, b1, b2, r, L, u_max."""
+    return np.array([p.a1, p.a2, p.a3, p.b1, p.b2, p.r, p.L, p.u_max])
 
 
 def plain_numpy_step(state: np.ndarray, u: np.ndarray, params: RobotParams,

@@ -91,7 +91,9 @@ class OmniTrackEnv(gym.Env):
     ``reward``, ``observation``, ``episode_length``, ``circle_radius`` (1 m),
     ``circle_omega`` (0.5 rad/s), ``point_goal`` ((1, 1) m), ``point_duration`` (3 s; 0:
     a step), ``bound``, ``init_pose_noise``, ``start`` ('origin' | 'reference'),
-    ``reward_weights`` (all `omni_sim.tracking.TaskConfig`'s), and ``params``
+    ``reward_weights``, ``resample`` (with ``task='random'``: a new reference from the
+    training distribution every episode, `omni_sim.distribution`), ``randomize`` (domain
+    randomisation: True or a dict; all `omni_sim.tracking.TaskConfig`'s), and ``params``
     (`RobotParams`), ``sim_config`` (`SimConfig`), ``drive_params``.
     """
 

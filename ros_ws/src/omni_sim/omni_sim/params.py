@@ -12,6 +12,8 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 DRIVE_MODES = ('velocity', 'voltage')
 
 
@@ -128,3 +130,17 @@ class SimConfig:
                 f'control_dt ({self.control_dt}) must be an integer multiple of '
                 f'physics_dt ({self.physics_dt})')
         object.__setattr__(self, 'substeps', n)
+
+
+#: The parameters the robust evaluation and the domain randomisation perturb: mass,
+#: inertias and friction.
+PERTURBED = ('M', 'I_v', 'I_w', 'c')
+
+
+def perturbed_params(seed: int | np.random.Generator, fraction: float) -> RobotParams:
+    """`RobotParams()` with each of `PERTURBED` scaled by a factor drawn uniformly in
+    [1 - ``fraction``, 1 + ``fraction``], in that order, from ``numpy.random.default_rng(seed)``
+    (a seed, or a generator that is drawn from and advanced)."""
+    rng = np.random.default_rng(seed)
+    return RobotParams().scaled(**{n: float(rng.uniform(1 - fraction, 1 + fraction))
+                                   for n in PERTURBED})

@@ -14,10 +14,11 @@ from typing import Any
 
 import numpy as np
 
+from .distribution import TRAIN_SEED_END, DomainRandomization, ReferenceDistribution
 from .dynamics import OmniSim
 from .feasibility import check_feasible
 from .kinematics import wrap_angle
-from .params import RobotParams, SimConfig
+from .params import PERTURBED, RobotParams, SimConfig, perturbed_params
 from .rewards import REWARDS, TrackingReward, out_of_bounds, paper_r1, paper_r2, tracking_reward
 from .trajectories import PlanarTrajectory, RefSample, kinds, make_trajectory
 
@@ -67,6 +68,19 @@ class TaskConfig:
     :param reward_weights: weights of the ``tracking`` reward.
     :param check_feasible: refuse a reference the default robot cannot drive
         (`omni_sim.feasibility.InfeasibleReference`, a ValueError naming the limit).
+    :param resample: with ``task='random'`` only: every episode of every robot gets a new
+        reference drawn from the training distribution
+        (`omni_sim.distribution.ReferenceDistribution`, whose fields ``trajectory`` then
+        holds: ``{'speed_limits': [0.25, 0.6]}``, ...), its seed drawn from the env's
+        seeded generator below `omni_sim.distribution.TRAIN_SEED_END`. Each episode starts
+        on its reference's first pose plus the distribution's start offsets (so ``start``
+        reads ``'reference'`` and ``init_pose_noise`` must be 0); ``episode_length``
+        defaults to the distribution's ``duration`` plus 5 s. No single reference:
+        `make_trajectory` refuses; `reference_distribution` gives the ranges.
+    :param randomize: domain randomisation per robot and episode (plant parameters,
+        odometry noise on the observation, command latency):
+        `omni_sim.distribution.DomainRandomization`, or True for its defaults, or a mapping
+        of its fields; None or False (default): none.
     """
 
     task: str = 'circle'
@@ -83,6 +97,8 @@ class TaskConfig:
     start: str = 'origin'
     reward_weights: TrackingReward = field(default_factory=TrackingReward)
     check_feasible: bool = True
+    resample: bool = False
+    randomize: Any = None
 
     def __post_init__(self) -> None:
         if self.task not in kinds():
@@ -91,6 +107,9 @@ class TaskConfig:
             raise ValueError('trajectory must be a mapping of the parameters of '
                              f'{self.task!r}, got {self.trajectory!r}')
         object.__setattr__(self, 'trajectory', dict(self.trajectory))
+        object.__setattr__(self, 'randomize', DomainRandomization.of(self.randomize))
+        if not isinstance(self.resample, bool):
+            raise ValueError(f'resample must be true or false, got {self.resample!r}')
         if self.reward not in REWARDS:
             raise ValueError(f'reward must be one of {REWARDS}, got {self.reward!r}')
         if self.observation not in OBSERVATIONS:
@@ -105,6 +124,15 @@ class TaskConfig:
             raise ValueError(f'init_pose_noise must be >= 0, got {self.init_pose_noise!r}')
         if self.start not in STARTS:
             raise ValueError(f'start must be one of {STARTS}, got {self.start!r}')
+        if self.resample:
+            if self.task != 'random':
+                raise ValueError(f"resample applies to task 'random' only, got {self.task!r}")
+            if self.init_pose_noise != 0.0:
+                raise ValueError('init_pose_noise must be 0 with resample: the reference '
+                                 "distribution's start offsets apply")
+            object.__setattr__(self, 'start', 'reference')
+            self.reference_distribution()  # validates the ranges
+            return
         # Validates the kind and its parameters, and refuses a reference the robot
         # cannot drive (`omni_sim.feasibility`) unless told not to check.
         traj = self.make_trajectory()
@@ -120,11 +148,26 @@ class TaskConfig:
             return 8.0
         if self.task == 'circle':
             return 15.0
+        if self.resample:
+            return max(8.0, self.reference_distribution().duration + 5.0)
         return max(8.0, self.make_trajectory().duration + 5.0)
+
+    def reference_distribution(self) -> ReferenceDistribution:
+        """The training distribution a ``resample`` task draws from (``trajectory``'s
+        fields)."""
+        if not self.resample:
+            raise ValueError('reference_distribution: the task does not resample')
+        params = dict(self.trajectory)
+        if 'speed_limits' in params:
+            params['speed_limits'] = tuple(params['speed_limits'])
+        return ReferenceDistribution.of(params)
 
     def make_trajectory(self) -> PlanarTrajectory:
         """The reference: ``task``'s kind with ``trajectory``'s parameters (and the paper
         tasks' shorthand fields)."""
+        if self.resample:
+            raise ValueError('a resampling task has no one reference: its references are '
+                             'reference_distribution().draw(seed)')
         params = dict(self.trajectory)
         for kind, shorthands in PAPER_FIELDS.items():
             for name, attr in shorthands.items():
@@ -210,12 +253,22 @@ class TrackingVecEnv:
     a finished robot is its new episode's first; the last one is in
     ``info['final_obs']``).
 
+    All robots follow one reference (``trajectory``), except with ``task.resample``: each
+    robot then has its own (``trajectories[i]``, drawn from seed ``ref_seeds[i]`` when its
+    episode starts), sampled at every control step from a table made when it was drawn
+    (`reference`). With ``task.randomize`` each robot's episode also gets its own plant
+    parameters (``OmniSim.set_robot_params``; the drive's feedforward keeps the nominal
+    model), odometry noise on what it observes, and, at random, commands that act one
+    control period late. The env's generator (``seed``) draws all of these, in a fixed
+    order per reset: reference seeds, start offsets, then the randomisation.
+
     :param num_envs: N.
     :param task: the task and its scoring.
-    :param params: the plant's parameters (perturb them for robustness studies).
+    :param params: the plant's parameters (perturb them for robustness studies; the
+        nominal ones of the domain randomisation).
     :param sim_config: integration and drive settings.
     :param drive_params: the model the drive's feedforward uses (default: ``params``).
-    :param seed: seeds the start-pose noise.
+    :param seed: seeds the start-pose noise (and the references and randomisation).
     """
 
     def __init__(self, num_envs: int = 1, task: TaskConfig | None = None,
@@ -224,7 +277,6 @@ class TrackingVecEnv:
         self.task = task or TaskConfig()
         self.sim = OmniSim(params, sim_config, num_robots=num_envs, drive_params=drive_params)
         self.num_envs = num_envs
-        self.trajectory = self.task.make_trajectory()
         self.dt = self.sim.config.control_dt
         self.max_steps = max(1, int(round(self.task.length_s / self.dt)))
         self.obs_size = observation_size(self.task.observation)
@@ -235,22 +287,81 @@ class TrackingVecEnv:
         self.rng = np.random.default_rng(seed)
         self.prev_action = np.zeros((num_envs, 3))
         self.episode_return = np.zeros(num_envs)
+        self.randomize: DomainRandomization | None = self.task.randomize
+        if self.task.resample:
+            self.distribution: ReferenceDistribution | None = \
+                self.task.reference_distribution()
+            self.trajectory: PlanarTrajectory | None = None
+            self.trajectories: list[PlanarTrajectory | None] = [None] * num_envs
+            #: per robot, the seed of its current reference (-1: none yet).
+            self.ref_seeds = np.full(num_envs, -1, dtype=np.int64)
+            # per robot, the reference at t = k control periods, k = 0..max_steps: pose,
+            # velocity, acceleration (9 columns)
+            self._ref_table = np.zeros((num_envs, self.max_steps + 1, 9))
+        else:
+            self.distribution = None
+            self.trajectory = self.task.make_trajectory()
+        if self.randomize is not None:
+            #: per robot, its plant's factors on `omni_sim.params.PERTURBED`.
+            self.param_factors = np.ones((num_envs, 4))
+            #: per robot, whether its commands act one control period late.
+            self.latency = np.zeros(num_envs, dtype=bool)
+            self._pending = np.zeros((num_envs, 3))  # the command a late robot acts on next
+
+    def _draw_references(self, idx: np.ndarray) -> np.ndarray:
+        """New references for robots ``idx``; their start poses ``(len(idx), 3)``."""
+        assert self.distribution is not None
+        seeds = self.rng.integers(0, TRAIN_SEED_END, size=len(idx))
+        for i, seed in zip(idx, seeds, strict=True):
+            self._set_reference(int(i), int(seed))
+        offsets = self.distribution.start_offset_draw(self.rng, len(idx))
+        return self._ref_table[idx, 0, :3] + offsets
+
+    def _set_reference(self, i: int, seed: int) -> None:
+        traj = self.distribution.draw(seed)
+        ref = traj.sample(np.arange(self.max_steps + 1) * self.dt)
+        self.trajectories[i], self.ref_seeds[i] = traj, seed
+        self._ref_table[i] = np.concatenate(ref, axis=-1)
+
+    def _randomize_robots(self, idx: np.ndarray) -> None:
+        dr, default = self.randomize, RobotParams()
+        factors = [[getattr(p, n) / getattr(default, n) for n in PERTURBED]
+                   for p in (perturbed_params(self.rng, dr.params) for _ in idx)]
+        self.param_factors[idx] = factors
+        self.sim.set_robot_params([self.sim.params.scaled(**dict(zip(PERTURBED, f, strict=True)))
+                                   for f in factors], idx)
+        self.latency[idx] = self.rng.random(len(idx)) < dr.latency_prob
+        self._pending[idx] = 0.0
 
     def _reset_robots(self, idx: np.ndarray) -> None:
-        pose = np.zeros((len(idx), 3))
-        if self.task.init_pose_noise > 0.0:
-            pose = self.rng.normal(0.0, self.task.init_pose_noise, size=(len(idx), 3))
-        if self.task.start == 'reference':
-            pose = pose + self.trajectory.sample(0.0).pose
+        if self.distribution is not None:
+            pose = self._draw_references(idx)
+        else:
+            pose = np.zeros((len(idx), 3))
+            if self.task.init_pose_noise > 0.0:
+                pose = self.rng.normal(0.0, self.task.init_pose_noise, size=(len(idx), 3))
+            if self.task.start == 'reference':
+                pose = pose + self.trajectory.sample(0.0).pose
+        if self.randomize is not None:
+            self._randomize_robots(idx)
         self.sim.reset(pose, indices=idx)
         self.prev_action[idx] = 0.0
         self.episode_return[idx] = 0.0
 
     def state_dict(self) -> dict[str, Any]:
-        """What a resumed run needs to continue exactly (numpy arrays and plain values)."""
-        return {'sim': self.sim.state_dict(), 'prev_action': self.prev_action.copy(),
-                'episode_return': self.episode_return.copy(),
-                'rng': self.rng.bit_generator.state}
+        """What a resumed run needs to continue exactly (numpy arrays and plain values):
+        with ``resample`` the reference seeds too (the references are drawn again from
+        them), with ``randomize`` the factors, latencies and pending commands (the sim's
+        state holds the per-robot plants)."""
+        out = {'sim': self.sim.state_dict(), 'prev_action': self.prev_action.copy(),
+               'episode_return': self.episode_return.copy(),
+               'rng': self.rng.bit_generator.state}
+        if self.distribution is not None:
+            out['ref_seeds'] = self.ref_seeds.copy()
+        if self.randomize is not None:
+            out.update(param_factors=self.param_factors.copy(), latency=self.latency.copy(),
+                       pending=self._pending.copy(), seen_state=self.seen_state.copy())
+        return out
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.sim.load_state_dict(state['sim'])
@@ -258,12 +369,36 @@ class TrackingVecEnv:
         self.episode_return[...] = state['episode_return']
         self.rng = np.random.default_rng()
         self.rng.bit_generator.state = state['rng']
+        if self.distribution is not None:
+            for i, seed in enumerate(np.asarray(state['ref_seeds'])):
+                if seed >= 0 and seed != self.ref_seeds[i]:
+                    self._set_reference(i, int(seed))
+        if self.randomize is not None:
+            self.param_factors[...] = state['param_factors']
+            self.latency[...] = state['latency']
+            self._pending[...] = state['pending']
+            self.seen_state = np.array(state['seen_state'])
+        else:  # no noise: what was observed is the state itself
+            self.seen_state = self.sim.state.reshape(self.num_envs, -1).copy()
 
     def reference(self) -> RefSample:
-        return self.trajectory.sample(self.sim.time)
+        if self.distribution is None:
+            return self.trajectory.sample(self.sim.time)
+        k = np.minimum(self.sim.steps, self.max_steps)
+        rows = self._ref_table[np.arange(self.num_envs), k]
+        return RefSample(rows[:, 0:3], rows[:, 3:6], rows[:, 6:9])
+
+    def _seen(self, state: np.ndarray) -> np.ndarray:
+        """The state the policy observes: with odometry noise under ``randomize``. The
+        last observed states are kept in ``seen_state`` (what a controller acting on the
+        observation, e.g. a residual's base, sees)."""
+        if self.randomize is not None and self.randomize.odom_noise > 0.0:
+            return state + self.rng.normal(0.0, self.randomize.odom_noise, size=state.shape)
+        return state
 
     def _observe(self, ref: RefSample | None = None) -> np.ndarray:
-        return observe(self.task.observation, self.sim.state,
+        self.seen_state = self._seen(self.sim.state)
+        return observe(self.task.observation, self.seen_state,
                        self.reference() if ref is None else ref, self.prev_action)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
@@ -278,7 +413,11 @@ class TrackingVecEnv:
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(self.num_envs, 3), -1.0, 1.0)
         if not np.isfinite(a).all():
             raise ValueError('action must be finite')
-        state = self.sim.step(a * self.action_scale)
+        command = a * self.action_scale
+        if self.randomize is not None:  # a late robot acts on its last command
+            late = self.latency[:, None]
+            command, self._pending = np.where(late, self._pending, command), command
+        state = self.sim.step(command)
         ref = self.reference()
         reward, terminated, info = step_reward(self.task, state, ref, a, self.prev_action)
         self.prev_action = a
@@ -293,5 +432,11 @@ class TrackingVecEnv:
             info['done_idx'] = idx
             info['episode_return'] = self.episode_return[idx].copy()
             self._reset_robots(idx)
-            obs[idx] = self._observe()[idx]
+            if self.distribution is None and self.randomize is None:
+                obs[idx] = self._observe()[idx]
+            else:  # only the restarted robots observe (and draw odometry noise)
+                ref = self.reference()
+                self.seen_state[idx] = self._seen(self.sim.state[idx])
+                obs[idx] = observe(self.task.observation, self.seen_state[idx],
+                                   RefSample(*(x[idx] for x in ref)), self.prev_action[idx])
         return obs, reward.astype(np.float32), terminated, truncated, info

@@ -1,0 +1,219 @@
+"""Residual learning: the learned action added to a classical controller's command (ROS-free).
+
+``omni-train --residual pid|feedforward`` trains the actor on the combined system. Each
+control period the robot receives
+
+    command = clip(base(state, reference) + residual_scale * action_scale * a,
+                   -action_scale, action_scale)    (rad/s of wheel speed)
+
+with ``a`` in [-1, 1]^3 the actor's output, ``action_scale`` the wheel-speed bound
+(40 rad/s) and ``base`` one of:
+
+* ``'pid'``: `omni_ddpg_agent.controllers.WorldPID` with its default gains (what
+  ``omni-eval --policy pid`` runs);
+* ``'feedforward'``: the same law with every gain 0: the reference velocity rotated into
+  the robot frame by its measured heading and mapped to wheel speeds by the inverse
+  kinematics, no error feedback;
+* ``'none'``: no base, the actor's action is the command (``residual_scale`` unused).
+
+The observation is unchanged; its previous action (``prev_a1..3``) is the total command
+sent, over ``action_scale``, in training (the environment's ``prev_action``) as in
+deployment (`omni_ddpg_agent.control.Tracker`, `omni_ddpg_agent.rollout.rollout`).
+
+`Residual` is the setting: it builds the base, writes and checks the exported actor's
+metadata (``residual``, ``residual_scale``, ``residual_base``: the base's gains) and wraps
+a policy as the controller that deployment runs; `ResidualVecEnv` is the training
+environment with the base inside. Both use the one `WorldPID` (N robots at once in
+training, one in deployment).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from .controllers import WorldPID
+from .rollout import PolicyController
+
+RESIDUALS = ('none', 'pid', 'feedforward')
+#: the WorldPID fields an actor file records for its base (all but the robot's params).
+BASE_FIELDS = tuple(f.name for f in fields(WorldPID) if f.name != 'params')
+_FEEDBACK_GAINS = ('kp', 'ki', 'kd', 'kp_phi')
+
+
+@dataclass(frozen=True)
+class Residual:
+    """Which base controller the learned action is added to, and how.
+
+    :param kind: ``'none'``, ``'pid'`` or ``'feedforward'``.
+    :param scale: the residual's share of the command range: a full action of 1 adds
+        ``scale * action_scale`` (rad/s).
+    :param base: the base's `WorldPID` fields (gains in 1/s, 1/s^2; ``dt`` in s;
+        ``wheel_speed_max`` in rad/s); empty for ``'none'``.
+    """
+
+    kind: str = 'none'
+    scale: float = 1.0
+    base: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.kind not in RESIDUALS:
+            raise ValueError(f'residual must be one of {RESIDUALS}, got {self.kind!r}')
+        if not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale)
+                and self.scale > 0.0):
+            raise ValueError(f'residual_scale must be a positive number, got {self.scale!r}')
+        base = dict(self.base)
+        object.__setattr__(self, 'base', base)
+        if self.kind == 'none':
+            if base:
+                raise ValueError("residual 'none' has no base controller, but its gains are "
+                                 f'given: {base}')
+            return
+        unknown = set(base) - set(BASE_FIELDS)
+        missing = set(BASE_FIELDS) - set(base)
+        if unknown or missing:
+            raise ValueError(f'residual base gains: unknown {sorted(unknown)}, missing '
+                             f'{sorted(missing)}; expected {list(BASE_FIELDS)}')
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in base.values()):
+            raise ValueError(f'residual base gains must be finite numbers, got {base}')
+        feedback = any(base[g] != 0.0 for g in _FEEDBACK_GAINS)
+        if self.kind == 'feedforward' and feedback:
+            raise ValueError(f"residual 'feedforward' has no feedback, but its gains are "
+                             f'{ {g: base[g] for g in _FEEDBACK_GAINS} }')
+
+    @classmethod
+    def for_robot(cls, kind: str, scale: float, control_dt: float,
+                  wheel_speed_max: float) -> Residual:
+        """The setting ``kind`` with the base's default gains for a robot commanded every
+        ``control_dt`` s with wheel speeds bounded by ``wheel_speed_max`` rad/s."""
+        if kind == 'none':
+            return cls('none', scale)
+        defaults = WorldPID()
+        base = {name: float(getattr(defaults, name)) for name in BASE_FIELDS}
+        base.update(dt=float(control_dt), wheel_speed_max=float(wheel_speed_max))
+        if kind == 'feedforward':
+            base.update({g: 0.0 for g in _FEEDBACK_GAINS})
+        return cls(kind, scale, base)
+
+    def make_base(self) -> WorldPID | None:
+        """A fresh base controller (None for ``'none'``); one or N robots."""
+        return None if self.kind == 'none' else WorldPID(**self.base)
+
+    def meta(self) -> dict[str, Any]:
+        """What an exported actor records (plain values)."""
+        if self.kind == 'none':
+            return {'residual': 'none'}
+        return {'residual': self.kind, 'residual_scale': float(self.scale),
+                'residual_base': dict(self.base)}
+
+    @classmethod
+    def from_meta(cls, meta: Mapping[str, Any]) -> Residual:
+        """The setting an actor file records (an older file without it: ``'none'``);
+        ValueError where the record is inconsistent, with itself or with the file's
+        drive mode, action scale and control period."""
+        kind = meta.get('residual', 'none')
+        if kind == 'none':
+            if 'residual_scale' in meta or 'residual_base' in meta:
+                raise ValueError("residual 'none' with residual settings recorded "
+                                 '(residual_scale, residual_base)')
+            return cls('none')
+        for key in ('residual_scale', 'residual_base'):
+            if key not in meta:
+                raise ValueError(f'residual {kind!r} without {key!r}')
+        if not isinstance(meta['residual_base'], Mapping):
+            raise ValueError(f"residual_base must be a mapping, got {meta['residual_base']!r}")
+        residual = cls(kind, meta['residual_scale'], meta['residual_base'])
+        drive = meta.get('drive_mode', 'velocity')
+        if drive != WorldPID.drive_mode:
+            raise ValueError(f'residual {kind!r} adds to wheel-speed commands, but the actor '
+                             f'drives {drive!r}')
+        checks = (('action_scale', 'wheel_speed_max'), ('control_dt', 'dt'))
+        for key, base_key in checks:
+            if key in meta and not math.isclose(float(meta[key]), residual.base[base_key],
+                                                 rel_tol=1e-9):
+                raise ValueError(f'residual base {base_key}={residual.base[base_key]} but the '
+                                 f'actor records {key}={meta[key]}')
+        return residual
+
+    def controller(self, policy: Callable[[np.ndarray], np.ndarray],
+                   action_scale: float) -> PolicyController:
+        """``policy`` (observation -> action in [-1, 1]) as the controller deployment runs:
+        with a fresh base added for a residual."""
+        if self.kind == 'none':
+            return PolicyController(policy, action_scale)
+        return PolicyController(policy, action_scale, base=self.make_base(),
+                                residual_scale=self.scale)
+
+
+class ResidualVecEnv:
+    """A `omni_sim.tracking.TrackingVecEnv` whose actions are residuals on a base
+    controller (see the module docstring): `step` takes actions ``(N, 3)`` in [-1, 1],
+    adds them, scaled, to the base's command for the current states and references, and
+    steps the robots with the total. Observations, rewards and episodes are the env's
+    (the reward's action terms see the total command); the base's memory is cleared
+    with each robot's episode. Everything else is read through to the env.
+
+    :param env: the robots. :param residual: the setting (not ``'none'``).
+    """
+
+    def __init__(self, env: Any, residual: Residual) -> None:
+        if residual.kind == 'none':
+            raise ValueError("ResidualVecEnv needs a base controller, not residual 'none'")
+        drive = env.sim.config.drive_mode
+        if drive != WorldPID.drive_mode:
+            raise ValueError(f'residual {residual.kind!r} needs the velocity drive, not {drive!r}')
+        if not math.isclose(residual.base['wheel_speed_max'], env.action_scale, rel_tol=1e-9):
+            raise ValueError(f"residual base wheel_speed_max={residual.base['wheel_speed_max']}"
+                             f' differs from the env action scale {env.action_scale}')
+        self.env, self.residual = env, residual
+        self.base = residual.make_base()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.__dict__['env'], name)
+
+    def command(self, action: np.ndarray) -> np.ndarray:
+        """The total command (rad/s, ``(N, 3)``, clipped to the action scale) for residual
+        actions ``(N, 3)`` at the current states and references; advances the base's
+        memory."""
+        env = self.env
+        ref = env.reference()
+        # the base sees what the policy observes (with odometry noise under randomisation)
+        base = self.base(env.seen_state, ref.pose, ref.velocity, ref.acceleration)
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(env.num_envs, 3), -1.0, 1.0)
+        scale = env.action_scale
+        return np.clip(base + self.residual.scale * scale * a, -scale, scale)
+
+    def reset(self, seed: int | None = None) -> np.ndarray:
+        obs = self.env.reset(seed=seed)
+        self.base.reset()
+        return obs
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                np.ndarray, dict[str, Any]]:
+        total = self.command(action)
+        out = self.env.step(total / self.env.action_scale)
+        info = out[4]
+        info['command'] = total
+        if 'done_idx' in info:
+            mask = np.zeros(self.env.num_envs, dtype=bool)
+            mask[info['done_idx']] = True
+            self.base.reset(mask)
+        return out
+
+    def state_dict(self) -> dict[str, Any]:
+        return {**self.env.state_dict(), 'residual_base': self.base.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        state = dict(state)
+        self.base.load_state_dict(state.pop('residual_base'))
+        self.env.load_state_dict(state)
+
+
+def wrap(env: Any, residual: Residual) -> Any:
+    """``env`` with ``residual``'s base inside (`ResidualVecEnv`), or ``env`` itself for
+    ``'none'``."""
+    return env if residual.kind == 'none' else ResidualVecEnv(env, residual)

@@ -1,0 +1,239 @@
+"""Residual learning (the actor's action added to a classical controller's) and the CAPS
+smoothness terms in the actor loss."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from train_helpers import tiny
+
+from omni_ddpg_agent.control import Tracker, actor_tracker, batched
+from omni_ddpg_agent.controllers import WorldPID
+from omni_ddpg_agent.ddpg import Actor, Agent, AgentConfig, ReplayBuffer
+from omni_ddpg_agent.evaluate import evaluate
+from omni_ddpg_agent.policy import ActorPolicy, PolicyFileError, export_actor
+from omni_ddpg_agent.residual import Residual, ResidualVecEnv
+from omni_ddpg_agent.rollout import rollout
+from omni_ddpg_agent.settings import TrainSettings
+from omni_ddpg_agent.train import Trainer
+from omni_ddpg_agent.train import main as train_main
+from omni_sim.params import SimConfig
+from omni_sim.tracking import TaskConfig, TrackingVecEnv, observe
+from omni_sim.trajectories import RefSample
+
+META = {'observation': 'error', 'action_scale': 40.0, 'drive_mode': 'velocity',
+        'control_dt': 0.02}
+
+
+def _actor(zero: bool, seed: int = 0) -> Actor:
+    torch.manual_seed(seed)
+    actor = Actor(14, 3, (16, 16))
+    if zero:  # last layer zeroed: the actor outputs exactly 0
+        actor.net[-2].weight.data.zero_()
+        actor.net[-2].bias.data.zero_()
+    return actor
+
+
+def _export(path, kind: str, zero: bool = True, scale: float = 0.25, **meta) -> str:
+    residual = Residual.for_robot(kind, scale, 0.02, 40.0)
+    export_actor(path, _actor(zero), {**META, **residual.meta(), **meta})
+    return str(path)
+
+
+@pytest.mark.parametrize('task', ['circle', 'point'])
+def test_a_zero_residual_on_pid_is_the_pid_rollout(tmp_path, task):
+    actor = ActorPolicy(_export(tmp_path / 'a.pt', 'pid'))
+    assert actor.residual.kind == 'pid' and actor(np.zeros(14)).tolist() == [0.0] * 3
+    cfg = TaskConfig(task=task)
+    learned, pid = rollout(actor.controller(), cfg), rollout(WorldPID(), cfg)
+    for key in ('pose', 'command'):
+        assert np.array_equal(learned[key], pid[key])
+    assert learned['metrics'] == pid['metrics']
+    # the feedforward base is the same law without feedback, so another rollout
+    ff = ActorPolicy(_export(tmp_path / 'ff.pt', 'feedforward'))
+    alone = rollout(ff.controller(), cfg)
+    assert np.array_equal(alone['pose'],
+                          rollout(WorldPID(kp=0.0, ki=0.0, kd=0.0, kp_phi=0.0), cfg)['pose'])
+    assert not np.allclose(alone['pose'], pid['pose'])
+
+
+def test_the_node_path_runs_the_base_and_adds_the_scaled_action(tmp_path):
+    state = np.array([0.1, -0.05, 0.2, 0.3, 0.0, 0.1])
+    ref = RefSample(np.array([0.2, 0.0, 0.0]), np.array([0.5, 0.2, 0.3]), np.zeros(3))
+    pid = Tracker(WorldPID(), 'error', 40.0)
+    zero = actor_tracker(_export(tmp_path / 'zero.pt', 'pid'))
+    assert np.array_equal(zero.step(state, ref).command, pid.step(state, ref).command)
+    assert np.array_equal(zero.prev_action, pid.prev_action)  # the total command, scaled
+    # a non-zero actor: the command is the PID's plus 0.5 * 40 rad/s times its action
+    tracker = actor_tracker(_export(tmp_path / 'a.pt', 'pid', zero=False, scale=0.5))
+    command = tracker.step(state, ref).command
+    obs = observe('error', state[None], batched(ref), np.zeros((1, 3)))[0]
+    action = ActorPolicy(tmp_path / 'a.pt')(obs).astype(np.float64)
+    assert np.abs(action).max() > 1e-3
+    expected = np.clip(WorldPID()(state, ref.pose, ref.velocity) + 20.0 * action, -40, 40)
+    np.testing.assert_allclose(command, expected, rtol=1e-12)
+    tracker.reset()  # the base's memory goes with the episode
+    assert tracker.controller.base._prev_error is None
+
+
+def test_an_exported_residual_actor_round_trips_its_metadata(tmp_path):
+    actor = ActorPolicy(_export(tmp_path / 'a.pt', 'pid', scale=0.3))
+    assert actor.residual == Residual.for_robot('pid', 0.3, 0.02, 40.0)
+    assert actor.meta['residual_base']['kp'] == WorldPID().kp
+    assert actor.meta['residual_scale'] == 0.3
+    export_actor(tmp_path / 'old.pt', _actor(True), META)  # a file from before residuals
+    assert ActorPolicy(tmp_path / 'old.pt').residual.kind == 'none'
+    assert ActorPolicy(tmp_path / 'old.pt').controller().base is None
+
+
+@pytest.mark.parametrize('bad,why', [
+    ({'residual': 'lqr'}, 'must be one of'),
+    ({'residual': 'pid'}, "without 'residual_scale'"),
+    ({'residual_base': {'kp': 1.0}}, "residual 'none' with residual settings"),
+    ({'drive_mode': 'voltage'}, 'drives'),
+    ({'action_scale': 20.0}, 'wheel_speed_max'),
+    ({'control_dt': 0.01}, 'control_dt'),
+    ({'residual_scale': -1.0}, 'positive'),
+])
+def test_inconsistent_residual_metadata_is_refused(tmp_path, bad, why):
+    meta = {**META, **Residual.for_robot('pid', 0.25, 0.02, 40.0).meta(), **bad}
+    if bad.get('residual') == 'pid':
+        del meta['residual_scale']
+    if 'residual_base' in bad:
+        meta = {**META, **bad}
+    export_actor(tmp_path / 'bad.pt', _actor(True), meta)
+    with pytest.raises(PolicyFileError, match=why):
+        ActorPolicy(tmp_path / 'bad.pt')
+    with pytest.raises(PolicyFileError, match='inconsistent residual'):
+        actor_tracker(str(tmp_path / 'bad.pt'))
+
+
+def test_feedforward_with_feedback_gains_is_refused():
+    base = dict(Residual.for_robot('pid', 0.25, 0.02, 40.0).base)
+    with pytest.raises(ValueError, match='no feedback'):
+        Residual('feedforward', 0.25, base)
+
+
+def test_the_vectorised_pid_is_the_single_robot_pid_per_robot():
+    """One definition of the law: N robots at once, with one robot reset mid-way, give
+    what N single-robot controllers give."""
+    rng = np.random.default_rng(0)
+    many, single = WorldPID(kd=0.3), [WorldPID(kd=0.3) for _ in range(3)]
+    for k in range(12):
+        if k == 5:
+            many.reset(np.array([False, True, False]))
+            single[1].reset()
+        state, pose, vel = rng.normal(size=(3, 6)), rng.normal(size=(3, 3)), rng.normal(
+            size=(3, 3))
+        out = many(state, pose, vel)
+        for i in range(3):
+            np.testing.assert_allclose(out[i], single[i](state[i], pose[i], vel[i]),
+                                       rtol=1e-13, atol=1e-12)
+
+
+def test_the_training_env_is_the_system_deployment_runs():
+    """A zero residual in the training env drives the robot as the PID rollout does."""
+    task = TaskConfig(task='circle', episode_length=3.0)
+    residual = Residual.for_robot('pid', 0.25, 0.02, 40.0)
+    env = ResidualVecEnv(TrackingVecEnv(1, task), residual)
+    env.reset()
+    poses = []
+    for _ in range(env.max_steps - 1):
+        _, _, term, trunc, _ = env.step(np.zeros((1, 3)))
+        poses.append(env.sim.state[0, :3].copy())
+    pid = rollout(WorldPID(), task)
+    np.testing.assert_allclose(np.array(poses), pid['pose'], rtol=0, atol=1e-12)
+    # the episode end clears the base's memory with the robot's
+    env.step(np.zeros((1, 3)))
+    assert np.isnan(env.base._prev_error).all() and not env.base._integral.any()
+    with pytest.raises(ValueError, match='velocity drive'):
+        ResidualVecEnv(TrackingVecEnv(1, task, sim_config=SimConfig(drive_mode='voltage')),
+                       residual)
+
+
+def test_residual_settings_are_flags_and_recorded_only_when_on():
+    assert 'residual' not in TrainSettings().to_dict()
+    assert 'caps_temporal' not in TrainSettings().to_dict()
+    s = TrainSettings(residual='feedforward', residual_scale=0.5, caps_spatial=0.2)
+    assert TrainSettings.from_dict(s.to_dict()) == s
+    assert s.to_dict()['caps_sigma'] == 0.05
+    with pytest.raises(ValueError, match='residual must be one of'):
+        TrainSettings(residual='lqr')
+    with pytest.raises(ValueError, match='caps_sigma'):
+        AgentConfig(caps_spatial=0.1, caps_sigma=0.0)
+
+
+def test_a_residual_run_with_caps_resumes_exactly(tmp_path):
+    kw = dict(residual='pid', caps_temporal=0.1, caps_spatial=0.1, noise='ou')
+    straight = Trainer(tiny(**kw), tmp_path / 'straight')
+    straight.run()
+    Trainer(tiny(steps=1000, **kw), tmp_path / 'split').run()  # stops mid-episode
+    resumed = Trainer.resume(tmp_path / 'split', steps=2400)
+    resumed.run()
+    for a, b in zip(straight.agent.actor.parameters(), resumed.agent.actor.parameters()):
+        assert torch.equal(a, b)
+    assert np.array_equal(straight.env.base._integral, resumed.env.base._integral)
+
+
+def test_omni_train_residual_pid_with_caps_and_its_actor_evaluates(tmp_path, capsys):
+    out = tmp_path / 'run'
+    rc = train_main(['--residual', 'pid', '--caps-temporal', '0.1', '--steps', '3000',
+                     '--learning-starts', '1000', '--eval-every', '1000', '--hidden', '32',
+                     '32', '--out', str(out), '--no-progress'])
+    assert rc == 0, capsys.readouterr().err
+    actor = ActorPolicy(out / 'actor.pt')
+    assert actor.residual.kind == 'pid' and actor.residual.scale == 0.25
+    assert json.loads(actor.meta['settings'])['caps_temporal'] == 0.1
+    result = evaluate(str(out / 'actor.pt'), TaskConfig(task='circle'))
+    assert np.isfinite(result['nominal']['rmse_m'])
+    # the best evaluated actor scored in training what omni-eval measures
+    best = json.loads(actor.meta['evaluation'])
+    assert result['nominal']['rmse_m'] == pytest.approx(best['rmse_m'], rel=1e-6)
+
+
+def _tracking_batch(n: int = 4096, seed: int = 0) -> ReplayBuffer:
+    """Transitions of the circle task under random actions."""
+    env = TrackingVecEnv(16, TaskConfig(task='circle', init_pose_noise=0.1), seed=seed)
+    rng = np.random.default_rng(seed)
+    buf = ReplayBuffer(n, env.obs_size, 3, seed=seed)
+    obs = env.reset(seed=seed)
+    while buf.size < n:
+        a = rng.uniform(-1, 1, (16, 3))
+        nxt, r, term, trunc, info = env.step(a)
+        real = nxt.copy()
+        if 'final_obs' in info:
+            real[info['done_idx']] = info['final_obs']
+        buf.add(obs, a, r, real, term.astype(np.float32))
+        obs = nxt
+    return buf
+
+
+def test_the_caps_terms_make_the_policy_smoother():
+    """After the same updates on the same minibatches, the temporal term lowers the
+    policy's change between consecutive observations, the spatial term its change under
+    observation noise, against the same learner without them."""
+    torch.set_num_threads(1)
+    buf = _tracking_batch()
+    fixed = buf.sample(1024)
+    noisy = fixed.obs + 0.3 * torch.randn(fixed.obs.shape, generator=torch.Generator()
+                                           .manual_seed(9))
+
+    def variation(agent: Agent) -> tuple[float, float]:
+        with torch.no_grad():
+            a, a_next, a_noisy = (agent.actor(x) for x in (fixed.obs, fixed.next_obs, noisy))
+        return (float(((a - a_next) ** 2).sum(1).mean()),
+                float(((a - a_noisy) ** 2).sum(1).mean()))
+
+    results = {}
+    for name, caps in {'none': {}, 'temporal': {'caps_temporal': 1.0},
+                       'spatial': {'caps_spatial': 5.0, 'caps_sigma': 0.3}}.items():
+        agent = Agent(buf.obs_size, 3, AgentConfig(hidden=(64, 64), **caps), seed=0)
+        buf.rng = np.random.default_rng(1)  # the same minibatches for each
+        for _ in range(400):
+            agent.update(buf.sample(128), stats=False)
+        results[name] = variation(agent)
+    assert results['temporal'][0] < 0.5 * results['none'][0], results
+    assert results['spatial'][1] < 0.5 * results['none'][1], results
