@@ -16,7 +16,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 README = HERE.parent / 'README.md'
 BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate', 'recorder_rate', 'update_throughput',
-              'denormals', 'memory', 'inference_latency', 'time_to_track', 'defaults_sweep')
+              'update_flops', 'denormals', 'memory', 'inference_latency', 'time_to_track',
+              'defaults_sweep')
 BEGIN, END = '<!-- bench:begin -->', '<!-- bench:end -->'
 
 
@@ -83,6 +84,15 @@ def table() -> str:
                         f"{fmt(f['plain_torch']['median'])} (plain PyTorch) | "
                         f"{f.get('ratio_to_sb3', float('nan')):.2f}x SB3 | "
                         f"{'>= 2x SB3' if key == 'ddpg_128x128' else ''} |")
+    uf = load('update_flops')
+    if uf:
+        for key, f in uf['figures'].items():
+            rows.append(f"| update FLOP rate, {key.replace('_', ' ')}, batch 128 | GFLOP/s "
+                        f"({f['flops_per_update'] / 1e6:.0f} MFLOP per update) | "
+                        f"{f['achieved_gflop_per_s']:.1f} | {uf['peak_gflop_per_s']:.0f} "
+                        f"(one-core FP32 matmul peak), {f['mm_at_update_shape_gflop_per_s']:.0f} "
+                        f"(matmul at the update's shapes) | "
+                        f"{100 * f['fraction_of_peak']:.0f} % of peak | |")
     dn = load('denormals')
     if dn:
         f = dn['figures']

@@ -27,6 +27,7 @@ def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
     _case('fixed_rate', ('jitter_ms', 'missed_ticks')),
     _case('recorder_rate', ('runs', 'max_lossless_rate_hz')),
     _case('update_throughput', ('figures', 'target')),
+    _case('update_flops', ('figures', 'peak_gflop_per_s')),
     _case('denormals', ('figures', 'ratio_on_to_off')),
     _case('memory', ('ratio_to_raw', 'target')),
     _case('inference_latency', ('actor', 'pid_baseline')),
@@ -44,3 +45,18 @@ def test_benchmark_quick_run_writes_its_json(name, keys, shorter):
     assert result['benchmark'] == name and result['quick'] is True
     for key in keys:
         assert key in result
+
+
+def test_the_flop_count_sees_the_whole_update():
+    """update_flops counts FLOPs on the real update with torch's FlopCounterMode; the count
+    must match the one from the layer shapes (a counter that missed the hand-written
+    backward products would see about a third)."""
+    sys.path.insert(0, str(BENCH))
+    try:
+        import update_flops
+    finally:
+        sys.path.remove(str(BENCH))
+    for algo in ('ddpg', 'td3'):
+        counted = update_flops.counted_flops(algo, (128, 128), updates=2)
+        assert counted == pytest.approx(update_flops.analytic_flops(algo, (128, 128)),
+                                        rel=0.02)

@@ -166,3 +166,26 @@ def test_an_actor_of_another_observation_is_a_marked_row(tmp_path):
     row = result['entries'][0]
     assert row['status'] == 'not run' and 'observation' in row['reason']
     assert SimConfig().control_dt == 0.02  # the rate the >5 Hz share is read at
+
+
+def test_the_acceptance_check_reads_suite_records_and_names_the_misses(capsys):
+    """tools/suite_acceptance.py on the recorded suites: PID meets its own per-entry bar
+    and misses the 1 cm paper-circle bar (its 1 m start offset), the circle-only actor
+    misses the median bar; a bad record exits 2."""
+    import importlib.util
+    tools = Path(__file__).resolve().parents[1] / 'tools'
+    spec = importlib.util.spec_from_file_location('suite_acceptance',
+                                                  tools / 'suite_acceptance.py')
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    suite = tool.SUITE
+    pid, ct = tool._entries(suite / 'pid' / 'suite.json'), \
+        tool._entries(suite / 'computed-torque' / 'suite.json')
+    bars = {b['bar']: b for b in tool.check(pid, pid, ct)}
+    assert bars['nominal RMSE <= max(PID, 0.5 cm) on every entry']['passed']
+    assert not bars['paper circle RMSE <= 1 cm']['passed']
+    actor = {b['bar']: b for b in tool.check(
+        tool._entries(suite / 'circle_ddpg' / 'suite.json'), pid, ct)}
+    assert not actor['nominal median RMSE <= 1.0 cm']['passed']
+    assert 'figure8' in actor['nominal RMSE <= max(PID, 0.5 cm) on every entry']['misses']
+    assert tool.main([str(suite / 'missing.json')]) == 2
