@@ -122,7 +122,9 @@ def table() -> str:
             sp = f.get('speedup_vs_faster_peer')
             sp_txt = '-' if sp is None else (f"{'>= ' if f.get('speedup_is_lower_bound') else ''}"
                                               f'{sp:.1f}x')
-            rows.append(f"| time to track{changed}, circle {thr}, {len(tt['seeds'])} seeds | "
+            where = 'random references, suite median' if tt.get('task') == 'random' \
+                else 'circle'
+            rows.append(f"| time to track{changed}, {where} {thr}, {len(tt['seeds'])} seeds | "
                         f"median training wall time | {wall_cell(f['ours'], budget)} | "
                         f"{wall_cell(f['sb3_ddpg'], budget)} (SB3 DDPG), "
                         f"{wall_cell(f['sb3_td3'], budget)} (SB3 TD3) | {sp_txt} | >= 5x |")

@@ -3,6 +3,13 @@ the circle reaches RMSE <= 5 cm and <= 2 cm, for omni-train against Stable-Basel
 DDPG and TD3 training on OmniTrack-v0, 3 seeds each, a fixed wall-time budget, in the
 same run.
 
+``--task random``: both learners train on the distribution of random references
+(`omni_sim.distribution`, a new seeded reference every episode, ``OmniTrack-v0`` with
+``task='random', resample=True``, the task omni-train builds for ``--task random``), and
+the figure is the evaluation suite's median RMSE (`omni_ddpg_agent.suite`: its 12
+references, never trained on, nominal plant, after 5 s), evaluated every 25,000
+environment steps on both sides (`suite_median`).
+
 Same values on both sides, read from omni-train's defaults: network 128-128, batch 128,
 gamma 0.99, tau 0.005, learning rates 1e-3, Gaussian action noise of 0.1, critic updates
 per actor and target update (1 for DDPG, 2 for TD3: SB3's own values too; set on the
@@ -15,12 +22,14 @@ Evaluations (every 2,500 environment steps on both sides, the same deterministic
 code) are not counted in the wall time.
 
     python bench/time_to_track.py [--quick] [--budget 300] [--seeds 0 1 2]
-        [--set FIELD=VALUE ...]   (the same comparison with other settings on both sides)
+        [--task circle|random] [--set FIELD=VALUE ...]   (the same comparison with other
+        settings on both sides)
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import multiprocessing as mp
 import statistics
@@ -34,6 +43,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import versions, write  # noqa: E402
 
 THRESHOLDS = (0.05, 0.02)
+#: Environment steps between evaluations, per task (the suite's 12 rollouts cost more).
+EVAL_EVERY = {'circle': 2_500, 'random': 25_000}
+
+
+def suite_median(controller) -> float:
+    """The evaluation suite's median RMSE (nominal plant, after 5 s) of ``controller``."""
+    from omni_ddpg_agent import suite
+    from omni_ddpg_agent.rollout import rollout
+    return statistics.median(rollout(controller, suite.check_entry(e), settle=5.0)
+                             ['metrics']['rmse_m'] for e in suite.SUITE)
 
 
 def _first_hits(evals: list[dict]) -> dict:
@@ -45,8 +64,9 @@ def _first_hits(evals: list[dict]) -> dict:
     return out
 
 
-def run_ours(seed: int, budget: float, overrides: dict | None = None) -> dict:
-    """omni-train's defaults (and ``overrides``, TrainSettings fields) on the circle until
+def run_ours(seed: int, budget: float, overrides: dict | None = None,
+             task: str = 'circle') -> dict:
+    """omni-train's defaults (and ``overrides``, TrainSettings fields) on ``task`` until
     2 cm or ``budget`` s of training wall time."""
     import torch
 
@@ -54,8 +74,8 @@ def run_ours(seed: int, budget: float, overrides: dict | None = None) -> dict:
     from omni_ddpg_agent.train import Trainer
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as out:
-        s = TrainSettings(task='circle', seed=seed, steps=10_000_000, progress=False,
-                          out=out, checkpoint_every=10_000_000, eval_every=2_500,
+        s = TrainSettings(task=task, seed=seed, steps=10_000_000, progress=False,
+                          out=out, checkpoint_every=10_000_000, eval_every=EVAL_EVERY[task],
                           **(overrides or {}))
         s.validate()
         return _train_until_tracking(Trainer(s, Path(out)), budget)
@@ -70,10 +90,13 @@ def _train_until_tracking(t, budget: float) -> dict:
             t.step()
             if t.global_step % s.eval_every < s.envs:
                 train_wall += time.monotonic() - t0
-                row = t.evaluate()
+                if s.task == 'random':
+                    rmse = suite_median(t.residual.controller(t.agent.act, t.env.action_scale))
+                else:
+                    rmse = t.evaluate()['rmse_m']
                 evals.append({'step': t.global_step, 'updates': t.agent.updates,
-                              'train_wall_s': train_wall, 'rmse_m': row['rmse_m']})
-                if row['rmse_m'] <= min(THRESHOLDS):
+                              'train_wall_s': train_wall, 'rmse_m': rmse})
+                if rmse <= min(THRESHOLDS):
                     break
                 t0 = time.monotonic()
     finally:
@@ -81,8 +104,8 @@ def _train_until_tracking(t, budget: float) -> dict:
     return {'evals': evals, 'hits': _first_hits(evals)}
 
 
-def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500,
-            overrides: dict | None = None) -> dict:
+def run_sb3(algo: str, seed: int, budget: float, eval_every: int | None = None,
+            overrides: dict | None = None, task: str = 'circle') -> dict:
     import gymnasium as gym
     import numpy as np
     import torch
@@ -93,11 +116,16 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500,
     import omni_sim.envs  # noqa: F401
     from omni_ddpg_agent.rollout import PolicyController, rollout
     from omni_ddpg_agent.settings import TrainSettings
+    from omni_ddpg_agent.train import task_config
     from omni_sim.tracking import TaskConfig
     torch.set_num_threads(1)
-    ours = TrainSettings(task='circle', algo=algo, **(overrides or {}))
+    eval_every = eval_every or EVAL_EVERY[task]
+    ours = TrainSettings(task=task, algo=algo, **(overrides or {}))
     assert ours.actor_lr == ours.critic_lr and ours.noise == 'gaussian'
-    env = gym.make('OmniTrack-v0', task='circle')
+    # the task omni-train builds from the same settings
+    cfg = task_config(ours)
+    env = gym.make('OmniTrack-v0', **{f.name: getattr(cfg, f.name)
+                                      for f in dataclasses.fields(cfg)})
     cls = TD3 if algo == 'td3' else DDPG
     sigma = ours.noise_sigma * np.ones(3)
     model = cls('MlpPolicy', env, policy_kwargs={'net_arch': list(ours.hidden)},
@@ -106,7 +134,7 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500,
                 action_noise=NormalActionNoise(np.zeros(3), sigma), verbose=0)
     model.policy_delay = ours.resolved_policy_delay  # SB3's DDPG constructor fixes 1
     evals: list[dict] = []
-    task = TaskConfig(task='circle')
+    circle = TaskConfig(task='circle')
 
     class Eval(BaseCallback):
         def _on_training_start(self) -> None:
@@ -117,7 +145,8 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int = 2_500,
                 return True
             self.train_wall += time.monotonic() - self.t0
             policy = PolicyController(lambda o: model.predict(o, deterministic=True)[0], 40.0)
-            rmse = rollout(policy, task)['metrics']['rmse_m']
+            rmse = suite_median(policy) if task == 'random' else \
+                rollout(policy, circle)['metrics']['rmse_m']
             evals.append({'step': self.num_timesteps, 'updates': model._n_updates,
                           'train_wall_s': self.train_wall, 'rmse_m': rmse})
             self.t0 = time.monotonic()
@@ -195,10 +224,11 @@ def run_jobs(worker, jobs: list[tuple], parallel: int) -> dict[str, dict[str, di
 
 
 def _worker(args):
-    kind, seed, budget, overrides = args
+    kind, seed, budget, overrides, task = args
     if kind == 'ours':
-        return kind, seed, run_ours(seed, budget, overrides)
-    return kind, seed, run_sb3(kind.split('_')[1], seed, budget, overrides=overrides)
+        return kind, seed, run_ours(seed, budget, overrides, task)
+    return kind, seed, run_sb3(kind.split('_')[1], seed, budget, overrides=overrides,
+                               task=task)
 
 
 def main() -> None:
@@ -211,6 +241,9 @@ def main() -> None:
     ap.add_argument('--set', nargs='+', default=[], metavar='FIELD=VALUE',
                     help='change omni-train settings on both sides (e.g. batch_size=256); '
                     'the results go to time_to_track.FIELD-VALUE.json')
+    ap.add_argument('--task', choices=sorted(EVAL_EVERY), default='circle',
+                    help="'circle' (RMSE on the circle) or 'random' (training on random "
+                         "references, the evaluation suite's median RMSE)")
     ap.add_argument('--resummarize', metavar='JSON',
                     help='recompute the figures of a results file')
     args = ap.parse_args()
@@ -223,14 +256,19 @@ def main() -> None:
         print(json.dumps(d['figures'], indent=2))
         return
     overrides = parse_overrides(args.set)
-    name = 'time_to_track' + ''.join('.' + item.replace('=', '-') for item in args.set)
+    name = 'time_to_track' + ('.random' if args.task == 'random' else '') + \
+        ''.join('.' + item.replace('=', '-') for item in args.set)
     seeds = [0] if args.quick else args.seeds
     budget = args.budget or (10.0 if args.quick else 300.0)
-    jobs = [(k, s, budget, overrides) for s in seeds for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
+    jobs = [(k, s, budget, overrides, args.task) for s in seeds
+            for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
     table = run_jobs(_worker, jobs, args.jobs)
     figures = summarize(table, budget)
     write(name, {
-        'description': 'wall time to RMSE thresholds on the circle: omni-train vs SB3',
+        'description': 'wall time to RMSE thresholds on the circle: omni-train vs SB3'
+                       if args.task == 'circle' else 'wall time to suite-median RMSE '
+                       'thresholds, training on random references: omni-train vs SB3',
+        'task': args.task,
         'versions': versions('torch', 'stable-baselines3', 'gymnasium'),
         'budget_s': budget, 'seeds': seeds, 'parallel_jobs': args.jobs,
         'overrides': overrides, 'figures': figures, 'target': target(figures),

@@ -8,6 +8,7 @@ import math
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -228,3 +229,37 @@ def test_pid_agent_node_and_pid_evaluation_never_import_torch():
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result['commands'] >= 100 and result['rmse_m'] < 0.05
     assert result['torch'] == []
+
+
+# --- the shipped general tracker, the default policy --------------------------------------
+
+def test_the_default_policy_is_the_shipped_general_tracker(ros_context):
+    """agent_node with no ``policy`` runs the shipped general actor: the same command as a
+    node given that file, and not PID's (the residual adds to PID's command)."""
+    from omni_ddpg_agent.shipped import GENERAL, GENERAL_NAME, resolve, shipped_policy
+    path = shipped_policy(GENERAL)
+    assert resolve(GENERAL_NAME) == str(path) and resolve('pid') == 'pid'
+    nodes = [AgentNode(context=ros_context),
+             AgentNode(context=ros_context, parameter_overrides=params(policy=str(path))),
+             AgentNode(context=ros_context, parameter_overrides=params(policy='pid'))]
+    try:
+        assert nodes[0].get_parameter('policy').value == GENERAL_NAME
+        for node in nodes:
+            node.keep_log = True
+            node._on_odom(conv.odometry(10, np.zeros(6)))
+            node._on_reference(conv.reference(10, 10, [0.1, 0.05, 0.0], [0.2, 0, 0],
+                                              [0, 0, 0]))
+            assert node.commands == 1
+        default, given, pid = (n.log[-1].command for n in nodes)
+        np.testing.assert_array_equal(default, given)
+        assert np.abs(default - pid).max() > 1e-3
+    finally:
+        for node in nodes:
+            node.destroy_node()
+
+
+def test_a_missing_shipped_policy_names_where_it_looked():
+    from omni_ddpg_agent.shipped import policy_dirs, shipped_policy
+    assert Path(sys.prefix) / 'share' / 'omni_ddpg_agent' / 'policies' in policy_dirs()
+    with pytest.raises(FileNotFoundError, match='no_such_actor.pt.*policies'):
+        shipped_policy('no_such_actor')

@@ -33,6 +33,8 @@ def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
     _case('inference_latency', ('actor', 'pid_baseline')),
     _case('time_to_track', ('figures', 'target'), '--budget', '1', '--jobs', '3'),
     _case('time_to_track', ('figures', 'target'), slow=True),
+    _case('time_to_track', ('figures', 'target'), '--task', 'random', '--budget', '1', '--jobs',
+          '3', slow=True),
     _case('defaults_sweep', ('figures', 'variants')),
     _case('soak', ('missed_ticks', 'bag_complete'), '--minutes', '0.1'),
     _case('soak', ('missed_ticks', 'bag_complete'), slow=True),
@@ -41,7 +43,8 @@ def test_benchmark_quick_run_writes_its_json(name, keys, shorter):
     proc = subprocess.run([sys.executable, str(BENCH / f'{name}.py'), '--quick', *shorter],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    result = json.loads((BENCH / 'results' / f'{name}.quick.json').read_text())
+    stem = name + ('.random' if 'random' in shorter else '')  # time_to_track --task random
+    result = json.loads((BENCH / 'results' / f'{stem}.quick.json').read_text())
     assert result['benchmark'] == name and result['quick'] is True
     for key in keys:
         assert key in result

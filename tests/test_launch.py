@@ -49,7 +49,10 @@ def test_set_up_descriptions():
     assert run[3].parameters == {'policy': 'computed-torque'}
     demo = nodes('run_policy', {'task': 'point', 'lockstep': 'true', 'reset_on_start': True})
     assert demo[0].parameters == {'lockstep': True} and demo[1].parameters == {'task': 'point'}
-    assert demo[2].parameters == {'policy': 'pid', 'lockstep': True, 'reset_on_start': True}
+    # the shipped general tracker by default
+    assert demo[2].parameters == {'policy': 'general', 'lockstep': True, 'reset_on_start': True}
+    fig8 = nodes('run_policy', {'task': 'figure8', 'trajectory': '{a: 1.2}'})
+    assert fig8[1].parameters == {'task': 'figure8', 'trajectory': '{a: 1.2}'}
     assert nodes('train', {'resume': 'true'})[2].parameters['train_resume'] is True
     with pytest.raises(ValueError, match='lockstep must be true or false'):
         nodes('run_policy', {'lockstep': 'yes'})

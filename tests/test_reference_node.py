@@ -16,6 +16,7 @@ from nav_msgs.msg import Path
 
 from omni_ddpg_agent.evaluate import evaluate
 from omni_ddpg_agent.runner import Runner
+from omni_ddpg_agent.shipped import resolve
 from omni_msgs_util import conversions as conv
 from omni_msgs_util import topics
 from omni_msgs_util.metrics import tracking_metrics
@@ -116,13 +117,17 @@ def test_every_kind_of_bad_path_is_rejected_counted_and_the_reference_stays(runn
     assert r.time_from_start_ns == 2 * 10**9  # still the episode's time (first odometry: 1 s)
 
 
-def test_a_path_from_another_process_is_followed_to_the_pid_rollouts_precision():
-    """sim_node (lockstep), reference_node and agent_node (PID) follow a nav_msgs/Path that
-    a planner in another process publishes; the RMSE measured from the node's
-    odometry/reference pairs matches the PID rollout of the same waypoints reference."""
+@pytest.mark.parametrize('policy, within', [('pid', 0.1), ('general', 0.2)])
+def test_a_path_from_another_process_is_followed_to_the_rollouts_precision(policy, within):
+    """sim_node (lockstep), reference_node and agent_node (PID, and the shipped general
+    tracker, which never saw this path) follow a nav_msgs/Path that a planner in another
+    process publishes; the RMSE measured from the node's odometry/reference pairs matches
+    the rollout of the same controller on the same waypoints reference: within 10 % for
+    PID, 20 % for the learned tracker (its residual's PID base has run through the point
+    task first, the rollout's starts fresh)."""
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE='1')
     points = [(1.0, 1.0), (2.0, 1.0), (2.0, 2.0), (1.2, 2.4)]
-    with Runner('run_policy', {'policy': 'pid', 'lockstep': True, 'reset_on_start': True,
+    with Runner('run_policy', {'policy': policy, 'lockstep': True, 'reset_on_start': True,
                                'task': 'point'}) as r:
         ref, agent = r.node('reference_node'), r.node('agent_node')
         agent.keep_log = True
@@ -161,10 +166,11 @@ def test_a_path_from_another_process_is_followed_to_the_pid_rollouts_precision()
         'points': [tuple(np.asarray(p) - origin) for p in traj.points],
         'max_speed': traj.max_speed, 'max_accel': traj.max_accel,
         'corner_radius': traj.corner_radius, 'heading': traj.heading.value})
-    rollout = evaluate('pid', task, settle=1.0)['nominal']
+    rollout = evaluate(resolve(policy), task, settle=1.0)['nominal']
     assert rollout['rmse_m'] < 0.05
-    # the classical controller's precision: within 10 % (+ 0.2 mm: the robot's start is
-    # within millimetres of the planner's first point, not on it)
-    assert node['rmse_m'] <= 1.1 * rollout['rmse_m'] + 2e-4, (node, rollout)
-    assert node['max_error_m'] <= 1.1 * rollout['max_error_m'] + 5e-4, (node, rollout)
+    # the rollout's precision (+ 0.2 mm: the robot's start is within millimetres of the
+    # planner's first point, not on it)
+    assert node['rmse_m'] <= (1 + within) * rollout['rmse_m'] + 2e-4, (node, rollout)
+    assert node['max_error_m'] <= (1 + within) * rollout['max_error_m'] + 5e-4, \
+        (node, rollout)
     assert node['final_error_m'] < 0.01

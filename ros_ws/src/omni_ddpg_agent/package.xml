@@ -9,7 +9,6 @@
 
   <!-- Top of the package stack: combines omni_sim and omni_msgs_util. -->
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>omni_sim</exec_depend>
   <exec_depend>omni_msgs_util</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -1,7 +1,7 @@
 # agent_node parameters; see the package README.
 agent_node:
   ros__parameters:
-    policy: pid             # pid, computed-torque, or an exported actor file
+    policy: general         # general (the shipped general tracker), pid, computed-torque, or an actor file
     mode: infer             # infer or train (training over topics, lockstep)
     train_args: ''          # omni-train flags for mode train
     train_out: runs/ros-train  # run folder for mode train

@@ -10,9 +10,10 @@ and, with ``reset_on_start``, the agent starts by calling the simulator's reset 
 Modes (``mode``): ``infer`` (default) runs ``policy`` (`control.Tracker`); ``train``
 learns online with the simulator in lockstep (`online.OnlineLearner`: the flags of
 ``omni-train`` in ``train_args``, run folder ``train_out``, ``train_resume``).
-Policies: ``pid`` (gains ``pid_*``), ``computed-torque`` (needs ``drive_mode:=voltage``
-on the simulator; see `controllers.CLASSICAL`) or an actor file exported by
-``omni-train``. Only an actor or training imports torch.
+Policies: ``general`` (the default: the shipped general tracker, `shipped.GENERAL`),
+``pid`` (gains ``pid_*``), ``computed-torque`` (needs ``drive_mode:=voltage`` on the
+simulator; see `controllers.CLASSICAL`) or an actor file exported by ``omni-train``. Only
+an actor or training imports torch.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from omni_sim.trajectories import RefSample
 
 from .control import ControlRecord, EpisodeGate, LatencyMeter, Tracker, actor_tracker
 from .controllers import CLASSICAL, make_classical
+from .shipped import GENERAL_NAME, resolve
 
 
 class AgentNode(Node):
@@ -49,8 +51,9 @@ class AgentNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('agent_node', **kwargs)
-        policy = declare(self, 'policy', 'pid',
-                         f'one of {sorted(CLASSICAL)}, or an exported actor file')
+        policy = declare(self, 'policy', GENERAL_NAME,
+                         f"'{GENERAL_NAME}' (the shipped general tracker), one of "
+                         f'{sorted(CLASSICAL)}, or an exported actor file')
         self.mode = declare(self, 'mode', 'infer', "'infer' or 'train'")
         ensure(self.mode in ('infer', 'train'), 'mode', "must be 'infer' or 'train'")
         train_args = declare(self, 'train_args', '', 'omni-train flags for mode train')
@@ -86,8 +89,8 @@ class AgentNode(Node):
             self.core = Tracker(ctrl, 'error', ctrl.command_bound)
         else:
             try:
-                self.core = actor_tracker(policy)
-            except ValueError as err:  # PolicyFileError
+                self.core = actor_tracker(resolve(policy))
+            except (ValueError, FileNotFoundError) as err:  # PolicyFileError
                 raise ParameterError(f"parameter 'policy': {err}") from None
 
         self.pairer = StampPairer()

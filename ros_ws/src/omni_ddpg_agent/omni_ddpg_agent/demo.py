@@ -8,6 +8,11 @@ real rclpy and DDS (loopback only, as the Makefile sets) with the learned actor,
 the PID controller for comparison, and prints the tracking table measured from the
 odometry/reference pairs the agent acted on. ``--policy shipped`` skips training and
 loads the actor shipped in the package; ``--policy pid`` or a file runs that.
+
+Then (unless ``--no-general``) the shipped general tracker (`shipped.GENERAL`, trained on
+random references, never on these) runs through the same nodes on the paper's circle and
+on the evaluation suite's ``waypoints`` path (`omni_ddpg_agent.suite`), against PID on
+each, in a second table.
 """
 
 from __future__ import annotations
@@ -23,15 +28,18 @@ import numpy as np
 from omni_msgs_util.metrics import format_table, tracking_metrics
 
 from .runner import Runner
+from .shipped import GENERAL, shipped_policy
 
 
 def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True,
              settle: float = 5.0, timeout: float = 120.0, policy: str = 'pid',
-             bag: Path | None = None) -> dict:
+             bag: Path | None = None, trajectory: dict | None = None) -> dict:
     """Run the ``run_policy`` set-up (the agent resets the simulator first) until
-    ``duration`` s of simulated time, or ``timeout`` s of wall time; return a summary."""
+    ``duration`` s of simulated time, or ``timeout`` s of wall time; return a summary.
+    ``trajectory``: the kind's parameters (reference_node's ``trajectory``)."""
     args = {'task': task, 'policy': policy, 'lockstep': lockstep, 'reset_on_start': True,
-            'bag': str(bag) if bag is not None else ''}
+            'bag': str(bag) if bag is not None else '',
+            'trajectory': json.dumps(trajectory) if trajectory else ''}
     with Runner('run_policy', args) as r:
         sim, ref, agent = r.node('sim_node'), r.node('reference_node'), r.node('agent_node')
         agent.keep_log = True
@@ -64,22 +72,24 @@ def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True
                 'commands': agent.commands, 'references': ref.published}
 
 
-SHIPPED = Path(__file__).resolve().parent.parent / 'policies'
+#: The general tracker's runs: the paper's circle and one path of the evaluation suite.
+GENERAL_RUNS = ('circle', 'waypoints')
 
 
-def shipped_policy(task: str) -> Path:
-    """The actor shipped for ``task`` (in the source tree or the installed share folder)."""
-    candidates = [SHIPPED / f'{task}_ddpg.pt']
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        candidates.append(Path(get_package_share_directory('omni_ddpg_agent')) / 'policies'
-                          / f'{task}_ddpg.pt')
-    except Exception:  # no ament index: the source tree is all there is
-        pass
-    for c in candidates:
-        if c.is_file():
-            return c
-    raise FileNotFoundError(f'no shipped policy for {task} (looked in {candidates})')
+def general_runs(duration: float, settle: float, lockstep: bool) -> dict[str, dict]:
+    """The shipped general tracker and PID through the nodes on `GENERAL_RUNS` (the suite's
+    entries, both starting at rest at the origin, where the simulator resets)."""
+    from . import suite
+    general = str(shipped_policy(GENERAL))
+    runs = {}
+    for entry in suite.entries(GENERAL_RUNS):
+        cfg = entry.config()
+        for name, p in ((GENERAL, general), ('pid', 'pid')):
+            print(f'{name} on {entry.name} through the nodes ...', flush=True)
+            runs[f'{name} / {entry.name}'] = run_loop(
+                cfg.task, min(duration, cfg.episode_length or duration), lockstep, settle,
+                policy=p, trajectory=entry.trajectory)
+    return runs
 
 
 def train_policy(task: str, steps: int, out: Path) -> Path:
@@ -109,6 +119,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--fixed-rate', action='store_true',
                     help='run the simulator at 50 Hz wall time instead of lockstep')
     ap.add_argument('--json', action='store_true', help='print the summary as JSON')
+    ap.add_argument('--general', action=argparse.BooleanOptionalAction, default=True,
+                    help='also run the shipped general tracker on the circle and a suite '
+                         'path, against PID')
     args = ap.parse_args(argv)
     if args.duration <= 0:
         ap.error('--duration must be positive')
@@ -116,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.policy == 'train':
         policy = str(train_policy(args.task, args.train_steps, out))
     elif args.policy == 'shipped':
-        policy = str(shipped_policy(args.task))
+        policy = str(shipped_policy(f'{args.task}_ddpg'))
     else:
         policy = args.policy
     out.mkdir(parents=True, exist_ok=True)
@@ -134,8 +147,10 @@ def main(argv: list[str] | None = None) -> int:
     files = plot(analysis, out / 'analysis')
     public = {k: v for k, v in analysis.items() if not k.startswith('_')}
     (out / 'analysis' / 'analysis.json').write_text(json.dumps(public, indent=2) + '\n')
+    general = general_runs(args.duration, args.settle, not args.fixed_rate) \
+        if args.general else {}
     if args.json:
-        print(json.dumps(runs, indent=2))
+        print(json.dumps({**runs, **general}, indent=2))
         return 0
     mode = 'lockstep' if not args.fixed_rate else 'fixed rate 50 Hz'
     print(f'\nsim_node + reference_node + agent_node, task {args.task}, {mode}, '
@@ -147,6 +162,10 @@ def main(argv: list[str] | None = None) -> int:
               f"wheel commands {c['accepted']} accepted, {c['clipped']} clipped, "
               f"{c['rejected']} rejected")
     print(f'policy: {policy}')
+    if general:
+        print('\nthe shipped general tracker (trained on random references, never on these) '
+              f'and PID through the same nodes, {mode}:')
+        print(format_table({k: r['metrics'] for k, r in general.items()}))
     m = analysis['metrics']
     print(f'\nrun folder {out}: bag {bag_path} (first run above), its analysis by omni-bag '
           f"(RMSE {100 * m['rmse_m']:.2f} cm, {analysis['pairs']} pairs) in "

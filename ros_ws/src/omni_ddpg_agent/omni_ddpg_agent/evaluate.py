@@ -42,6 +42,7 @@ from omni_sim.tracking import TaskConfig
 
 from .controllers import CLASSICAL, make_classical
 from .rollout import Plant, rollout
+from .shipped import resolve
 
 
 def make_controller(policy: str, task: TaskConfig) -> tuple[Any, str, TaskConfig]:
@@ -135,7 +136,8 @@ def public(result: dict[str, Any]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog='omni-eval', description=__doc__.split('\n')[0])
     ap.add_argument('--policy', required=True,
-                    help="an exported actor file, 'pid' or 'computed-torque'")
+                    help="an exported actor file, 'general' (the shipped general tracker), "
+                         "'pid' or 'computed-torque'")
     ap.add_argument('--task', choices=('circle', 'point'), default='circle')
     ap.add_argument('--settle', type=float, default=5.0, help='s left out of the RMSE')
     ap.add_argument('--json', action='store_true', help='print a JSON object')
@@ -158,6 +160,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error('--perturb must be in [0, 1)')
     if args.entries is not None and not args.suite:
         ap.error('--entries needs --suite')
+    try:
+        args.policy = resolve(args.policy)
+    except FileNotFoundError as err:
+        print(f'omni-eval: error: {err}', file=sys.stderr)
+        return 2
     if args.suite:
         return _main_suite(args, sys.argv[1:] if argv is None else argv)
     file_errors: tuple[type[Exception], ...] = ()  # a classical controller reads no file

@@ -12,8 +12,10 @@ Set-ups and their arguments:
 * ``train``: sim_node in lockstep, reference_node, agent_node ``mode:=train``, recorder
   (optional). Arguments: task, train_args, train_out, bag, resume.
 * ``run_policy``: sim_node at 50 Hz (or in lockstep), reference_node, agent_node running
-  ``policy``, recorder (optional). Arguments: task, policy, bag, lockstep, reset_on_start
-  (the agent resets the simulator before its first command).
+  ``policy`` (default ``general``: the shipped general tracker), recorder (optional).
+  Arguments: task, trajectory (the kind's parameters, YAML, reference_node's parameter),
+  policy, bag, lockstep, reset_on_start (the agent resets the simulator before its first
+  command).
 * ``replay``: player_node on ``bag`` (with /clock). Arguments: bag, rate.
 
 The recorder, when there is one, is built first, so it hears the first messages.
@@ -40,8 +42,8 @@ class NodeSpec:
 ARGUMENTS: dict[str, dict[str, str]] = {
     'train': {'task': 'circle', 'train_args': '--steps 30000', 'train_out': 'runs/ros-train',
               'bag': '', 'resume': 'false'},
-    'run_policy': {'task': 'circle', 'policy': 'pid', 'bag': '', 'lockstep': 'false',
-                   'reset_on_start': 'false'},
+    'run_policy': {'task': 'circle', 'trajectory': '', 'policy': 'general', 'bag': '',
+                   'lockstep': 'false', 'reset_on_start': 'false'},
     'replay': {'bag': '', 'rate': '1.0'},
 }
 
@@ -92,7 +94,10 @@ def nodes(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
             agent_params['lockstep'] = True
         if flag('reset_on_start', a['reset_on_start']):
             agent_params['reset_on_start'] = True
-        out += [NodeSpec(*sim, sim_params), NodeSpec(*ref, {'task': a['task']}),
+        ref_params = {'task': a['task']}
+        if a['trajectory']:
+            ref_params['trajectory'] = str(a['trajectory'])
+        out += [NodeSpec(*sim, sim_params), NodeSpec(*ref, ref_params),
                 NodeSpec(*agent, agent_params)]
     else:
         if not a['bag']:

@@ -10,9 +10,10 @@
 # shipped NAME.pt without training.
 #   bash ros_ws/src/omni_ddpg_agent/policies/reproduce.sh --suite
 # rebuilds only the evaluation-suite records suite/<controller>/ (omni-eval --suite --robust:
-# suite.md, suite.json, suite.png) of the PID and computed-torque controllers and the shipped
-# circle actor, and the README's table of them; a run with no NAME rebuilds them too, after
-# the policies.
+# suite.md, suite.json, suite.png) of the PID and computed-torque controllers, the shipped
+# circle actor and the general tracker, and the README's table of them; a run with no NAME
+# rebuilds them too, after the policies. general_ddpg (trained on random references, 1.5M
+# steps, about 12 minutes on one core) is recorded on the paper's circle in its eval.json.
 # The evaluation runs under MKL_CBWR=COMPATIBLE (MKL's kernels for every x86-64 CPU), so
 # NAME.eval.json holds the same figures on any CPU and the shipped-policy test can check
 # them anywhere; training keeps MKL's native kernels (a retrain on another CPU kind gives
@@ -28,6 +29,7 @@ declare -A CMD=(
   [point_td3]='--task point --algo td3 --seed 0 --steps 150000'
   [circle_ddpg_paper]='--task circle --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_paper]='--task point --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
+  [general_ddpg]='--task random --domain-randomization --residual pid --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --algo ddpg --seed 0 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
 )
 eval_only=0 suite=0
 if [ "${1:-}" = --eval-only ]; then eval_only=1; shift; fi
@@ -36,11 +38,12 @@ names=("$@")
 if [ ${#names[@]} -eq 0 ] && [ $suite = 0 ]; then
   suite=1
   names=(circle_ddpg circle_ddpg_batch128 point_ddpg circle_td3 point_td3 circle_ddpg_paper
-         point_ddpg_paper)
+         point_ddpg_paper general_ddpg)
 fi
 for name in "${names[@]+"${names[@]}"}"; do
   args=${CMD[$name]:?unknown policy $name}
   task=$(sed -E 's/.*--task ([a-z]+).*/\1/' <<< "$args")
+  if [ "$task" = random ]; then task=circle; fi  # a general tracker's record: the paper's circle
   if [ $eval_only = 0 ]; then
     out=runs/policies/$name
     rm -rf "$out"
@@ -62,7 +65,7 @@ PY
   echo "   $(grep -m1 -o '"rmse_m": [0-9.e-]*' "$here/$name.eval.json")"
 done
 if [ $suite = 1 ]; then
-  for policy in pid computed-torque "$here/circle_ddpg.pt"; do
+  for policy in pid computed-torque "$here/circle_ddpg.pt" "$here/general_ddpg.pt"; do
     name=$(basename "$policy" .pt)
     echo "== suite: $name"
     MKL_CBWR=COMPATIBLE "$bin/omni-eval" --suite --policy "$policy" --robust \
@@ -70,6 +73,7 @@ if [ $suite = 1 ]; then
   done
   "$bin/python" -m omni_ddpg_agent.suite --readme README.md "PID=$here/suite/pid/suite.json" \
     "computed torque=$here/suite/computed-torque/suite.json" \
-    "DDPG circle actor=$here/suite/circle_ddpg/suite.json" > /dev/null
+    "DDPG circle actor=$here/suite/circle_ddpg/suite.json" \
+    "general tracker=$here/suite/general_ddpg/suite.json" > /dev/null
   echo "   README.md: the suite table rebuilt"
 fi
