@@ -38,10 +38,11 @@ def msg_text(pkg: str, name: str) -> str:
 
 
 def expected_schema(top: tuple[str, str], deps: list[tuple[str, str]]) -> str:
-    parts = [msg_text(*top).rstrip('\n')]
+    """rosbag2's get_full_text: each text as read, then "\\n" + delimiter + dependency."""
+    text = msg_text(*top)
     for pkg, name in deps:
-        parts.append('=' * 80 + f'\nMSG: {pkg}/{name}\n' + msg_text(pkg, name).rstrip('\n'))
-    return '\n'.join(parts) + '\n'
+        text += '\n' + '=' * 80 + f'\nMSG: {pkg}/{name}\n' + msg_text(pkg, name)
+    return text
 
 
 def test_schema_text_follows_rosbag2s_composition():
@@ -83,8 +84,8 @@ def test_bag_has_rosbag2s_records(recorded):
         assert schema.name.count('/msg/') == 1
         assert ch.metadata['topic_type_hash'].startswith('RIHS01_')
         qos = yaml.safe_load(ch.metadata['offered_qos_profiles'])
-        assert qos[0]['reliability'] in (1, 2)
-    info = yaml.safe_load(meta['rosbag2']['serialized_metadata'])['rosbag2_bagfile_information']
+        assert qos[0]['reliability'] in ('reliable', 'best_effort')
+    info = yaml.safe_load(meta['rosbag2']['serialized_metadata'])  # bare, as rosbag2 writes it
     assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
     assert info['message_count'] == summary.statistics.message_count
 

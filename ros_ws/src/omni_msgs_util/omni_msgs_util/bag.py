@@ -1,19 +1,28 @@
 """MCAP bags in rosbag2's format (ROS-free: reads .msg files, writes with `mcap`).
 
-What rosbag2's MCAP storage plugin (Jazzy) writes, and so what this writes:
+What rosbag2 (Jazzy: ``rosbag2_storage_mcap``, ``rosbag2_storage``, ``rosbag2_cpp``)
+writes, and so what this writes:
 
 * profile ``ros2``; one schema per message type, named by the type
-  (``nav_msgs/msg/Odometry``), encoding ``ros2msg``, whose text is the type's ``.msg``
-  file followed by each dependency once, depth first in sorted order, each preceded by a
-  line of 80 ``=`` and a line ``MSG: pkg/Type`` (`compose_schema`);
-* channels with message encoding ``cdr`` and metadata ``offered_qos_profiles`` (YAML)
-  and ``topic_type_hash`` (the RIHS01 hash from the type's installed ``.json``);
+  (``nav_msgs/msg/Odometry``), encoding ``ros2msg``, whose text is composed as
+  rosbag2's ``LocalMessageDefinitionSource::get_full_text`` does (`compose_schema`): the
+  type's ``.msg`` file as read, then for each dependency once, depth first in sorted
+  order, ``"\\n"``, a line of 80 ``=``, a line ``MSG: pkg/Type`` and its ``.msg`` file;
+* channels with message encoding ``cdr`` and metadata ``offered_qos_profiles`` (a YAML
+  string holding the sequence of profiles in the version-9 form, `qos_profile`) and
+  ``topic_type_hash`` (the RIHS01 hash from the type's installed ``.json``);
 * messages with log time = receive time and publish time = send time, ns;
-* a Metadata record ``rosbag2`` with ``serialized_metadata`` (the bag's metadata YAML),
+* a Metadata record ``rosbag2`` whose ``serialized_metadata`` is the bare BagMetadata
+  YAML map (``version: 9`` at its top, as ``MCAPStorage::update_metadata`` writes it),
   the Statistics record, chunk and message indexes (chunks of ``chunk_size`` bytes,
   zstd-compressed if asked);
-* optionally a bag folder: ``<name>/<name>_0.mcap`` beside ``metadata.yaml``
-  (``rosbag2_bagfile_information``, version 9).
+* optionally a bag folder: ``<name>/<name>_0.mcap`` beside ``metadata.yaml``, the same
+  map under ``rosbag2_bagfile_information`` (as ``MetadataIo::write_metadata``).
+
+Message definitions are looked for in every prefix of ``AMENT_PREFIX_PATH``, then in
+the running interpreter's prefix and the prefix of the message package's Python module
+(`share_dirs`), so a plain shell finds those of the environment the project is
+installed in.
 
 A writer killed mid-run leaves every complete chunk readable; `recover` rewrites such a
 file into a complete one.
@@ -21,8 +30,10 @@ file into a complete one.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
+import sys
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,18 +57,39 @@ class BagError(RuntimeError):
 
 # --- message definitions -------------------------------------------------------------------
 
-def share_dirs() -> list[Path]:
-    """``<prefix>/share`` of every prefix on AMENT_PREFIX_PATH."""
-    return [Path(p) / 'share' for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
-            if p]
+def share_dirs(package: str | None = None) -> list[Path]:
+    """Where ``.msg`` files are looked for, in order: ``<prefix>/share`` of every prefix on
+    AMENT_PREFIX_PATH (a sourced install or workspace), of the running interpreter's prefix
+    (the virtualenv that the ROS wheels install into), and, with ``package``, of the prefix
+    that the package's Python module is installed in (found without importing it)."""
+    prefixes = [Path(p) for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+                if p]
+    prefixes.append(Path(sys.prefix))
+    if package:
+        try:
+            spec = importlib.util.find_spec(package)
+        except (ImportError, ValueError):
+            spec = None
+        for loc in (spec.submodule_search_locations or []) if spec else []:
+            # <prefix>/lib/pythonX.Y/site-packages/<package>
+            parents = Path(loc).resolve().parents
+            if len(parents) > 3:
+                prefixes.append(parents[3])
+    dirs: list[Path] = []
+    for p in prefixes:
+        if p / 'share' not in dirs:
+            dirs.append(p / 'share')
+    return dirs
 
 
-def _msg_file(pkg: str, name: str, dirs: list[Path]) -> Path:
+def _msg_file(pkg: str, name: str, dirs: list[Path] | None) -> Path:
+    dirs = dirs if dirs is not None else share_dirs(pkg)
     for d in dirs:
         f = d / pkg / 'msg' / f'{name}.msg'
         if f.is_file():
             return f
-    raise BagError(f'no definition of {pkg}/msg/{name} under {[str(d) for d in dirs]}')
+    raise BagError(f'no definition of {pkg}/msg/{name} (looked for {pkg}/msg/{name}.msg '
+                   f'under {", ".join(str(d) for d in dirs)})')
 
 
 def split_type(type_name: str) -> tuple[str, str]:
@@ -89,32 +121,34 @@ def dependencies(text: str, package: str) -> set[str]:
 
 
 def compose_schema(type_name: str, dirs: list[Path] | None = None) -> str:
-    """The ``ros2msg`` schema text of a type, composed as rosbag2 composes it."""
-    dirs = dirs if dirs is not None else share_dirs()
-    pkg, name = split_type(type_name)
-    top = _msg_file(pkg, name, dirs).read_text()
-    parts, seen = [top], set()
+    """The ``ros2msg`` schema text of a type, composed as rosbag2 composes it
+    (``local_message_definition_source.cpp``, ``get_full_text``): each ``.msg`` text as
+    read, trailing newline kept; after it, for each dependency not yet written, depth
+    first in sorted order, ``"\\n"`` + a line of 80 ``=`` + ``MSG: pkg/Type`` + its text.
 
-    def visit(text: str, package: str) -> None:
+    :param dirs: the ``share`` folders to look in (default: `share_dirs`).
+    """
+    pkg, name = split_type(type_name)
+    seen: set[str] = set()
+
+    def full_text(text: str, package: str) -> str:
         for dep in sorted(dependencies(text, package)):
             if dep in seen:
                 continue
             seen.add(dep)
             dpkg, dname = split_type(dep)
             dtext = _msg_file(dpkg, dname, dirs).read_text()
-            parts.append(f'{DELIMITER}\nMSG: {dep}\n{dtext}')
-            visit(dtext, dpkg)
+            text += f'\n{DELIMITER}\nMSG: {dep}\n' + full_text(dtext, dpkg)
+        return text
 
-    visit(top, pkg)
-    return '\n'.join(p.rstrip('\n') for p in parts) + '\n'
+    return full_text(_msg_file(pkg, name, dirs).read_text(), pkg)
 
 
 def type_hash(type_name: str, dirs: list[Path] | None = None) -> str:
     """The RIHS01 type hash from the type's installed description (``.json``), or ''."""
     import json
-    dirs = dirs if dirs is not None else share_dirs()
     pkg, name = split_type(type_name)
-    for d in dirs:
+    for d in dirs if dirs is not None else share_dirs(pkg):
         f = d / pkg / 'msg' / f'{name}.json'
         if f.is_file():
             for h in json.loads(f.read_text()).get('type_hashes', []):
@@ -123,17 +157,58 @@ def type_hash(type_name: str, dirs: list[Path] | None = None) -> str:
     return ''
 
 
-def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile',
-             depth: int = 10) -> str:
-    """``offered_qos_profiles`` as rosbag2 writes it (one profile)."""
-    rel = {'reliable': 1, 'best_effort': 2}[reliability]
-    dur = {'transient_local': 1, 'volatile': 2}[durability]
-    never = {'sec': 9223372036, 'nsec': 854775807}
-    return yaml.safe_dump([{
-        'history': 1, 'depth': depth, 'reliability': rel, 'durability': dur,
-        'deadline': never, 'lifespan': never, 'liveliness': 1,
-        'liveliness_lease_duration': never, 'avoid_ros_namespace_conventions': False}],
-        sort_keys=False)
+#: rmw's RMW_DURATION_INFINITE, as rosbag2 writes a duration: ``{sec, nsec}``.
+INFINITE = {'sec': 9223372036, 'nsec': 854775807}
+#: The policy names of rmw's ``rmw_qos_*_policy_to_str`` (plus rosbag2's ``unknown``), by the
+#: enum values that metadata versions before 9 wrote instead (rmw/types.h).
+QOS_NAMES = {
+    'history': {0: 'system_default', 1: 'keep_last', 2: 'keep_all', 3: 'unknown'},
+    'reliability': {0: 'system_default', 1: 'reliable', 2: 'best_effort', 3: 'unknown',
+                    4: 'best_available'},
+    'durability': {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unknown',
+                   4: 'best_available'},
+    'liveliness': {0: 'system_default', 1: 'automatic', 3: 'manual_by_topic', 4: 'unknown',
+                   5: 'best_available'},
+}
+
+
+def qos_profile(reliability: str = 'reliable', durability: str = 'volatile',
+                depth: int = 10) -> dict[str, Any]:
+    """One offered QoS profile as rosbag2 writes it at metadata version 9
+    (``rosbag2_storage/src/rosbag2_storage/qos.cpp``): keys in its order, policies by name,
+    durations as ``{sec, nsec}``."""
+    if reliability not in ('reliable', 'best_effort'):
+        raise BagError(f'reliability must be reliable or best_effort, got {reliability!r}')
+    if durability not in ('volatile', 'transient_local'):
+        raise BagError(f'durability must be volatile or transient_local, got {durability!r}')
+    return {'history': 'keep_last', 'depth': int(depth), 'reliability': reliability,
+            'durability': durability, 'deadline': dict(INFINITE), 'lifespan': dict(INFINITE),
+            'liveliness': 'automatic', 'liveliness_lease_duration': dict(INFINITE),
+            'avoid_ros_namespace_conventions': False}
+
+
+def qos_yaml(profiles: list[dict[str, Any]]) -> str:
+    """The channel metadata ``offered_qos_profiles``: a YAML string of the sequence."""
+    return yaml.safe_dump(list(profiles), sort_keys=False)
+
+
+def parse_qos(text: str) -> list[dict[str, Any]]:
+    """Profiles from a channel's ``offered_qos_profiles`` string, in either form (version 9
+    names, or the enum numbers of earlier versions), returned in the version-9 form."""
+    try:
+        profiles = yaml.safe_load(text) if text else []
+    except yaml.YAMLError as err:
+        raise BagError(f'offered_qos_profiles is not YAML: {err}') from None
+    if not isinstance(profiles, list) or not all(isinstance(p, dict) for p in profiles):
+        raise BagError(f'offered_qos_profiles is not a sequence of profiles: {text!r}')
+    out = []
+    for p in profiles:
+        p = dict(p)
+        for key, names in QOS_NAMES.items():
+            if isinstance(p.get(key), int) and not isinstance(p.get(key), bool):
+                p[key] = names.get(p[key], 'unknown')
+        out.append(p)
+    return out
 
 
 # --- writing -------------------------------------------------------------------------------
@@ -142,7 +217,7 @@ def qos_yaml(reliability: str = 'reliable', durability: str = 'volatile',
 class TopicInfo:
     name: str
     type: str
-    qos: str = ''
+    qos: list[dict[str, Any]] = field(default_factory=list)
     count: int = 0
     channel_id: int = 0
 
@@ -189,7 +264,10 @@ class BagWriter:
         self.count = 0
         self._closed = False
 
-    def add_topic(self, name: str, type_name: str, qos: str | None = None) -> None:
+    def add_topic(self, name: str, type_name: str,
+                  qos: list[dict[str, Any]] | None = None) -> None:
+        """Register a topic: its schema (raises BagError when no definition is found) and
+        channel. ``qos``: the offered profiles (default: one `qos_profile()`)."""
         if name in self.topics:
             return
         pkg, short = split_type(type_name)
@@ -197,10 +275,10 @@ class BagWriter:
         if full not in self._schemas:
             self._schemas[full] = self._w.register_schema(
                 name=full, encoding='ros2msg', data=compose_schema(full).encode())
-        qos = qos if qos is not None else qos_yaml()
+        qos = list(qos) if qos is not None else [qos_profile()]
         cid = self._w.register_channel(topic=name, message_encoding='cdr',
                                        schema_id=self._schemas[full],
-                                       metadata={'offered_qos_profiles': qos,
+                                       metadata={'offered_qos_profiles': qos_yaml(qos),
                                                  'topic_type_hash': type_hash(full)})
         self.topics[name] = TopicInfo(name, full, qos, 0, cid)
 
@@ -227,9 +305,13 @@ class BagWriter:
         os.fsync(self._f.fileno())
 
     def metadata(self) -> dict[str, Any]:
+        """The bag's BagMetadata map, every key of version 9 in the order of
+        ``convert<BagMetadata>::encode`` (``rosbag2_storage/yaml.hpp``); `close` writes it
+        bare into the MCAP record and under ``rosbag2_bagfile_information`` into
+        ``metadata.yaml``."""
         start = self.start_ns or 0
         duration = (self.end_ns or start) - start
-        return {'rosbag2_bagfile_information': {
+        return {
             'version': 9, 'storage_identifier': 'mcap',
             'duration': {'nanoseconds': int(duration)},
             'starting_time': {'nanoseconds_since_epoch': int(start)},
@@ -245,19 +327,21 @@ class BagWriter:
                        'starting_time': {'nanoseconds_since_epoch': int(start)},
                        'duration': {'nanoseconds': int(duration)},
                        'message_count': self.count}],
-            'custom_data': {}, 'ros_distro': 'jazzy'}}
+            'custom_data': {}, 'ros_distro': 'jazzy'}
 
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
-        meta = yaml.safe_dump(self.metadata(), sort_keys=False)
+        meta = self.metadata()
         try:
-            self._w.add_metadata('rosbag2', {'serialized_metadata': meta})
+            self._w.add_metadata('rosbag2', {
+                'serialized_metadata': yaml.safe_dump(meta, sort_keys=False)})
             self._w.finish()
             self._f.close()
             if self.folder:
-                (self.path / 'metadata.yaml').write_text(meta)
+                (self.path / 'metadata.yaml').write_text(yaml.safe_dump(
+                    {'rosbag2_bagfile_information': meta}, sort_keys=False))
         except OSError as err:
             raise BagError(f'cannot finish {self.file_path}: {err.strerror}') from None
 
@@ -356,12 +440,16 @@ def recover(src: str | Path, dst: str | Path) -> int:
     """Rewrite the complete chunks of a truncated bag into a complete one; returns the
     number of messages saved."""
     src = bag_file(src)
-    qos: dict[str, str] = {}  # each topic's offered QoS, from its channel record
+    qos: dict[str, list] = {}  # each topic's offered QoS, from its channel record
     with open(src, 'rb') as fh:
         try:
             for record in StreamReader(fh, skip_magic=False).records:
                 if isinstance(record, Channel):
-                    qos[record.topic] = record.metadata.get('offered_qos_profiles', '')
+                    try:
+                        qos[record.topic] = parse_qos(
+                            record.metadata.get('offered_qos_profiles', ''))
+                    except BagError:
+                        pass  # the default profile then
         except (McapError, EOFError, ValueError, KeyError, AssertionError):
             pass
     writer = BagWriter(Path(dst))

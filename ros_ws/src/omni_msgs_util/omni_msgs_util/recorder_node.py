@@ -7,6 +7,12 @@ disk every ``flush_period`` s; a recorder killed with SIGKILL loses at most the 
 (``omni-bag recover`` turns what it left into a complete bag). An unwritable path stops
 the node at start-up with a clear message; a full disk during the run is logged as an
 error and ends the recording (the node shuts down with exit status 1).
+
+A topic it was asked to record but cannot (no message definition or no Python message
+class for its type) is an error, not a warning: for the system's topics the node does
+not start (exit status 2), for a topic whose type discovery reports later the recording
+ends (exit status 1); either way the message names the type and where its definition was
+looked for.
 """
 
 from __future__ import annotations
@@ -31,6 +37,10 @@ def message_class(type_name: str):
     return getattr(importlib.import_module(f'{pkg}.msg'), name)
 
 
+class RecordError(RuntimeError):
+    """A topic that was asked for cannot be recorded; the message says which and why."""
+
+
 class RecorderNode(Node):
     """The recorder; see the module docstring."""
 
@@ -48,6 +58,13 @@ class RecorderNode(Node):
         self.flush_period = declare(self, 'flush_period', 1.0, 's between flushes to disk')
         ensure(self.flush_period > 0, 'flush_period', 'must be positive')
         check_no_unknown_parameters(self, ('use_sim_time',))
+        self.wanted = [topics.absolute(t) for t in wanted]
+        for topic in self.wanted:  # before any file is made: every known type is recordable
+            if topic in SYSTEM_TOPICS:
+                try:
+                    self._check_recordable(topic, SYSTEM_TOPICS[topic])
+                except RecordError as err:
+                    raise ParameterError(f"parameter 'topics': {err}") from None
         out = Path(output)
         try:
             if not folder:
@@ -56,7 +73,6 @@ class RecorderNode(Node):
                                         folder=folder)
         except (bag.BagError, OSError) as err:
             raise ParameterError(f"parameter 'output': {err}") from None
-        self.wanted = [topics.absolute(t) for t in wanted]
         self.received = dict.fromkeys(self.wanted, 0)
         self.failed: str | None = None
         self._subs = {}
@@ -65,13 +81,23 @@ class RecorderNode(Node):
         self.create_timer(self.flush_period, self._flush)
         self.get_logger().info(f'recording {len(self.wanted)} topics to {self.writer.file_path}')
 
+    @staticmethod
+    def _check_recordable(topic: str, type_name: str):
+        """The message class of a topic's type, once its definition is known to be found;
+        raises `RecordError` naming the type and where it looked."""
+        try:
+            bag.compose_schema(type_name)
+            return message_class(type_name)
+        except (ImportError, AttributeError, bag.BagError) as err:
+            raise RecordError(f'cannot record {topic} ({type_name}): {err}') from None
+
     def _subscribe(self, topic: str, type_name: str) -> None:
         try:
-            cls = message_class(type_name)
-            self.writer.add_topic(topic, type_name, bag.qos_yaml(
-                durability='transient_local' if topics.is_latched(topic) else 'volatile'))
-        except (ImportError, AttributeError, bag.BagError) as err:
-            self.get_logger().warn(f'cannot record {topic} ({type_name}): {err}')
+            cls = self._check_recordable(topic, type_name)
+            self.writer.add_topic(topic, type_name, [bag.qos_profile(
+                durability='transient_local' if topics.is_latched(topic) else 'volatile')])
+        except (RecordError, bag.BagError) as err:
+            self._fail(str(err))
             return
         qos = topics.latched(1000) if topics.is_latched(topic) else topics.reliable(1000)
         if topic == topics.CLOCK:  # best effort takes clocks from either kind of publisher
@@ -88,11 +114,13 @@ class RecorderNode(Node):
                 self._subscribe(topic, SYSTEM_TOPICS[topic])
 
     def _discover(self) -> None:
+        if self.failed:
+            return
         missing = [t for t in self.wanted if t not in self._subs]
         if not missing:
             return
         for name, types in self.get_topic_names_and_types():
-            if name in missing and types:
+            if name in missing and types and not self.failed:
                 self._subscribe(name, types[0])
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
