@@ -282,3 +282,69 @@ def test_player_replays_with_the_original_timing(recorded, ros_context, executor
     recorded_span = (msgs[-1].log_time_ns - msgs[0].log_time_ns) / 1e9
     assert len(got) == len(msgs)
     assert got[-1] - got[0] == pytest.approx(recorded_span / 2.0, abs=0.15)
+
+
+RECORDER = Path(sys.executable).parent / 'recorder_node'  # the console script beside python
+
+
+def plain_shell_env() -> dict[str, str]:
+    """What a plain shell has after `make demo`: PATH, HOME and the ROS_* variables, no
+    AMENT_PREFIX_PATH (only the Makefile exports it)."""
+    return {k: v for k, v in os.environ.items() if k in ('PATH', 'HOME') or k.startswith('ROS_')}
+
+
+def test_recorder_records_from_a_plain_shell(ros_context, executor, tmp_path):
+    # The README's command, as typed: relative output, in a shell without the Makefile's
+    # variables.
+    proc = subprocess.Popen([str(RECORDER), '--ros-args', '-p', 'output:=runs/x.mcap'],
+                            cwd=tmp_path, env=plain_shell_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        sim = SimNode(context=ros_context)  # fixed rate, 50 Hz
+        executor.add_node(sim)
+        odom_pub = next(p for p in sim.publishers if p.topic_name == '/odom')
+        assert spin_until(executor, lambda: odom_pub.get_subscription_count() >= 1, 30.0)
+        spin_for(executor, 1.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    assert 'cannot record' not in err
+    path = tmp_path / 'runs' / 'x.mcap'
+    odom = [m for m in bag.read_messages(path, ['/odom'])]
+    assert len(odom) >= 20
+    from rosbag2_rules import check_bag
+    check_bag(path)
+
+
+def test_a_topic_the_recorder_cannot_record_is_one_error(ros_context, executor, tmp_path):
+    from rclpy.service_introspection import ServiceIntrospectionState
+    from std_srvs.srv import Trigger
+    node = rclpy.create_node('probe', context=ros_context)
+    srv = node.create_service(Trigger, 'probe', lambda req, res: res)
+    srv.configure_introspection(node.get_clock(), RELIABLE, ServiceIntrospectionState.METADATA)
+    executor.add_node(node)
+    proc = subprocess.Popen([str(RECORDER), '--ros-args', '-p', 'output:=runs/x.mcap',
+                             '-p', 'topics:=[/probe/_service_event]'],
+                            cwd=tmp_path, env=plain_shell_env(), stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while proc.poll() is None and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+    if proc.poll() is None:
+        proc.kill()
+    err = proc.communicate(timeout=10)[1]
+    assert proc.returncode == 1, err
+    assert err.count('cannot record /probe/_service_event (std_srvs/srv/Trigger_Event)') == 1, err
+
+
+def test_a_missing_definition_names_the_type_and_where_it_looked(tmp_path, monkeypatch):
+    monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
+    assert SHARE in bag.share_dirs('nav_msgs')  # the environment the wheels installed into
+    assert bag.compose_schema('nav_msgs/msg/Odometry') == bag.compose_schema(
+        'nav_msgs/msg/Odometry', [SHARE])
+    with pytest.raises(bag.BagError) as err:
+        bag.compose_schema('nav_msgs/msg/Odometry', [tmp_path])
+    assert 'nav_msgs/msg/Odometry' in str(err.value) and str(tmp_path) in str(err.value)

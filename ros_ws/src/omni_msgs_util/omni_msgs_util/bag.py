@@ -97,6 +97,9 @@ def split_type(type_name: str) -> tuple[str, str]:
     parts = type_name.split('/')
     if len(parts) == 3 and parts[1] == 'msg':
         return parts[0], parts[2]
+    if len(parts) == 3 and parts[1] in ('srv', 'action'):
+        raise BagError(f'{type_name} is not a message type (pkg/msg/Type): service and '
+                       'action types are not recorded')
     if len(parts) == 2:
         return parts[0], parts[1]
     raise BagError(f'not a message type name: {type_name!r}')
