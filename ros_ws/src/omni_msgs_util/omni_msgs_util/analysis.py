@@ -1,10 +1,15 @@
 """omni-bag: inspect, analyse and export the system's bags (ROS-free: CDR is decoded with
-the schemas stored in the bag, by mcap_ros2's pure-Python decoder).
+the schemas stored in the bag, or else the installed ``.msg`` files, by mcap_ros2's
+pure-Python decoder).
 
-    omni-bag info BAG
-    omni-bag analyze BAG [--json] [--out DIR] [--settle 5]
-    omni-bag export BAG --csv DIR
+    omni-bag info BAG [--namespace NS]
+    omni-bag analyze BAG [--json] [--out DIR] [--settle 5] [--namespace NS]
+    omni-bag export BAG --csv DIR [--namespace NS]
     omni-bag recover BAG OUT.mcap
+
+BAG is our MCAP file or folder, or a bag ``ros2 bag record`` wrote (a folder with
+``metadata.yaml`` and one or several MCAP or sqlite3 files, see `bag_dir`); with
+``--namespace /robot1`` the topics under ``/robot1`` are read as the system's topics.
 
 ``analyze`` pairs ``/odom`` with ``/reference`` by equal stamps (the reference node
 stamps each reference with the odometry it answers) within the last episode of the bag
@@ -28,27 +33,30 @@ import numpy as np
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
-from .bag import BagError, bag_summary, read_messages, recover
+from .bag import BagError, recover
+from .bag_dir import RecordedBag
 
 NS = 1_000_000_000
 
 
 class Decoder:
-    """Decodes CDR bytes with the bag's own schemas."""
+    """Decodes CDR bytes with the bag's own schemas (or the installed definitions)."""
 
-    def __init__(self, path: Path) -> None:
-        from mcap.reader import make_reader
-        with open(path, 'rb') as fh:
-            summary = make_reader(fh).get_summary()
-        self._schemas = {s.name: s for s in (summary.schemas.values() if summary else [])}
+    def __init__(self, recorded: RecordedBag) -> None:
+        self._bag = recorded
         self._factory = DecoderFactory()
         self._cache: dict[str, Any] = {}
 
+    def known(self, type_name: str) -> bool:
+        return type_name in self._cache or self._bag.schema(type_name) is not None
+
     def __call__(self, type_name: str, data: bytes) -> Any:
         if type_name not in self._cache:
-            schema: Schema | None = self._schemas.get(type_name)
-            if schema is None:
-                raise BagError(f'no schema for {type_name} in the bag')
+            found = self._bag.schema(type_name)
+            if found is None:
+                raise BagError(f'no definition of {type_name}, in the bag or installed')
+            schema = Schema(id=len(self._cache) + 1, name=type_name, encoding=found[0],
+                            data=found[1].encode())  # the factory caches by id
             self._cache[type_name] = self._factory.decoder_for('cdr', schema)
         return self._cache[type_name](data)
 
@@ -61,20 +69,23 @@ def _yaw(q: Any) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
-def load_run(path: str | Path) -> dict[str, Any]:
+def load_run(path: str | Path, namespace: str = '') -> dict[str, Any]:
     """The arrays of a run: odometry, references, wheel commands, episode starts,
     diagnostics, by stamp (ns)."""
-    from .bag import bag_file
-    f = bag_file(path)
-    summary = bag_summary(f)
-    decode = Decoder(f)
+    with RecordedBag(path, namespace) as recorded:
+        return _load_run(recorded)
+
+
+def _load_run(recorded: RecordedBag) -> dict[str, Any]:
+    summary = recorded.summary()
+    decode = Decoder(recorded)
     odom: dict[int, list[float]] = {}
     refs: dict[int, tuple[int, list[float]]] = {}
     cmds: list[tuple[int, list[float]]] = []
     episodes: list[int] = []
     diag: dict[str, str] = {}
-    for m in read_messages(f, ['/odom', '/reference', '/wheel_cmd', '/episode_start',
-                               '/diagnostics']):
+    for m in recorded.messages(['/odom', '/reference', '/wheel_cmd', '/episode_start',
+                                '/diagnostics']):
         msg = decode(m.type, m.data)
         if m.topic == '/odom':
             p, t = msg.pose.pose, msg.twist.twist
@@ -100,10 +111,10 @@ def load_run(path: str | Path) -> dict[str, Any]:
             'episodes': sorted(set(episodes)), 'diagnostics': diag}
 
 
-def analyze(path: str | Path, settle: float = 5.0,
-            until: float | None = None) -> dict[str, Any]:
+def analyze(path: str | Path, settle: float = 5.0, until: float | None = None,
+            namespace: str = '') -> dict[str, Any]:
     from .metrics import tracking_metrics
-    run = load_run(path)
+    run = load_run(path, namespace)
     names = {t['name'] for t in run['summary']['topics']}
     for needed in ('/odom', '/reference'):
         if needed not in names or not (run['odom'] if needed == '/odom' else run['refs']):
@@ -204,15 +215,24 @@ def _flatten(obj: Any, prefix: str = '') -> dict[str, Any]:
     return {prefix.rstrip('.'): obj}
 
 
-def export_csv(path: str | Path, out: Path) -> list[Path]:
-    """One CSV per topic: log and publish time (ns), then every field, flattened."""
-    from .bag import bag_file
-    f = bag_file(path)
-    decode = Decoder(f)
+def export_csv(path: str | Path, out: Path, namespace: str = '') -> list[Path]:
+    """One CSV per topic: log and publish time (ns), then every field, flattened. Topics
+    of a type with no definition (in the bag or installed) are skipped with a note."""
+    with RecordedBag(path, namespace) as recorded:
+        return _export_csv(recorded, out)
+
+
+def _export_csv(recorded: RecordedBag, out: Path) -> list[Path]:
+    decode = Decoder(recorded)
+    skipped = {t['name']: t['type'] for t in recorded.summary()['topics']
+               if not decode.known(t['type'])}
+    for name, type_name in skipped.items():
+        print(f'omni-bag: note: {name} skipped, no definition of {type_name}',
+              file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     writers: dict[str, tuple[Any, Any, list[str]]] = {}
     try:
-        for m in read_messages(f):
+        for m in recorded.messages(t for t in recorded.topics if t not in skipped):
             row = {'log_time_ns': m.log_time_ns, 'publish_time_ns': m.publish_time_ns,
                    **_flatten(decode(m.type, m.data))}
             if m.topic not in writers:
@@ -230,14 +250,14 @@ def export_csv(path: str | Path, out: Path) -> list[Path]:
 
 
 def format_info(s: dict[str, Any]) -> str:
-    lines = [f"Files:             {s['file']}",
+    lines = [f"Files:             {', '.join(s.get('files') or [s['file']])}",
              f"Bag size:          {s['size_bytes'] / 1024:.1f} KiB",
-             'Storage id:        mcap',
+             f"Storage id:        {s.get('storage', 'mcap')}",
              f"Duration:          {s['duration_s']:.3f}s",
              f"Start:             {s['start_ns'] / NS:.9f}",
              f"End:               {s['end_ns'] / NS:.9f}",
              f"Messages:          {s['messages']}",
-             f"Chunks:            {s['chunks']}",
+             *([f"Chunks:            {s['chunks']}"] if s.get('chunks') is not None else []),
              'Topic information:']
     for t in s['topics']:
         lines.append(f"  Topic: {t['name']} | Type: {t['type']} | Count: {t['count']} | "
@@ -261,16 +281,20 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser('export', help='CSV per topic')
     p.add_argument('bag', type=Path)
     p.add_argument('--csv', type=Path, required=True, help='output folder')
+    for name in ('info', 'analyze', 'export'):
+        sub.choices[name].add_argument(
+            '--namespace', default='', help='read the topics under this namespace, e.g. /robot1')
     p = sub.add_parser('recover', help='save the complete chunks of a truncated bag')
     p.add_argument('bag', type=Path)
     p.add_argument('output', type=Path)
     args = ap.parse_args(argv)
     try:
         if args.cmd == 'info':
-            s = bag_summary(args.bag)
+            with RecordedBag(args.bag, args.namespace) as recorded:
+                s = recorded.summary()
             print(json.dumps(s, indent=2) if args.json else format_info(s))
         elif args.cmd == 'analyze':
-            result = analyze(args.bag, args.settle, args.until)
+            result = analyze(args.bag, args.settle, args.until, args.namespace)
             public = {k: v for k, v in result.items() if not k.startswith('_')}
             if args.out:
                 files = plot(result, args.out)
@@ -289,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"simulator: {sim.get('accepted')} commands accepted, "
                           f"{sim.get('clipped')} clipped, {sim.get('rejected')} rejected")
         elif args.cmd == 'export':
-            for f in export_csv(args.bag, args.csv):
+            for f in export_csv(args.bag, args.csv, args.namespace):
                 print(f)
         else:
             n = recover(args.bag, args.output)

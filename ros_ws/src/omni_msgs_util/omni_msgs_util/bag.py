@@ -439,6 +439,18 @@ def bag_summary(path: str | Path) -> dict[str, Any]:
             'chunks': st.chunk_count, 'topics': topics}
 
 
+def bag_schemas(path: str | Path) -> dict[str, tuple[str, str]]:
+    """Each schema of a complete MCAP file: type name -> (encoding, text)."""
+    f = bag_file(path)
+    with open(f, 'rb') as fh:
+        try:
+            summary = make_reader(fh).get_summary()
+        except (McapError, EOFError, ValueError, KeyError) as err:
+            raise BagError(f'{f}: unreadable or truncated MCAP ({err})') from None
+    return {s.name: (s.encoding, s.data.decode(errors='replace'))
+            for s in (summary.schemas.values() if summary else [])}
+
+
 def recover(src: str | Path, dst: str | Path) -> int:
     """Rewrite the complete chunks of a truncated bag into a complete one; returns the
     number of messages saved."""
