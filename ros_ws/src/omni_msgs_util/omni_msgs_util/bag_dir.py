@@ -186,7 +186,7 @@ class RecordedBag:
         """(encoding, text) of a type: from the bag if it holds a ``ros2msg`` definition,
         else composed from the installed ``.msg`` files; None if neither has one."""
         got = self._schemas.get(type_name)
-        if got and got[0] == 'ros2msg':
+        if got and got[0] == 'ros2msg' and got[1].strip():
             return got
         try:
             return 'ros2msg', bag.compose_schema(type_name)
