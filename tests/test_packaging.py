@@ -85,7 +85,7 @@ ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'numba': 'python3-numba',
     'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'torch': 'python3-torch',
     'tensorboard': 'python3-tensorboard-pip', 'gymnasium': 'python3-gymnasium-pip',
-    'mcap_ros2': 'mcap-ros2-support',
+    'mcap_ros2': 'mcap-ros2-support', 'zstandard': 'python3-zstandard',
 }
 # Imports that pull in another Python package than their first name says.
 SUBMODULE_KEYS = {'torch.utils.tensorboard': 'tensorboard'}

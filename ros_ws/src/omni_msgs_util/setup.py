@@ -14,7 +14,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
-    install_requires=['setuptools', 'numpy', 'mcap', 'pyyaml'],
+    install_requires=['setuptools', 'numpy', 'mcap', 'pyyaml', 'zstandard'],
     zip_safe=True,
     maintainer='omni-ddpg maintainers',
     maintainer_email='maintainers@omni-ddpg.org',
