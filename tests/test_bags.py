@@ -254,11 +254,15 @@ def test_killed_recorder_leaves_a_bag_readable_up_to_its_last_chunk(ros_context,
         list(bag.read_messages(path))  # no summary, no footer: a cut file
     saved = list(bag.read_messages(path, tolerate_truncation=True))
     per_chunk = 8192 // len(saved[0].data) + 1
-    print(json.dumps({'published': published, 'recovered': len(saved),
-                      'messages_per_chunk': per_chunk}))
-    assert len(saved) >= published - per_chunk - 20  # at most the open chunk + flush window
     stamps = [deserialize_message(m.data, Odometry).header.stamp for m in saved]
-    assert len(set((s.sec, s.nanosec) for s in stamps)) == len(saved)
+    ticks = [(s.sec * 10**9 + s.nanosec - sim.epoch_ns) // sim.period_ns for s in stamps]
+    print(json.dumps({'published': published, 'recovered': len(saved),
+                      'first_recorded_tick': ticks[0], 'messages_per_chunk': per_chunk}))
+    # every message from the first one the recorder heard (its start-up and discovery take
+    # a machine-dependent while) is there, but at most the open chunk and the flush window
+    # (0.2 s: 10 messages, and as many again of slack) before the kill
+    assert ticks == list(range(ticks[0], ticks[0] + len(saved)))
+    assert published - ticks[-1] <= per_chunk + 20, (published, ticks[-1], per_chunk)
     out = tmp_path / 'recovered.mcap'
     assert bag.recover(path, out) == len(saved)
     with Reader(out) as reader:

@@ -142,7 +142,9 @@ def test_timeout_stops_the_wheels(ros_context, executor):
     assert spin_until(executor, lambda: sim.timeouts == 1, 2.0)
     # the wheels are commanded to zero within two control periods of the timeout
     assert 0 <= sim.watchdog_delays_ns[0] <= 2 * sim.period_ns
-    spin_for(executor, 1.0)
+    # 1 s of simulated time after the timeout (counted in ticks: a loaded machine runs late)
+    stopped_at = sim.tick
+    assert spin_until(executor, lambda: sim.tick >= stopped_at + 50, 10.0)
     assert np.all(sim._cmd == 0.0)
     assert np.abs(sim.sim.wheel_speeds).max() < 1e-2 * moving
 

@@ -111,10 +111,15 @@ def test_inconsistent_residual_metadata_is_refused(tmp_path, bad, why):
         actor_tracker(str(tmp_path / 'bad.pt'))
 
 
-def test_feedforward_with_feedback_gains_is_refused():
+def test_feedforward_with_feedback_gains_and_pd_with_an_integral_are_refused():
     base = dict(Residual.for_robot('pid', 0.25, 0.02, 40.0).base)
     with pytest.raises(ValueError, match='no feedback'):
         Residual('feedforward', 0.25, base)
+    with pytest.raises(ValueError, match='no integral'):
+        Residual('pd', 0.25, base)
+    pd = Residual.for_robot('pd', 0.25, 0.02, 40.0)
+    assert pd.base == {**base, 'ki': 0.0}
+    assert Residual.from_meta({**pd.meta(), 'drive_mode': 'velocity'}) == pd
 
 
 def test_the_vectorised_pid_is_the_single_robot_pid_per_robot():

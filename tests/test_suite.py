@@ -189,3 +189,7 @@ def test_the_acceptance_check_reads_suite_records_and_names_the_misses(capsys):
     assert not actor['nominal median RMSE <= 1.0 cm']['passed']
     assert 'figure8' in actor['nominal RMSE <= max(PID, 0.5 cm) on every entry']['misses']
     assert tool.main([str(suite / 'missing.json')]) == 2
+    # an unseen reference (seed 900100, never trained on, outside the suite's 900001-3)
+    extra = tool.unseen('pid', 0.01, 1)
+    assert list(extra['rmse_m']) == ['random_900100'] and extra['passed']
+    assert not tool.unseen('pid', 1e-5, 1)['passed']

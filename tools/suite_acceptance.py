@@ -8,9 +8,13 @@ The bars (nominal and perturbed plants of the evaluation suite, RMSE after settl
 * smoothness: suite median command total variation <= 1.5x PID's.
 
     python tools/suite_acceptance.py RECORD/suite.json [--pid P/suite.json] [--ct C/suite.json]
+        [--unseen N]
 
 prints one line per bar (PASS/FAIL, the figures and the entries that miss it) and a JSON
-summary; exits 0 whether or not the bars are met (2 on a bad record).
+summary; exits 0 whether or not the bars are met (2 on a bad record). ``--unseen N`` also
+evaluates the record's policy on N random references of the training distribution's kind
+with seeds never trained on (`UNSEEN_SEED_START` up, in the suite's reserved range) and
+checks that each lands within 1.5x of the suite's nominal median RMSE.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ from typing import Any
 
 SUITE = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / \
     'policies' / 'suite'
+#: The first seed of the unseen references (the suite's own random entries are 900001-3).
+UNSEEN_SEED_START = 900100
 
 
 def _entries(path: Path) -> dict[str, dict[str, Any]]:
@@ -70,17 +76,45 @@ def check(learned: dict, pid: dict, ct: dict) -> list[dict[str, Any]]:
     return bars
 
 
+def unseen(policy: str, median: float, n: int) -> dict[str, Any]:
+    """``policy`` on ``n`` unseen random references: each RMSE, and how many are within
+    1.5x of ``median`` (the suite's nominal median RMSE, m)."""
+    from omni_ddpg_agent import suite
+    chosen = [suite._random(UNSEEN_SEED_START + i) for i in range(n)]
+    result = suite.run_suite(policy, chosen)
+    rmse = {e['name']: e['nominal']['rmse_m'] for e in result['entries'] if e['status'] == 'ok'}
+    within = [k for k, v in rmse.items() if v <= 1.5 * median]
+    return {'bar': 'unseen random references within 1.5x of the suite median',
+            'passed': len(within) == n, 'value': len(within), 'bound': n,
+            'misses': sorted(set(rmse) - set(within)), 'rmse_m': rmse,
+            'suite_median_m': median}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('record', type=Path)
     ap.add_argument('--pid', type=Path, default=SUITE / 'pid' / 'suite.json')
     ap.add_argument('--ct', type=Path, default=SUITE / 'computed-torque' / 'suite.json')
+    ap.add_argument('--unseen', type=int, default=0, metavar='N',
+                    help='also N unseen random references against 1.5x the suite median')
     args = ap.parse_args(argv)
     try:
-        bars = check(_entries(args.record), _entries(args.pid), _entries(args.ct))
+        learned = _entries(args.record)
+        bars = check(learned, _entries(args.pid), _entries(args.ct))
+        if args.unseen > 0:
+            policy = json.loads(args.record.read_text())['policy']
+            median = statistics.median(e['nominal']['rmse_m'] for e in learned.values())
+            extra = unseen(policy, median, args.unseen)
     except (OSError, ValueError, KeyError) as err:
         print(f'suite_acceptance: error: {err}', file=sys.stderr)
         return 2
+    if args.unseen > 0:
+        worst = max(extra['rmse_m'].values())
+        print(f"{'PASS' if extra['passed'] else 'FAIL'}  {extra['bar']}: {extra['value']}/"
+              f"{extra['bound']} (worst {100 * worst:.3g} cm, bound "
+              f"{150 * extra['suite_median_m']:.3g} cm)"
+              + (f"; misses: {', '.join(extra['misses'])}" if extra['misses'] else ''))
+        print(json.dumps({k: v for k, v in extra.items() if k != 'bar'}))
     for b in bars:
         fig = ''
         if 'value' in b:

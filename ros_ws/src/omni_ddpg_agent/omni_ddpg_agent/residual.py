@@ -1,6 +1,6 @@
 """Residual learning: the learned action added to a classical controller's command (ROS-free).
 
-``omni-train --residual pid|feedforward`` trains the actor on the combined system. Each
+``omni-train --residual pid|pd|feedforward`` trains the actor on the combined system. Each
 control period the robot receives
 
     command = clip(base(state, reference) + residual_scale * action_scale * a,
@@ -11,6 +11,10 @@ with ``a`` in [-1, 1]^3 the actor's output, ``action_scale`` the wheel-speed bou
 
 * ``'pid'``: `omni_ddpg_agent.controllers.WorldPID` with its default gains (what
   ``omni-eval --policy pid`` runs);
+* ``'pd'``: the same with the integral gain 0: the reference feedforward and proportional
+  feedback, no memory. A PID's integral is state the actor does not observe: after a
+  large start offset it winds up and the actor cannot tell how much of the command is
+  that;
 * ``'feedforward'``: the same law with every gain 0: the reference velocity rotated into
   the robot frame by its measured heading and mapped to wheel speeds by the inverse
   kinematics, no error feedback;
@@ -39,7 +43,7 @@ import numpy as np
 from .controllers import WorldPID
 from .rollout import PolicyController
 
-RESIDUALS = ('none', 'pid', 'feedforward')
+RESIDUALS = ('none', 'pid', 'pd', 'feedforward')
 #: the WorldPID fields an actor file records for its base (all but the robot's params).
 BASE_FIELDS = tuple(f.name for f in fields(WorldPID) if f.name != 'params')
 _FEEDBACK_GAINS = ('kp', 'ki', 'kd', 'kp_phi')
@@ -49,7 +53,7 @@ _FEEDBACK_GAINS = ('kp', 'ki', 'kd', 'kp_phi')
 class Residual:
     """Which base controller the learned action is added to, and how.
 
-    :param kind: ``'none'``, ``'pid'`` or ``'feedforward'``.
+    :param kind: ``'none'``, ``'pid'``, ``'pd'`` or ``'feedforward'``.
     :param scale: the residual's share of the command range: a full action of 1 adds
         ``scale * action_scale`` (rad/s).
     :param base: the base's `WorldPID` fields (gains in 1/s, 1/s^2; ``dt`` in s;
@@ -80,6 +84,8 @@ class Residual:
                              f'{sorted(missing)}; expected {list(BASE_FIELDS)}')
         if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in base.values()):
             raise ValueError(f'residual base gains must be finite numbers, got {base}')
+        if self.kind == 'pd' and base['ki'] != 0.0:
+            raise ValueError(f"residual 'pd' has no integral, but its gain ki is {base['ki']}")
         feedback = any(base[g] != 0.0 for g in _FEEDBACK_GAINS)
         if self.kind == 'feedforward' and feedback:
             raise ValueError(f"residual 'feedforward' has no feedback, but its gains are "
@@ -97,6 +103,8 @@ class Residual:
         base.update(dt=float(control_dt), wheel_speed_max=float(wheel_speed_max))
         if kind == 'feedforward':
             base.update({g: 0.0 for g in _FEEDBACK_GAINS})
+        elif kind == 'pd':
+            base['ki'] = 0.0
         return cls(kind, scale, base)
 
     def make_base(self) -> WorldPID | None:

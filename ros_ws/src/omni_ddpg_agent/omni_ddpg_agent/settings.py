@@ -86,8 +86,9 @@ class TrainSettings(AgentConfig):
     """'tracking', 'r1' or 'r2'."""
     residual: str = 'none'
     """residual learning: the action is added to a classical controller's command, 'pid'
-    (controllers.WorldPID) or 'feedforward' (the reference velocity through the inverse
-    kinematics); 'none': the action is the command (see omni_ddpg_agent.residual)."""
+    (controllers.WorldPID), 'pd' (the same without its integral) or 'feedforward' (the
+    reference velocity through the inverse kinematics); 'none': the action is the command
+    (see omni_ddpg_agent.residual)."""
     residual_scale: float = 0.25
     """residual: a full action adds this fraction of the wheel-speed bound (0.25: 10 rad/s)."""
     episode_length: float = 0.0

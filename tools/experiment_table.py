@@ -1,0 +1,71 @@
+"""The README's table of general-tracker experiments, from their records.
+
+Each experiment folder under ``bench/results/issue14_experiments/`` holds the run's
+``settings.json`` and ``summary.json`` (copied from its omni-train run folder) and its
+``suite.json`` (``MKL_CBWR=COMPATIBLE omni-eval --suite --robust``). One row per folder
+given, then PID and computed torque from the shipped suite records:
+
+    python tools/experiment_table.py NAME [NAME ...]
+
+Columns: learner, residual base, CAPS weights, the best validation RMSE during training
+(median over the 5 validation references) and its step, the suite's nominal median RMSE,
+the paper circle's RMSE and the point's final error, the nominal median command TV, the
+perturbed plants' median of the mean RMSE and of the TV, the bars of
+`suite_acceptance.check` met, and the training wall time.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import suite_acceptance as sa  # noqa: E402
+
+RECORDS = Path(__file__).resolve().parents[1] / 'bench' / 'results' / 'issue14_experiments'
+HEAD = ('| run | learner | residual | CAPS temporal / spatial | best validation [cm] | '
+        'suite median [cm] | circle [cm] | point final [cm] | TV | perturbed median [cm] | '
+        'perturbed TV | bars met | wall [min] |')
+
+
+def _figures(entries: dict) -> list[str]:
+    med = statistics.median
+    nominal = [e['nominal'] for e in entries.values()]
+    pert = [e['perturbed']['mean'] for e in entries.values()]
+    return [f"{100 * med(m['rmse_m'] for m in nominal):.2f}",
+            f"{100 * entries['circle']['nominal']['rmse_m']:.2f}",
+            f"{100 * entries['point']['nominal']['final_error_m']:.2f}",
+            f"{med(m['command_tv_per_s'] for m in nominal):.0f}",
+            f"{100 * med(m['rmse_m'] for m in pert):.2f}",
+            f"{med(m['command_tv_per_s'] for m in pert):.0f}"]
+
+
+def rows(names: list[str]) -> list[str]:
+    pid = sa._entries(sa.SUITE / 'pid' / 'suite.json')
+    ct = sa._entries(sa.SUITE / 'computed-torque' / 'suite.json')
+    out = [HEAD, '|---' * (HEAD.count('|') - 1) + '|']
+    for name in names:
+        folder = RECORDS / name
+        st = json.loads((folder / 'settings.json').read_text())
+        sm = json.loads((folder / 'summary.json').read_text())
+        entries = sa._entries(folder / 'suite.json')
+        met = sum(b['passed'] for b in sa.check(entries, pid, ct))
+        best = sm['best_eval']
+        caps = f"{st['caps_temporal']:g} / {st['caps_spatial']:g}"
+        if st['caps_spatial']:
+            caps += f" (sigma {st['caps_sigma']:g})"
+        cells = [f'`{name}`', st['algo'].upper(), st.get('residual', 'none'), caps,
+                 f"{100 * best['rmse_m']:.2f} at {best['step'] // 1000}k", *_figures(entries),
+                 f'{met}/6', f"{sm['wall_time_s'] / 60:.0f}"]
+        out.append('| ' + ' | '.join(cells) + ' |')
+    for label, entries in (('PID', pid), ('computed torque', ct)):
+        met = sum(b['passed'] for b in sa.check(entries, pid, ct))
+        out.append('| ' + ' | '.join([label, '', '', '', '', *_figures(entries), f'{met}/6', ''])
+                   + ' |')
+    return out
+
+
+if __name__ == '__main__':
+    print('\n'.join(rows(sys.argv[1:])))
