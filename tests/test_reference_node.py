@@ -167,6 +167,8 @@ def test_a_path_from_another_process_is_followed_to_the_rollouts_precision(polic
         'max_speed': traj.max_speed, 'max_accel': traj.max_accel,
         'corner_radius': traj.corner_radius, 'heading': traj.heading.value})
     rollout = evaluate(resolve(policy), task, settle=1.0)['nominal']
+    print(json.dumps({'policy': policy, 'node_rmse_m': node['rmse_m'],
+                      'rollout_rmse_m': rollout['rmse_m']}))
     assert rollout['rmse_m'] < 0.05
     # the rollout's precision (+ 0.2 mm: the robot's start is within millimetres of the
     # planner's first point, not on it)

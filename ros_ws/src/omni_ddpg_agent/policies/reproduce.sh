@@ -29,7 +29,7 @@ declare -A CMD=(
   [point_td3]='--task point --algo td3 --seed 0 --steps 150000'
   [circle_ddpg_paper]='--task circle --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_paper]='--task point --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
-  [general_ddpg]='--task random --domain-randomization --residual pid --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --algo ddpg --seed 0 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
+  [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --algo ddpg --seed 0 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
 )
 eval_only=0 suite=0
 if [ "${1:-}" = --eval-only ]; then eval_only=1; shift; fi
