@@ -45,7 +45,7 @@ def test_benchmark_quick_run_writes_its_json(name, keys, shorter):
     assert proc.returncode == 0, proc.stderr[-2000:]
     stem = name + ('.random' if 'random' in shorter else '')  # time_to_track --task random
     result = json.loads((BENCH / 'results' / f'{stem}.quick.json').read_text())
-    assert result['benchmark'] == name and result['quick'] is True
+    assert result['benchmark'] == stem and result['quick'] is True
     for key in keys:
         assert key in result
 
