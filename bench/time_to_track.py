@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import multiprocessing as mp
 import statistics
@@ -47,12 +48,18 @@ THRESHOLDS = (0.05, 0.02)
 EVAL_EVERY = {'circle': 2_500, 'random': 25_000}
 
 
+@functools.cache
+def _suite_tasks() -> tuple:
+    """The suite's tasks, checked for feasibility once per process."""
+    from omni_ddpg_agent import suite
+    return tuple(suite.check_entry(e) for e in suite.SUITE)
+
+
 def suite_median(controller) -> float:
     """The evaluation suite's median RMSE (nominal plant, after 5 s) of ``controller``."""
-    from omni_ddpg_agent import suite
     from omni_ddpg_agent.rollout import rollout
-    return statistics.median(rollout(controller, suite.check_entry(e), settle=5.0)
-                             ['metrics']['rmse_m'] for e in suite.SUITE)
+    return statistics.median(rollout(controller, task, settle=5.0)['metrics']['rmse_m']
+                             for task in _suite_tasks())
 
 
 def _first_hits(evals: list[dict]) -> dict:

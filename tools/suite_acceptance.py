@@ -80,7 +80,7 @@ def unseen(policy: str, median: float, n: int) -> dict[str, Any]:
     """``policy`` on ``n`` unseen random references: each RMSE, and how many are within
     1.5x of ``median`` (the suite's nominal median RMSE, m)."""
     from omni_ddpg_agent import suite
-    chosen = [suite._random(UNSEEN_SEED_START + i) for i in range(n)]
+    chosen = [suite.random_entry(UNSEEN_SEED_START + i) for i in range(n)]
     result = suite.run_suite(policy, chosen)
     rmse = {e['name']: e['nominal']['rmse_m'] for e in result['entries'] if e['status'] == 'ok'}
     within = [k for k, v in rmse.items() if v <= 1.5 * median]

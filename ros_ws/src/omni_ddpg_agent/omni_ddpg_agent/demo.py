@@ -76,17 +76,24 @@ def run_loop(task: str = 'circle', duration: float = 15.0, lockstep: bool = True
 GENERAL_RUNS = ('circle', 'waypoints')
 
 
-def general_runs(duration: float, settle: float, lockstep: bool) -> dict[str, dict]:
+def general_runs(duration: float, settle: float, lockstep: bool,
+                 done: dict[str, dict] | None = None) -> dict[str, dict]:
     """The shipped general tracker and PID through the nodes on `GENERAL_RUNS` (the suite's
-    entries, both starting at rest at the origin, where the simulator resets)."""
+    entries, both starting at rest at the origin, where the simulator resets). ``done``:
+    runs already made with the same duration and settings, by ``'<policy> / <entry>'``
+    (the first table's PID run on the paper's circle), taken as they are."""
     from . import suite
     general = str(shipped_policy(GENERAL))
     runs = {}
     for entry in suite.entries(GENERAL_RUNS):
         cfg = entry.config()
         for name, p in ((GENERAL, general), ('pid', 'pid')):
+            key = f'{name} / {entry.name}'
+            if done and key in done:
+                runs[key] = done[key]
+                continue
             print(f'{name} on {entry.name} through the nodes ...', flush=True)
-            runs[f'{name} / {entry.name}'] = run_loop(
+            runs[key] = run_loop(
                 cfg.task, min(duration, cfg.episode_length or duration), lockstep, settle,
                 policy=p, trajectory=entry.trajectory)
     return runs
@@ -147,7 +154,9 @@ def main(argv: list[str] | None = None) -> int:
     files = plot(analysis, out / 'analysis')
     public = {k: v for k, v in analysis.items() if not k.startswith('_')}
     (out / 'analysis' / 'analysis.json').write_text(json.dumps(public, indent=2) + '\n')
-    general = general_runs(args.duration, args.settle, not args.fixed_rate) \
+    # the paper's circle entry is the demo's circle task: its PID run is the one above
+    done = {'pid / circle': runs['pid']} if args.task == 'circle' else {}
+    general = general_runs(args.duration, args.settle, not args.fixed_rate, done) \
         if args.general else {}
     if args.json:
         print(json.dumps({**runs, **general}, indent=2))

@@ -75,7 +75,9 @@ class SuiteEntry:
                           start=self.start, episode_length=self.episode_length)
 
 
-def _random(seed: int) -> SuiteEntry:
+def random_entry(seed: int) -> SuiteEntry:
+    """The entry of the random smooth reference of ``seed`` (an evaluation seed, >=
+    `EVAL_SEED_MIN`, for a fair one)."""
     return SuiteEntry(f'random_{seed}', f'random smooth reference of seed {seed} (20 s, up to '
                       '1 m/s and 1.5 m/s^2, radius >= 0.3 m)', 'random', {'seed': seed}, 25.0)
 
@@ -109,9 +111,9 @@ SUITE: tuple[SuiteEntry, ...] = (
                            [-0.6, 0.6], [-1.6, 0.6], [-1.6, -0.6]],
                 'max_speed': 0.6, 'max_accel': 0.8, 'corner_radius': 0.25,
                 'heading': 'tangent'}, 20.0),
-    _random(900001),
-    _random(900002),
-    _random(900003),
+    random_entry(900001),
+    random_entry(900002),
+    random_entry(900003),
 )
 
 

@@ -414,6 +414,12 @@ def read_messages(path: str | Path, topics: Iterable[str] | None = None,
 
 def bag_summary(path: str | Path) -> dict[str, Any]:
     """Topics with types and counts, start, end and duration (as ``ros2 bag info``)."""
+    return bag_contents(path)[0]
+
+
+def bag_contents(path: str | Path) -> tuple[dict[str, Any], dict[str, tuple[str, str]]]:
+    """`bag_summary`'s figures and each schema (type name -> (encoding, text)) of a
+    complete MCAP file, from one read of its summary section."""
     f = bag_file(path)
     with open(f, 'rb') as fh:
         if fh.read(8) != b'\x89MCAP0\r\n':
@@ -433,22 +439,13 @@ def bag_summary(path: str | Path) -> dict[str, Any]:
         topics.append({'name': ch.topic, 'type': sc.name if sc else '',
                        'count': int(st.channel_message_counts.get(cid, 0)),
                        'serialization_format': ch.message_encoding})
-    return {'file': str(f), 'size_bytes': f.stat().st_size, 'messages': st.message_count,
-            'start_ns': st.message_start_time, 'end_ns': st.message_end_time,
-            'duration_s': (st.message_end_time - st.message_start_time) * 1e-9,
-            'chunks': st.chunk_count, 'topics': topics}
-
-
-def bag_schemas(path: str | Path) -> dict[str, tuple[str, str]]:
-    """Each schema of a complete MCAP file: type name -> (encoding, text)."""
-    f = bag_file(path)
-    with open(f, 'rb') as fh:
-        try:
-            summary = make_reader(fh).get_summary()
-        except (McapError, EOFError, ValueError, KeyError) as err:
-            raise BagError(f'{f}: unreadable or truncated MCAP ({err})') from None
-    return {s.name: (s.encoding, s.data.decode(errors='replace'))
-            for s in (summary.schemas.values() if summary else [])}
+    figures = {'file': str(f), 'size_bytes': f.stat().st_size, 'messages': st.message_count,
+               'start_ns': st.message_start_time, 'end_ns': st.message_end_time,
+               'duration_s': (st.message_end_time - st.message_start_time) * 1e-9,
+               'chunks': st.chunk_count, 'topics': topics}
+    schemas = {sc.name: (sc.encoding, sc.data.decode(errors='replace'))
+               for sc in summary.schemas.values()}
+    return figures, schemas
 
 
 def recover(src: str | Path, dst: str | Path) -> int:

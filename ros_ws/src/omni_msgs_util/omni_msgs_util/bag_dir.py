@@ -145,13 +145,13 @@ class RecordedBag:
 
     def _scan(self, f: Path) -> None:
         if self.storage == 'mcap':
-            s = bag.bag_summary(f)
+            s, schemas = bag.bag_contents(f)
             self._file_topics[f] = {t['name'] for t in s['topics']}
             for t in s['topics']:
                 self._add(t['name'], t['type'], t['count'], t['serialization_format'],
                           s['start_ns'], s['end_ns'])
             self.chunks += s['chunks']
-            for name, enc_text in bag.bag_schemas(f).items():
+            for name, enc_text in schemas.items():
                 self._schemas.setdefault(name, enc_text)
             return
         with closing(self._sqlite(f)) as con:

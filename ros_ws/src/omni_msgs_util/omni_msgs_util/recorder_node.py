@@ -92,12 +92,12 @@ class RecorderNode(Node):
             raise RecordError(f'cannot record {topic} ({type_name}): {err}') from None
 
     def _subscribe(self, topic: str, type_name: str) -> None:
-        try:
-            cls = self._check_recordable(topic, type_name)
+        try:  # add_topic composes the schema: BagError names what it could not find
+            cls = message_class(type_name)
             self.writer.add_topic(topic, type_name, [bag.qos_profile(
                 durability='transient_local' if topics.is_latched(topic) else 'volatile')])
-        except (RecordError, bag.BagError) as err:
-            self._fail(str(err))
+        except (ImportError, AttributeError, bag.BagError) as err:
+            self._fail(f'cannot record {topic} ({type_name}): {err}')
             return
         qos = topics.latched(1000) if topics.is_latched(topic) else topics.reliable(1000)
         if topic == topics.CLOCK:  # best effort takes clocks from either kind of publisher
