@@ -65,11 +65,16 @@ def check_ours(path: Path) -> None:
         assert meta['version'] == 9
         assert len(files) == len(meta['relative_file_paths']) == len(meta['files']) >= 1
         listed = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
-    for f in files:
+    for k, f in enumerate(files):
         assert f['version'] == 9 and f['record'] is not None, 'no rosbag2 record'
         assert f['record']['storage_identifier'] == 'mcap'
-        if 'storage_files' in meta:  # the record says what metadata.yaml says
+        if 'storage_files' in meta and k == len(files) - 1:
+            # the last file's record says what metadata.yaml says
             assert f['record']['topics_with_message_count'] == meta['topics_with_message_count']
+            assert f['record']['files'] == meta['files']
+        elif 'storage_files' in meta:  # an earlier split file's: the bag as it was then
+            assert f['record']['relative_file_paths'] == meta['relative_file_paths'][:k + 1]
+            assert f['record']['files'][k]['message_count'] == meta['files'][k]['message_count']
         for topic, ch in f['channels'].items():
             assert ch['serialization_format'] == 'cdr'
             assert ch['type_description_hash'].startswith('RIHS01_')
@@ -94,12 +99,28 @@ def writer_bags(tmp_path_factory):
             'folder': write_sample(d / 'folder', folder=True),
             'zstd folder': write_sample(d / 'zstd', folder=True, compression='zstd'),
             'empty': write_sample(d / 'empty.mcap', n=0),
+            'split': write_sample(d / 'split', n=400, folder=True, chunk_size=1024,
+                                  max_bag_size=4096),
             'recovered': d / 'recovered.mcap'}
 
 
-@pytest.mark.parametrize('kind', ['file', 'folder', 'zstd folder', 'empty', 'recovered'])
+@pytest.mark.parametrize('kind', ['file', 'folder', 'zstd folder', 'empty', 'recovered',
+                                  'split'])
 def test_writer_bags_follow_rosbag2s_rules(writer_bags, kind):
     check_ours(writer_bags[kind])
+
+
+def test_a_split_bag_lists_every_file(writer_bags):
+    meta = yaml.safe_load((writer_bags['split'] / 'metadata.yaml').read_text())[
+        'rosbag2_bagfile_information']
+    names = sorted((p.name for p in writer_bags['split'].glob('*.mcap')),
+                   key=lambda n: int(n.rsplit('_', 1)[1].split('.')[0]))
+    assert len(names) >= 3 and meta['relative_file_paths'] == names
+    assert [f['path'] for f in meta['files']] == names
+    assert sum(f['message_count'] for f in meta['files']) == meta['message_count'] == 400
+    starts = [f['starting_time']['nanoseconds_since_epoch'] for f in meta['files']]
+    assert starts == sorted(starts) and starts[0] == meta['starting_time'][
+        'nanoseconds_since_epoch']
 
 
 @pytest.mark.parametrize('folder', [False, True])

@@ -176,18 +176,51 @@ QOS_NAMES = {
 
 
 def qos_profile(reliability: str = 'reliable', durability: str = 'volatile',
-                depth: int = 10) -> dict[str, Any]:
+                depth: int = 10, history: str = 'keep_last',
+                deadline: dict[str, int] | None = None, lifespan: dict[str, int] | None = None,
+                liveliness: str = 'automatic',
+                liveliness_lease_duration: dict[str, int] | None = None,
+                avoid_ros_namespace_conventions: bool = False) -> dict[str, Any]:
     """One offered QoS profile as rosbag2 writes it at metadata version 9
-    (``rosbag2_storage/src/rosbag2_storage/qos.cpp``): keys in its order, policies by name,
-    durations as ``{sec, nsec}``."""
-    if reliability not in ('reliable', 'best_effort'):
-        raise BagError(f'reliability must be reliable or best_effort, got {reliability!r}')
-    if durability not in ('volatile', 'transient_local'):
-        raise BagError(f'durability must be volatile or transient_local, got {durability!r}')
-    return {'history': 'keep_last', 'depth': int(depth), 'reliability': reliability,
-            'durability': durability, 'deadline': dict(INFINITE), 'lifespan': dict(INFINITE),
-            'liveliness': 'automatic', 'liveliness_lease_duration': dict(INFINITE),
-            'avoid_ros_namespace_conventions': False}
+    (``rosbag2_storage/src/rosbag2_storage/qos.cpp``): keys in its order, policies by name
+    (`QOS_NAMES`), durations as ``{sec, nsec}`` (default: infinite). A profile read from
+    the ROS graph has history ``unknown`` and depth 0, as Jazzy records them too."""
+    policies = {'history': history, 'reliability': reliability, 'durability': durability,
+                'liveliness': liveliness}
+    for key, value in policies.items():
+        if value not in QOS_NAMES[key].values():
+            raise BagError(f'{key} must be one of {sorted(set(QOS_NAMES[key].values()))}, '
+                           f'got {value!r}')
+    if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
+        raise BagError(f'depth must be an integer >= 0, got {depth!r}')
+
+    def duration(d: dict[str, int] | None) -> dict[str, int]:
+        return dict(INFINITE) if d is None else {'sec': int(d['sec']), 'nsec': int(d['nsec'])}
+
+    return {'history': history, 'depth': int(depth), 'reliability': reliability,
+            'durability': durability, 'deadline': duration(deadline),
+            'lifespan': duration(lifespan), 'liveliness': liveliness,
+            'liveliness_lease_duration': duration(liveliness_lease_duration),
+            'avoid_ros_namespace_conventions': bool(avoid_ros_namespace_conventions)}
+
+
+def adapt_offer(profiles: list[dict[str, Any]]) -> dict[str, Any]:
+    """The profile a player offers for a topic recorded with ``profiles``, by rosbag2's rule
+    (``Rosbag2QoS::adapt_offer_to_recorded_offers``): when every recorded profile agrees on
+    the policies that decide compatibility (reliability, durability, deadline, liveliness
+    and its lease), that profile; otherwise, or with none recorded, the default (reliable,
+    volatile). Depth: 1 for a transient-local topic (the last value, as the system latches),
+    else 100 (rosbag2 takes 10; a replay at a high rate should not drop)."""
+    keys = ('reliability', 'durability', 'deadline', 'liveliness', 'liveliness_lease_duration')
+    base = qos_profile()
+    if profiles and all(all(p.get(k) == profiles[0].get(k) for k in keys) for p in profiles):
+        base.update({k: profiles[0][k] for k in keys if k in profiles[0]})
+    if base['reliability'] not in ('reliable', 'best_effort'):
+        base['reliability'] = 'reliable'
+    if base['durability'] not in ('volatile', 'transient_local'):
+        base['durability'] = 'volatile'
+    base['depth'] = 1 if base['durability'] == 'transient_local' else 100
+    return base
 
 
 def qos_yaml(profiles: list[dict[str, Any]]) -> str:
@@ -226,46 +259,111 @@ class TopicInfo:
 
 
 @dataclass
+class FileInfo:
+    """One file of a bag folder, for ``metadata.yaml``'s ``files``."""
+    path: Path
+    start_ns: int | None = None
+    end_ns: int | None = None
+    count: int = 0
+
+    def metadata(self) -> dict[str, Any]:
+        start = self.start_ns or 0
+        return {'path': self.path.name,
+                'starting_time': {'nanoseconds_since_epoch': int(start)},
+                'duration': {'nanoseconds': int((self.end_ns or start) - start)},
+                'message_count': self.count}
+
+
+#: rosbag2_storage_mcap's ``get_minimum_split_file_size``, bytes.
+MIN_SPLIT_SIZE = 1024
+
+
+@dataclass
 class BagWriter:
-    """Writes one MCAP file as rosbag2 does.
+    """Writes one MCAP file, or a bag folder of split files, as rosbag2 does.
 
     :param path: the ``.mcap`` file, or with ``folder=True`` the bag folder to create
-        (holding ``<name>_0.mcap`` and ``metadata.yaml``).
+        (holding ``<name>_0.mcap``, ``<name>_1.mcap``... and ``metadata.yaml``).
     :param compression: ``'none'`` or ``'zstd'`` (chunk compression).
     :param chunk_size: bytes per chunk; a killed writer loses at most the open chunk.
+    :param max_bag_size: with a folder, start a new file once the current one holds at
+        least this many bytes (0: never; else >= `MIN_SPLIT_SIZE`), as rosbag2's
+        ``max_bagfile_size``.
+    :param max_bag_duration: with a folder, start a new file with the first message more
+        than this many seconds after the current file's first (0: never), as rosbag2's
+        ``max_bagfile_duration``.
+
+    Each finished file ends with the Metadata record of the bag so far (as rosbag2's
+    ``switch_to_next_storage`` updates it before opening the next); ``metadata.yaml``,
+    written by `close`, lists every file.
     """
 
     path: Path
     compression: str = 'none'
     chunk_size: int = 256 * 1024
     folder: bool = False
+    max_bag_size: int = 0
+    max_bag_duration: float = 0.0
     topics: dict[str, TopicInfo] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.path = Path(self.path)
         if self.compression not in ('none', 'zstd'):
             raise BagError(f"compression must be 'none' or 'zstd', got {self.compression!r}")
+        if self.max_bag_size < 0 or self.max_bag_duration < 0:
+            raise BagError('max_bag_size and max_bag_duration must be >= 0 (0: no splitting)')
+        if 0 < self.max_bag_size < MIN_SPLIT_SIZE:
+            raise BagError(f'max_bag_size must be 0 or >= {MIN_SPLIT_SIZE} bytes, got '
+                           f'{self.max_bag_size}')
+        if (self.max_bag_size or self.max_bag_duration) and not self.folder:
+            raise BagError('splitting (max_bag_size, max_bag_duration) writes a bag folder: '
+                           'set folder')
         if self.folder:
             if self.path.exists():
                 raise BagError(f'{self.path} exists already')
             self.path.mkdir(parents=True)
-            self.file_path = self.path / f'{self.path.name}_0.mcap'
-        else:
-            if self.path.suffix != '.mcap':
-                raise BagError(f'{self.path}: a bag file must end in .mcap')
-            self.file_path = self.path
-        try:
-            self._f: IO[bytes] = open(self.file_path, 'xb' if self.folder else 'wb')
-        except OSError as err:
-            raise BagError(f'cannot write {self.file_path}: {err.strerror}') from None
-        self._w = Writer(self._f, chunk_size=self.chunk_size, compression=(
-            CompressionType.ZSTD if self.compression == 'zstd' else CompressionType.NONE))
-        self._w.start(profile='ros2', library='omni_msgs_util')
-        self._schemas: dict[str, int] = {}
+        elif self.path.suffix != '.mcap':
+            raise BagError(f'{self.path}: a bag file must end in .mcap')
+        self._schema_text: dict[str, str] = {}
+        self.files: list[FileInfo] = []
         self.start_ns: int | None = None
         self.end_ns: int | None = None
         self.count = 0
         self._closed = False
+        self._open_file()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def file_path(self) -> Path:
+        """The file being written."""
+        return self.files[-1].path
+
+    def _open_file(self) -> None:
+        path = self.path / f'{self.path.name}_{len(self.files)}.mcap' if self.folder \
+            else self.path
+        try:
+            self._f: IO[bytes] = open(path, 'xb' if self.folder else 'wb')
+        except OSError as err:
+            raise BagError(f'cannot write {path}: {err.strerror}') from None
+        self.files.append(FileInfo(path))
+        self._w = Writer(self._f, chunk_size=self.chunk_size, compression=(
+            CompressionType.ZSTD if self.compression == 'zstd' else CompressionType.NONE))
+        self._w.start(profile='ros2', library='omni_msgs_util')
+        self._schemas: dict[str, int] = {}
+        for info in self.topics.values():  # every topic again, as rosbag2 re-creates them
+            info.channel_id = self._register(info)
+
+    def _register(self, info: TopicInfo) -> int:
+        if info.type not in self._schemas:
+            self._schemas[info.type] = self._w.register_schema(
+                name=info.type, encoding='ros2msg', data=self._schema_text[info.type].encode())
+        return self._w.register_channel(topic=info.name, message_encoding='cdr',
+                                        schema_id=self._schemas[info.type],
+                                        metadata={'offered_qos_profiles': qos_yaml(info.qos),
+                                                  'topic_type_hash': type_hash(info.type)})
 
     def add_topic(self, name: str, type_name: str,
                   qos: list[dict[str, Any]] | None = None) -> None:
@@ -275,22 +373,31 @@ class BagWriter:
             return
         pkg, short = split_type(type_name)
         full = f'{pkg}/msg/{short}'
-        if full not in self._schemas:
-            self._schemas[full] = self._w.register_schema(
-                name=full, encoding='ros2msg', data=compose_schema(full).encode())
-        qos = list(qos) if qos is not None else [qos_profile()]
-        cid = self._w.register_channel(topic=name, message_encoding='cdr',
-                                       schema_id=self._schemas[full],
-                                       metadata={'offered_qos_profiles': qos_yaml(qos),
-                                                 'topic_type_hash': type_hash(full)})
-        self.topics[name] = TopicInfo(name, full, qos, 0, cid)
+        if full not in self._schema_text:
+            self._schema_text[full] = compose_schema(full)
+        info = TopicInfo(name, full, list(qos) if qos is not None else [qos_profile()])
+        info.channel_id = self._register(info)
+        self.topics[name] = info
+
+    def _should_split(self, log_time_ns: int) -> bool:
+        cur = self.files[-1]
+        if cur.count == 0:
+            return False
+        if self.max_bag_size and self._f.tell() >= self.max_bag_size:
+            return True
+        return bool(self.max_bag_duration) and \
+            log_time_ns - cur.start_ns > self.max_bag_duration * 1e9
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
         """Append one serialized (CDR) message; raises BagError when the disk refuses."""
         info = self.topics[topic]
+        log_time_ns = int(log_time_ns)
         try:
-            self._w.add_message(channel_id=info.channel_id, log_time=int(log_time_ns),
+            if self._should_split(log_time_ns):
+                self._finish_file()
+                self._open_file()
+            self._w.add_message(channel_id=info.channel_id, log_time=log_time_ns,
                                 data=bytes(data), publish_time=int(publish_time_ns
                                                                   if publish_time_ns is not None
                                                                   else log_time_ns),
@@ -299,9 +406,11 @@ class BagWriter:
             raise BagError(f'cannot write {self.file_path}: {err.strerror}') from None
         info.count += 1
         self.count += 1
-        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns,
-                                                                       log_time_ns)
-        self.end_ns = log_time_ns if self.end_ns is None else max(self.end_ns, log_time_ns)
+        for span in (self, self.files[-1]):
+            span.start_ns = log_time_ns if span.start_ns is None else min(span.start_ns,
+                                                                           log_time_ns)
+            span.end_ns = log_time_ns if span.end_ns is None else max(span.end_ns, log_time_ns)
+        self.files[-1].count += 1
 
     def flush(self) -> None:
         self._f.flush()
@@ -309,9 +418,9 @@ class BagWriter:
 
     def metadata(self) -> dict[str, Any]:
         """The bag's BagMetadata map, every key of version 9 in the order of
-        ``convert<BagMetadata>::encode`` (``rosbag2_storage/yaml.hpp``); `close` writes it
-        bare into the MCAP record and under ``rosbag2_bagfile_information`` into
-        ``metadata.yaml``."""
+        ``convert<BagMetadata>::encode`` (``rosbag2_storage/yaml.hpp``); each file ends
+        with it bare in its MCAP record, and `close` writes it under
+        ``rosbag2_bagfile_information`` into ``metadata.yaml``."""
         start = self.start_ns or 0
         duration = (self.end_ns or start) - start
         return {
@@ -325,26 +434,25 @@ class BagWriter:
                                     'type_description_hash': type_hash(t.type)},
                  'message_count': t.count} for t in self.topics.values()],
             'compression_format': '', 'compression_mode': '',
-            'relative_file_paths': [self.file_path.name],
-            'files': [{'path': self.file_path.name,
-                       'starting_time': {'nanoseconds_since_epoch': int(start)},
-                       'duration': {'nanoseconds': int(duration)},
-                       'message_count': self.count}],
+            'relative_file_paths': [f.path.name for f in self.files],
+            'files': [f.metadata() for f in self.files],
             'custom_data': {}, 'ros_distro': 'jazzy'}
+
+    def _finish_file(self) -> None:
+        self._w.add_metadata('rosbag2', {
+            'serialized_metadata': yaml.safe_dump(self.metadata(), sort_keys=False)})
+        self._w.finish()
+        self._f.close()
 
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
-        meta = self.metadata()
         try:
-            self._w.add_metadata('rosbag2', {
-                'serialized_metadata': yaml.safe_dump(meta, sort_keys=False)})
-            self._w.finish()
-            self._f.close()
+            self._finish_file()
             if self.folder:
                 (self.path / 'metadata.yaml').write_text(yaml.safe_dump(
-                    {'rosbag2_bagfile_information': meta}, sort_keys=False))
+                    {'rosbag2_bagfile_information': self.metadata()}, sort_keys=False))
         except OSError as err:
             raise BagError(f'cannot finish {self.file_path}: {err.strerror}') from None
 
@@ -412,6 +520,15 @@ def read_messages(path: str | Path, topics: Iterable[str] | None = None,
             return  # the cut: everything before it has been yielded
 
 
+def channel_qos(metadata: dict[str, str]) -> list[dict[str, Any]]:
+    """The offered QoS profiles of an MCAP channel's metadata (version-9 form); [] when
+    there are none or they do not parse (a player then offers its default)."""
+    try:
+        return parse_qos(metadata.get('offered_qos_profiles', ''))
+    except BagError:
+        return []
+
+
 def bag_summary(path: str | Path) -> dict[str, Any]:
     """Topics with types and counts, start, end and duration (as ``ros2 bag info``)."""
     return bag_contents(path)[0]
@@ -438,7 +555,8 @@ def bag_contents(path: str | Path) -> tuple[dict[str, Any], dict[str, tuple[str,
         sc = summary.schemas.get(ch.schema_id)
         topics.append({'name': ch.topic, 'type': sc.name if sc else '',
                        'count': int(st.channel_message_counts.get(cid, 0)),
-                       'serialization_format': ch.message_encoding})
+                       'serialization_format': ch.message_encoding,
+                       'offered_qos_profiles': channel_qos(ch.metadata)})
     figures = {'file': str(f), 'size_bytes': f.stat().st_size, 'messages': st.message_count,
                'start_ns': st.message_start_time, 'end_ns': st.message_end_time,
                'duration_s': (st.message_end_time - st.message_start_time) * 1e-9,

@@ -23,7 +23,7 @@ import sqlite3
 import tempfile
 from collections.abc import Iterable, Iterator
 from contextlib import closing
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +39,8 @@ class RecordedTopic:
     type: str
     count: int = 0
     serialization_format: str = 'cdr'
+    #: the offered QoS profiles recorded with the topic (version-9 form, `bag.parse_qos`)
+    qos: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _split_index(p: Path) -> tuple[int, str]:
@@ -134,9 +136,12 @@ class RecordedBag:
         return recorded
 
     def _add(self, name: str, type_name: str, count: int, fmt: str,
-             start: int | None, end: int | None) -> None:
+             start: int | None, end: int | None,
+             qos: list[dict[str, Any]] | None = None) -> None:
         name = self.topic_name(name)
         t = self.topics.setdefault(name, RecordedTopic(name, type_name, 0, fmt))
+        if qos and not t.qos:
+            t.qos = qos
         t.count += count
         self.count += count
         if start is not None and count:
@@ -149,7 +154,7 @@ class RecordedBag:
             self._file_topics[f] = {t['name'] for t in s['topics']}
             for t in s['topics']:
                 self._add(t['name'], t['type'], t['count'], t['serialization_format'],
-                          s['start_ns'], s['end_ns'])
+                          s['start_ns'], s['end_ns'], t['offered_qos_profiles'])
             self.chunks += s['chunks']
             for name, enc_text in schemas.items():
                 self._schemas.setdefault(name, enc_text)
@@ -162,10 +167,18 @@ class RecordedBag:
             stats = {r[0]: r[1:] for r in con.execute(
                 'SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages '
                 'GROUP BY topic_id')}
-            for tid, name, type_name, fmt in con.execute(
-                    'SELECT id, name, type, serialization_format FROM topics ORDER BY id'):
+            columns = {r[1] for r in con.execute('PRAGMA table_info(topics)')}
+            qos_column = 'offered_qos_profiles' if 'offered_qos_profiles' in columns \
+                else "''"
+            for tid, name, type_name, fmt, qos_text in con.execute(
+                    f'SELECT id, name, type, serialization_format, {qos_column} FROM topics '
+                    'ORDER BY id'):
                 n, lo, hi = stats.get(tid, (0, None, None))
-                self._add(name, type_name, n, fmt, lo, hi)
+                try:
+                    qos = bag.parse_qos(qos_text or '')
+                except BagError:
+                    qos = []
+                self._add(name, type_name, n, fmt, lo, hi, qos)
             if 'message_definitions' in tables:
                 for type_name, enc, text in con.execute(
                         'SELECT topic_type, encoding, encoded_message_definition '
