@@ -59,6 +59,32 @@ def test_the_distribution_mixes_kinds_headings_and_stops_within_its_ranges():
     assert d.draw(5) == d.draw(5)
 
 
+def test_planner_like_paths_blend_corners_along_the_tangent():
+    d = ReferenceDistribution(max_yaw_rate=2.5, planner_share=0.3)
+    plain = ReferenceDistribution(max_yaw_rate=2.5)
+    trajs = [d.draw(seed) for seed in range(40)]
+    planner = [tr for tr in trajs if tr.kind == 'waypoints' and not tr.stop_at_waypoints]
+    assert 4 <= len(planner) <= 20, len(planner)
+    for tr in planner:
+        assert tr.heading.mode == 'tangent' and 0.1 <= tr.corner_radius <= 0.4
+        assert 4 <= len(tr.points) <= 9
+        t = np.linspace(0.0, tr.duration, 4001)
+        ref = tr.sample(t)
+        speed = np.hypot(*ref.velocity[:, :2].T)
+        assert speed.max() <= 0.75 + 1e-9
+        assert np.hypot(*ref.acceleration[:, :2].T).max() <= d.max_accel * (1 + 1e-6)
+    # turning in a blended corner is faster than the other draws may turn
+    assert max(np.abs(tr.sample(np.linspace(0.0, tr.duration, 4001)).velocity[:, 2]).max()
+               for tr in planner) > d.max_yaw_rate
+    # the option off, a seed's reference is what it was: no random number is drawn for it
+    assert [plain.draw(s) for s in range(12)] == \
+        [ReferenceDistribution(max_yaw_rate=2.5, planner_share=0.0).draw(s) for s in range(12)]
+    assert not any(tr.kind == 'waypoints' and not tr.stop_at_waypoints
+                   for tr in (plain.draw(s) for s in range(40)))
+    with pytest.raises(ValueError, match='planner_share'):
+        ReferenceDistribution(stop_share=0.8, planner_share=0.3)
+
+
 def test_references_differ_between_episodes_and_robots_and_seeds_stay_for_training():
     assert TRAIN_SEED_END <= VALIDATION_SEED_START < min(VALIDATION_SEEDS)
     assert max(VALIDATION_SEEDS) < EVAL_SEED_MIN

@@ -21,6 +21,14 @@ resample=True)``). The ranges (all fields, defaults below) are those of the issu
   rest at every waypoint (heading constant or a rate profile: the tangent would jump at a
   stop); the others are ``'random'`` (`omni_sim.paths.RandomSmooth`, ``duration`` s,
   within ``extent`` of the start, its seed the draw's seed);
+* planner-like paths (option, ``planner_share``, default 0): that share of the references
+  are ``'waypoints'`` polylines of 3 to 8 legs (0.3 to 1.5 m each) with blended corners
+  (``corner_radius`` drawn in (0.1, 0.4) m, each corner at ``sqrt(max_accel r)`` at most),
+  speed limit at most `TANGENT_SPEED_MAX`, heading along the tangent plus an offset drawn
+  in [-pi, pi), as a global planner's path followed by a robot facing its way. The yaw
+  rate in a corner, v / r, reaches 2-4 rad/s: past ``max_yaw_rate``, which bounds the
+  other draws. With 0 no draw consumes a random number for it, so every seed gives the
+  reference it gave before the option;
 * every draw is feasible for the default robot (`omni_sim.feasibility`); a draw that is
   not is replaced by the next draw of the same seeded generator.
 
@@ -84,6 +92,8 @@ class ReferenceDistribution:
     :param duration: a random-smooth reference's duration (with its 2 s ramps), s.
     :param extent: largest distance from the start, m.
     :param stop_share: share of the references that stop at every waypoint (0 to 1).
+    :param planner_share: share of planner-like paths: blended corners, heading along the
+        tangent (0 to 1, and at most 1 - ``stop_share``).
     :param start_offset: largest start position offset from the reference, m.
     :param start_heading_offset: largest start heading offset, rad.
     """
@@ -97,6 +107,7 @@ class ReferenceDistribution:
     stop_share: float = 0.25
     start_offset: float = 0.5
     start_heading_offset: float = 0.5
+    planner_share: float = 0.0
 
     def __post_init__(self) -> None:
         lim = self.speed_limits
@@ -114,6 +125,10 @@ class ReferenceDistribution:
         _finite('stop_share', self.stop_share, nonneg=True)
         if self.stop_share > 1.0:
             raise ValueError(f'stop_share must be in [0, 1], got {self.stop_share!r}')
+        _finite('planner_share', self.planner_share, nonneg=True)
+        if self.stop_share + self.planner_share > 1.0:
+            raise ValueError(f'planner_share must be in [0, 1 - stop_share], got '
+                             f'{self.planner_share!r} with stop_share {self.stop_share!r}')
         if self.duration <= 4.0:
             raise ValueError(f'duration must exceed 4 s (two 2 s ramps), got {self.duration!r}')
 
@@ -137,7 +152,18 @@ class ReferenceDistribution:
         rng = np.random.default_rng([int(seed), 1])
         for _ in range(_MAX_TRIES):
             v_max = float(rng.uniform(*self.speed_limits))
-            stops = bool(rng.random() < self.stop_share)
+            if self.planner_share > 0.0:  # no draw otherwise: old seeds, old references
+                u = float(rng.random())
+                if u >= 1.0 - self.planner_share:
+                    try:
+                        traj = self._planner_path(rng, min(v_max, TANGENT_SPEED_MAX))
+                        check_feasible(traj)
+                    except ValueError:
+                        continue
+                    return traj
+                stops = u < self.stop_share
+            else:
+                stops = bool(rng.random() < self.stop_share)
             modes = ('constant', 'rate') if stops else HEADING_CHOICES
             mode = modes[int(rng.integers(0, len(modes)))]
             heading = self._heading(rng, mode)
@@ -186,6 +212,23 @@ class ReferenceDistribution:
         accel = float(rng.uniform(0.3, 1.0)) * self.max_accel
         return make_trajectory('waypoints', points=tuple(points), max_speed=v_max,
                                max_accel=accel, stop_at_waypoints=True, heading=heading)
+
+    def _planner_path(self, rng: np.random.Generator, v_max: float) -> PlanarTrajectory:
+        points = [(0.0, 0.0)]
+        for _ in range(int(rng.integers(3, 9))):
+            for _ in range(20):  # a leg that stays within extent
+                ang, length = rng.uniform(0.0, 2.0 * math.pi), rng.uniform(0.3, 1.5)
+                p = (points[-1][0] + length * math.cos(ang),
+                     points[-1][1] + length * math.sin(ang))
+                if math.hypot(*p) <= self.extent:
+                    points.append(p)
+                    break
+        accel = float(rng.uniform(0.3, 1.0)) * self.max_accel
+        radius = float(rng.uniform(0.1, 0.4))
+        offset = float(rng.uniform(-math.pi, math.pi))
+        return make_trajectory('waypoints', points=tuple(points), max_speed=v_max,
+                               max_accel=accel, corner_radius=radius,
+                               heading={'mode': 'tangent', 'value': offset})
 
     def start_offset_draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """Start pose offsets ``(n, 3)`` (x, y in m, phi in rad), uniform in the disc of
