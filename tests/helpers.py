@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -14,6 +16,22 @@ from omni_msgs_util import topics
 from omni_msgs_util.topics import LATCHED
 
 RELIABLE = topics.reliable(100)  # deeper than the nodes' queues: a probe misses nothing
+
+
+#: The PATH of a plain shell: the virtualenv's bin is not on it (the README types the
+#: commands with their ``.venv/bin/`` prefix).
+PLAIN_PATH = '/usr/bin:/bin'
+
+
+def plain_shell_env() -> dict[str, str]:
+    """What a user's shell holds after `make demo`: a plain PATH, HOME, DDS on loopback and
+    this test session's domain (conftest). No AMENT_PREFIX_PATH (only the Makefile exports
+    it), no PYTHONPATH, no VIRTUAL_ENV."""
+    env = {'PATH': PLAIN_PATH, 'HOME': os.environ.get('HOME', '/'),
+           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    if 'ROS_DOMAIN_ID' in os.environ:
+        env['ROS_DOMAIN_ID'] = os.environ['ROS_DOMAIN_ID']
+    return env
 
 
 def params(**values) -> list[Parameter]:

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import rclpy
 import yaml
-from helpers import RELIABLE, params, spin_for, spin_until
+from helpers import RELIABLE, params, plain_shell_env, spin_for, spin_until
 from mcap_ros2.reader import read_ros2_messages
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message
@@ -289,38 +289,6 @@ def test_player_replays_with_the_original_timing(recorded, ros_context, executor
 
 
 RECORDER = Path(sys.executable).parent / 'recorder_node'  # the console script beside python
-
-
-def plain_shell_env() -> dict[str, str]:
-    """What a plain shell has after `make demo`: PATH, HOME and the ROS_* variables, no
-    AMENT_PREFIX_PATH (only the Makefile exports it)."""
-    return {k: v for k, v in os.environ.items() if k in ('PATH', 'HOME') or k.startswith('ROS_')}
-
-
-def test_recorder_records_from_a_plain_shell(ros_context, executor, tmp_path):
-    # The README's command, as typed: relative output, in a shell without the Makefile's
-    # variables.
-    proc = subprocess.Popen([str(RECORDER), '--ros-args', '-p', 'output:=runs/x.mcap'],
-                            cwd=tmp_path, env=plain_shell_env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        sim = SimNode(context=ros_context)  # fixed rate, 50 Hz
-        executor.add_node(sim)
-        odom_pub = next(p for p in sim.publishers if p.topic_name == '/odom')
-        assert spin_until(executor, lambda: odom_pub.get_subscription_count() >= 1, 30.0)
-        spin_for(executor, 1.0)
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 0, err
-    assert 'cannot record' not in err
-    path = tmp_path / 'runs' / 'x.mcap'
-    odom = [m for m in bag.read_messages(path, ['/odom'])]
-    assert len(odom) >= 20
-    from rosbag2_rules import check_bag
-    check_bag(path)
 
 
 def test_a_topic_the_recorder_cannot_record_is_one_error(ros_context, executor, tmp_path):

@@ -25,9 +25,14 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from omni_msgs_util.recorder_node import RecorderNode
+
 from .setups import NodeSpec, nodes
 
 SPIN_PERIOD = 0.01  # s an executor waits for work per spin_once
+#: s a recorder spins alone on close, after the other nodes are gone, to take what they
+#: sent last (still in its subscriptions' queues).
+RECORDER_DRAIN = 0.1
 
 
 def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float = 10.0,
@@ -159,10 +164,20 @@ class Runner:
 
     def close(self) -> None:
         """Destroy the nodes (last built first, then any other node the executor spins), the
-        executor and the context; idempotent."""
+        executor and the context; idempotent. Recorders go last: once the other nodes are
+        destroyed they spin alone for `RECORDER_DRAIN` s, so that a bag holds what was
+        published up to the end (also after Ctrl-C)."""
         others = [] if self.executor is None else \
             [n for n in self.executor.get_nodes() if n not in self.nodes]
-        for node in list(reversed(self.nodes)) + others:
+        ordered = list(reversed(self.nodes)) + others
+        recorders = [n for n in ordered if isinstance(n, RecorderNode)]
+        for node in [n for n in ordered if n not in recorders]:
+            if self.executor is not None:
+                self.executor.remove_node(node)
+            node.destroy_node()
+        if recorders and self.context is not None and self.context.ok():
+            spin_for(self.executor, RECORDER_DRAIN)
+        for node in recorders:
             if self.executor is not None:
                 self.executor.remove_node(node)
             node.destroy_node()

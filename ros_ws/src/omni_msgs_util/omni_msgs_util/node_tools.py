@@ -81,8 +81,10 @@ def ensure(condition: bool, name: str, message: str) -> None:
         raise ParameterError(f"parameter '{name}': {message}")
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Create the node and spin it until shutdown (the Jazzy pattern).
+def run_node(factory: Callable[[], Node], args: list[str] | None = None,
+             until: Callable[[Node], bool] | None = None) -> int:
+    """Create the node and spin it until shutdown (the Jazzy pattern), or until
+    ``until(node)`` holds.
 
     A `ValueError` from the node's constructor (bad parameter) is printed and gives
     exit status 2.
@@ -99,7 +101,11 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
         except ValueError as err:
             print(f'error: {err}', file=sys.stderr)
             return 2
-        rclpy.spin(node)
+        if until is None:
+            rclpy.spin(node)
+        else:
+            while rclpy.ok() and not until(node):
+                rclpy.spin_once(node, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

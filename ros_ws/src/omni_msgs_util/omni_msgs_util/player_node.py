@@ -7,12 +7,20 @@ Messages go out in log-time order, spaced by their recorded log times divided by
 so that nodes with ``use_sim_time`` follow the replay. Latched topics of the system
 (``/reference_path``, ``/episode_start``, see `topics.LATCHED_NAMES`) are republished
 latched.
+
+The first message waits for a subscriber (``wait_for_subscribers`` s at most): discovery
+between processes takes up to a few seconds, and what a publisher sends before it is
+matched with a subscriber never reaches that subscriber, so a player started beside
+running nodes would otherwise lose the start of the bag. Started by `main`, the node ends
+once the bag is played (unless ``loop``) and its subscribers have acknowledged it, as
+``ros2 bag play`` does.
 """
 
 from __future__ import annotations
 
 import time
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
@@ -20,6 +28,9 @@ from . import bag, topics
 from . import conversions as conv
 from .node_tools import ParameterError, check_no_unknown_parameters, declare, ensure, run_node
 from .recorder_node import message_class
+
+#: s after the last message that `PlayerNode.finished` waits at most for acknowledgements.
+ACK_TIMEOUT = 2.0
 
 
 class PlayerNode(Node):
@@ -37,6 +48,9 @@ class PlayerNode(Node):
         publish_clock = declare(self, 'publish_clock', False, 'publish /clock with bag time')
         clock_rate = declare(self, 'clock_rate_hz', 100.0, '/clock rate, Hz')
         names = declare(self, 'topics', [''], 'topics to play (default: all)')
+        wait = declare(self, 'wait_for_subscribers', 5.0,
+                       's to wait at most for a subscriber before the first message')
+        ensure(wait >= 0, 'wait_for_subscribers', 'must be >= 0')
         check_no_unknown_parameters(self, ('use_sim_time',))
         wanted = [t for t in names if t] or None
         try:
@@ -57,22 +71,55 @@ class PlayerNode(Node):
         self.published = 0
         self.loops = 0
         self.done = False
+        self.playing = False
         self._restart()
+        self._waiting_since = time.monotonic()
+        self._wait = wait
+        self._done_at = 0.0
+        self._wait_timer = self.create_timer(0.01, self._check_subscribers)
         self.create_timer(0.001, self._tick)
         if self._clock_pub is not None:
             self.create_timer(1.0 / clock_rate, self._publish_clock)
-        self.get_logger().info(f'playing {len(self.messages)} messages of {path} at x{self.rate}')
+        self.get_logger().info(f'playing {len(self.messages)} messages of {path} at x{self.rate}'
+                               + (f' once a subscriber is matched (at most {wait:g} s)'
+                                  if wait > 0 else ''))
 
     def _restart(self) -> None:
         self._i = 0
         self._bag_t0 = self.messages[0].log_time_ns
         self._wall_t0 = time.monotonic_ns()
 
+    def subscribers_matched(self) -> bool:
+        """Whether a played topic has a subscriber matched, and no topic a subscriber that
+        the graph knows but its publisher has not matched yet."""
+        pubs = list(self._pubs.values())
+        if self._clock_pub is not None:
+            pubs.append(self._clock_pub)
+        counts = [(p.get_subscription_count(), self.count_subscribers(p.topic_name))
+                  for p in pubs]
+        return any(m > 0 for m, _ in counts) and all(m >= known for m, known in counts)
+
     def bag_time_ns(self) -> int:
+        """The bag time being played (the first message's while waiting for subscribers)."""
+        if not self.playing:
+            return self._bag_t0
         return self._bag_t0 + int((time.monotonic_ns() - self._wall_t0) * self.rate)
 
+    def _check_subscribers(self) -> None:
+        """Start playing once a subscriber is matched or the wait is over."""
+        waited = time.monotonic() - self._waiting_since
+        if waited < self._wait and not self.subscribers_matched():
+            return
+        self.destroy_timer(self._wait_timer)
+        self.playing = True
+        self._restart()
+        if self._wait > 0:
+            self.get_logger().info(f'first message after {waited:.2f} s ('
+                                   + ('subscribers matched)' if waited < self._wait
+                                      else 'no subscriber matched)'))
+
     def _tick(self) -> None:
-        if self.done:
+        if self.done or not self.playing:
             return
         now = self.bag_time_ns()
         while self._i < len(self.messages) and self.messages[self._i].log_time_ns <= now:
@@ -86,7 +133,17 @@ class PlayerNode(Node):
                 self._restart()
             else:
                 self.done = True
+                self._done_at = time.monotonic()
                 self.get_logger().info(f'played {self.published} messages')
+
+    def finished(self) -> bool:
+        """Whether the bag is played (not looping) and delivered: every reliable subscriber
+        matched has acknowledged every message, or `ACK_TIMEOUT` s have passed."""
+        if not self.done:
+            return False
+        if time.monotonic() - self._done_at > ACK_TIMEOUT:
+            return True
+        return all(p.wait_for_all_acked(Duration()) for p in self._pubs.values())
 
     def _publish_clock(self) -> None:
         if not self.done:
@@ -95,7 +152,8 @@ class PlayerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(PlayerNode, args)
+    """Play the bag; exit status 0 once it is played and delivered (or on Ctrl-C)."""
+    return run_node(PlayerNode, args, until=PlayerNode.finished)
 
 
 if __name__ == '__main__':

@@ -75,6 +75,7 @@ class RecorderNode(Node):
             raise ParameterError(f"parameter 'output': {err}") from None
         self.received = dict.fromkeys(self.wanted, 0)
         self.failed: str | None = None
+        self.closed = False
         self._subs = {}
         self._subscribe_known()
         self.create_timer(0.5, self._discover)
@@ -114,7 +115,7 @@ class RecorderNode(Node):
                 self._subscribe(topic, SYSTEM_TOPICS[topic])
 
     def _discover(self) -> None:
-        if self.failed:
+        if self.failed or self.closed:
             return
         missing = [t for t in self.wanted if t not in self._subs]
         if not missing:
@@ -124,7 +125,7 @@ class RecorderNode(Node):
                 self._subscribe(name, types[0])
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
-        if self.failed:
+        if self.failed or self.closed:
             return
         receive = int(info.get('received_timestamp') or time.time_ns())
         send = int(info.get('source_timestamp') or receive)
@@ -136,7 +137,7 @@ class RecorderNode(Node):
         self.received[topic] += 1
 
     def _flush(self) -> None:
-        if self.failed:
+        if self.failed or self.closed:
             return
         try:
             self.writer.flush()
@@ -150,7 +151,9 @@ class RecorderNode(Node):
             rclpy.try_shutdown(context=self.context)
 
     def close(self) -> None:
-        """Finish the file (summary, metadata); safe to call twice."""
+        """Finish the file (summary, metadata); safe to call twice. What arrives later is
+        not recorded."""
+        self.closed = True
         try:
             self.writer.close()
         except bag.BagError as err:
