@@ -25,9 +25,16 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from omni_msgs_util.recorder_node import RecorderNode
+
 from .setups import NodeSpec, nodes
 
 SPIN_PERIOD = 0.01  # s an executor waits for work per spin_once
+#: s without a new message after which a recorder spinning alone on close, once the other
+#: nodes are gone, has taken what they sent last (still in its subscriptions' queues);
+#: it spins at most `RECORDER_DRAIN_MAX` s.
+RECORDER_DRAIN = 0.1
+RECORDER_DRAIN_MAX = 2.0
 
 
 def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float = 10.0,
@@ -159,10 +166,26 @@ class Runner:
 
     def close(self) -> None:
         """Destroy the nodes (last built first, then any other node the executor spins), the
-        executor and the context; idempotent."""
+        executor and the context; idempotent. Recorders go last: once the other nodes are
+        destroyed they spin alone until no message has come for `RECORDER_DRAIN` s, so that
+        a bag holds what was published up to the end (also after Ctrl-C)."""
         others = [] if self.executor is None else \
             [n for n in self.executor.get_nodes() if n not in self.nodes]
-        for node in list(reversed(self.nodes)) + others:
+        ordered = list(reversed(self.nodes)) + others
+        recorders = [n for n in ordered if isinstance(n, RecorderNode)]
+        for node in [n for n in ordered if n not in recorders]:
+            if self.executor is not None:
+                self.executor.remove_node(node)
+            node.destroy_node()
+        if recorders and self.context is not None and self.context.ok():
+            end = time.monotonic() + RECORDER_DRAIN_MAX
+            count, quiet_since = -1, time.monotonic()
+            while time.monotonic() < end and time.monotonic() - quiet_since < RECORDER_DRAIN:
+                spin_for(self.executor, 0.02)
+                now = sum(sum(r.received.values()) for r in recorders)
+                if now != count:
+                    count, quiet_since = now, time.monotonic()
+        for node in recorders:
             if self.executor is not None:
                 self.executor.remove_node(node)
             node.destroy_node()

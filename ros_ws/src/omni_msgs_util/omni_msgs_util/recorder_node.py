@@ -230,7 +230,7 @@ class RecorderNode(Node):
         self._subs[topic] = self.create_subscription(cls, topic, callback, request, raw=True)
 
     def _discover(self) -> None:
-        if self.failed:
+        if self.failed or self.writer.closed:
             return
         for topic, sub in list(self._subs.items()):  # a publisher this cannot match
             offered = self._offered(topic)
@@ -250,7 +250,7 @@ class RecorderNode(Node):
                 self._subscribe(name, types[0])
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
-        if self.failed:
+        if self.failed or self.writer.closed:  # what arrives after close is not recorded
             return
         receive = int(info.get('received_timestamp') or time.time_ns())
         send = int(info.get('source_timestamp') or receive)
@@ -279,7 +279,7 @@ class RecorderNode(Node):
                               profiles or [offered_profile(self._requests[topic])])
 
     def _flush(self) -> None:
-        if self.failed:
+        if self.failed or self.writer.closed:
             return
         try:
             self.writer.flush()
@@ -293,8 +293,9 @@ class RecorderNode(Node):
             rclpy.try_shutdown(context=self.context)
 
     def close(self) -> None:
-        """Finish the file (summary, metadata); safe to call twice. Subscribed topics that
-        got no message are listed too, with a count of 0."""
+        """Finish the file (summary, metadata); safe to call twice; what arrives later is
+        not recorded. Subscribed topics that got no message are listed too, with a count
+        of 0."""
         try:
             for topic in self._subs:
                 if topic not in self.writer.topics and not self.writer.closed:
