@@ -89,7 +89,7 @@ def writer_bags(tmp_path_factory):
     truncated = d / 'cut.mcap'
     whole = write_sample(d / 'whole.mcap', n=400, chunk_size=4096)
     truncated.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
-    assert bag.recover(truncated, d / 'recovered.mcap') > 0
+    assert bag.recover(truncated, d / 'recovered.mcap').messages > 0
     return {'file': whole,
             'folder': write_sample(d / 'folder', folder=True),
             'zstd folder': write_sample(d / 'zstd', folder=True, compression='zstd'),

@@ -264,7 +264,7 @@ def test_killed_recorder_leaves_a_bag_readable_up_to_its_last_chunk(ros_context,
     assert ticks == list(range(ticks[0], ticks[0] + len(saved)))
     assert published - ticks[-1] <= per_chunk + 20, (published, ticks[-1], per_chunk)
     out = tmp_path / 'recovered.mcap'
-    assert bag.recover(path, out) == len(saved)
+    assert bag.recover(path, out).messages == len(saved)
     with Reader(out) as reader:
         assert reader.message_count == len(saved)
 

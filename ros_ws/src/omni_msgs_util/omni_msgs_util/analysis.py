@@ -17,6 +17,11 @@ stamps each reference with the odometry it answers) within the last episode of t
 heading error, wheel-command statistics and the simulator's clipped and rejected
 command counts (from ``/diagnostics``); PNGs of the path against the reference, the error
 against time and the wheel commands go to ``--out``.
+
+A bag that is cut short or damaged makes ``info``, ``analyze`` and ``export`` stop with
+exit status 2 and a message naming the file and the damage (its summary and its chunks
+are checked by their CRCs); ``recover`` writes every message of each intact chunk into a
+complete bag and prints what it saved and which chunks it skipped, and why.
 """
 
 from __future__ import annotations
@@ -25,11 +30,13 @@ import argparse
 import csv
 import json
 import math
+import struct
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from mcap.exceptions import McapError
 from mcap.records import Schema
 from mcap_ros2.decoder import DecoderFactory
 
@@ -37,6 +44,19 @@ from .bag import BagError, recover
 from .bag_dir import RecordedBag
 
 NS = 1_000_000_000
+
+#: What mcap_ros2's decoder raises on CDR bytes that do not fit the definition: a read
+#: past the end (struct.error), a string that is not UTF-8 (UnicodeDecodeError, a
+#: ValueError) or an offset outside the data (RuntimeError, from its CdrReader.seek).
+CDR_ERRORS = (struct.error, ValueError, IndexError, RuntimeError)
+try:  # the rosidl parser that mcap_ros2 vendors raises exceptions of its own
+    from mcap_ros2._vendor.rosidl_adapter.parser import InvalidSpecification, InvalidValue
+    _PARSER_ERRORS: tuple[type[Exception], ...] = (InvalidSpecification, InvalidValue)
+except ImportError:
+    _PARSER_ERRORS = ()
+#: ...and on a definition text that does not parse: that parser's errors, and
+#: ValueError / KeyError / NotImplementedError from building the decoder.
+SCHEMA_ERRORS = (*_PARSER_ERRORS, McapError, ValueError, KeyError, NotImplementedError)
 
 
 class Decoder:
@@ -57,8 +77,20 @@ class Decoder:
                 raise BagError(f'no definition of {type_name}, in the bag or installed')
             schema = Schema(id=len(self._cache) + 1, name=type_name, encoding=found[0],
                             data=found[1].encode())  # the factory caches by id
-            self._cache[type_name] = self._factory.decoder_for('cdr', schema)
-        return self._cache[type_name](data)
+            try:
+                decoder = self._factory.decoder_for('cdr', schema)
+            except SCHEMA_ERRORS as err:
+                raise BagError(f'{self._bag.path}: the definition of {type_name} does not '
+                               f'parse ({type(err).__name__}: {err})') from None
+            if decoder is None:
+                raise BagError(f'{self._bag.path}: {type_name} is defined as '
+                               f'{found[0]!r}, not ros2msg')
+            self._cache[type_name] = decoder
+        try:
+            return self._cache[type_name](data)
+        except CDR_ERRORS as err:
+            raise BagError(f'{self._bag.path}: a {type_name} message does not decode '
+                           f'({type(err).__name__}: {err})') from None
 
 
 def _stamp(header: Any) -> int:
@@ -284,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in ('info', 'analyze', 'export'):
         sub.choices[name].add_argument(
             '--namespace', default='', help='read the topics under this namespace, e.g. /robot1')
-    p = sub.add_parser('recover', help='save the complete chunks of a truncated bag')
+    p = sub.add_parser('recover', help='save the intact chunks of a cut or damaged bag')
     p.add_argument('bag', type=Path)
     p.add_argument('output', type=Path)
     args = ap.parse_args(argv)
@@ -316,8 +348,7 @@ def main(argv: list[str] | None = None) -> int:
             for f in export_csv(args.bag, args.csv, args.namespace):
                 print(f)
         else:
-            n = recover(args.bag, args.output)
-            print(f'{n} messages saved to {args.output}')
+            print(recover(args.bag, args.output).report())
     except BagError as err:
         print(f'omni-bag: error: {err}', file=sys.stderr)
         return 2

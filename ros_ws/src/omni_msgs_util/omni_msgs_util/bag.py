@@ -24,27 +24,33 @@ the running interpreter's prefix and the prefix of the message package's Python 
 (`share_dirs`), so a plain shell finds those of the environment the project is
 installed in.
 
-A writer killed mid-run leaves every complete chunk readable; `recover` rewrites such a
-file into a complete one.
+Reading (`mcap_read` does the parsing) checks the summary section by the footer's CRC and
+each chunk by its own, so a damaged bag is a BagError naming the file and the damage, not
+wrong messages. A writer killed mid-run leaves every complete chunk readable; `recover`
+rewrites the intact chunks of a cut or damaged file (a flipped bit anywhere) into a
+complete one.
 """
 
 from __future__ import annotations
 
+import heapq
 import importlib.util
+import mmap
 import os
 import re
 import sys
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 import yaml
-from mcap.exceptions import McapError
-from mcap.reader import make_reader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, ChunkIndex, Schema
+from mcap.summary import Summary
 from mcap.writer import CompressionType, Writer
+
+from . import mcap_read
 
 PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
               'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'}
@@ -190,16 +196,26 @@ def qos_profile(reliability: str = 'reliable', durability: str = 'volatile',
             'avoid_ros_namespace_conventions': False}
 
 
+# libyaml's safe loader and dumper where PyYAML has them (the same documents, several times
+# faster: a recovered or recorded bag dumps and loads one QoS string per topic)
+_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
+
+def _dump(obj: Any) -> str:
+    return yaml.dump(obj, Dumper=_DUMPER, sort_keys=False)
+
+
 def qos_yaml(profiles: list[dict[str, Any]]) -> str:
     """The channel metadata ``offered_qos_profiles``: a YAML string of the sequence."""
-    return yaml.safe_dump(list(profiles), sort_keys=False)
+    return _dump(list(profiles))
 
 
 def parse_qos(text: str) -> list[dict[str, Any]]:
     """Profiles from a channel's ``offered_qos_profiles`` string, in either form (version 9
     names, or the enum numbers of earlier versions), returned in the version-9 form."""
     try:
-        profiles = yaml.safe_load(text) if text else []
+        profiles = yaml.load(text, Loader=_LOADER) if text else []
     except yaml.YAMLError as err:
         raise BagError(f'offered_qos_profiles is not YAML: {err}') from None
     if not isinstance(profiles, list) or not all(isinstance(p, dict) for p in profiles):
@@ -223,6 +239,7 @@ class TopicInfo:
     qos: list[dict[str, Any]] = field(default_factory=list)
     count: int = 0
     channel_id: int = 0
+    hash: str = ''
 
 
 @dataclass
@@ -268,22 +285,30 @@ class BagWriter:
         self._closed = False
 
     def add_topic(self, name: str, type_name: str,
-                  qos: list[dict[str, Any]] | None = None) -> None:
+                  qos: list[dict[str, Any]] | None = None,
+                  definition: tuple[str, bytes] | None = None,
+                  hash_string: str | None = None) -> None:
         """Register a topic: its schema (raises BagError when no definition is found) and
-        channel. ``qos``: the offered profiles (default: one `qos_profile()`)."""
+        channel. ``qos``: the offered profiles (default: one `qos_profile()`);
+        ``definition``: the schema's (encoding, data) to write instead of the composed
+        ``ros2msg`` text (`recover` keeps the bag's own); ``hash_string``: the RIHS01
+        type hash instead of the installed one."""
         if name in self.topics:
             return
         pkg, short = split_type(type_name)
         full = f'{pkg}/msg/{short}'
         if full not in self._schemas:
-            self._schemas[full] = self._w.register_schema(
-                name=full, encoding='ros2msg', data=compose_schema(full).encode())
+            encoding, data = definition if definition is not None else (
+                'ros2msg', compose_schema(full).encode())
+            self._schemas[full] = self._w.register_schema(name=full, encoding=encoding,
+                                                          data=data)
         qos = list(qos) if qos is not None else [qos_profile()]
+        digest = hash_string if hash_string is not None else type_hash(full)
         cid = self._w.register_channel(topic=name, message_encoding='cdr',
                                        schema_id=self._schemas[full],
                                        metadata={'offered_qos_profiles': qos_yaml(qos),
-                                                 'topic_type_hash': type_hash(full)})
-        self.topics[name] = TopicInfo(name, full, qos, 0, cid)
+                                                 'topic_type_hash': digest})
+        self.topics[name] = TopicInfo(name, full, qos, 0, cid, digest)
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
@@ -322,7 +347,7 @@ class BagWriter:
             'topics_with_message_count': [
                 {'topic_metadata': {'name': t.name, 'type': t.type, 'serialization_format':
                                     'cdr', 'offered_qos_profiles': t.qos,
-                                    'type_description_hash': type_hash(t.type)},
+                                    'type_description_hash': t.hash},
                  'message_count': t.count} for t in self.topics.values()],
             'compression_format': '', 'compression_mode': '',
             'relative_file_paths': [self.file_path.name],
@@ -339,12 +364,12 @@ class BagWriter:
         meta = self.metadata()
         try:
             self._w.add_metadata('rosbag2', {
-                'serialized_metadata': yaml.safe_dump(meta, sort_keys=False)})
+                'serialized_metadata': _dump(meta)})
             self._w.finish()
             self._f.close()
             if self.folder:
-                (self.path / 'metadata.yaml').write_text(yaml.safe_dump(
-                    {'rosbag2_bagfile_information': meta}, sort_keys=False))
+                (self.path / 'metadata.yaml').write_text(_dump(
+                    {'rosbag2_bagfile_information': meta}))
         except OSError as err:
             raise BagError(f'cannot finish {self.file_path}: {err.strerror}') from None
 
@@ -373,43 +398,112 @@ class BagMessage:
     data: bytes
 
 
+def _damaged(f: Path, why: str) -> BagError:
+    return BagError(f'{f}: unreadable or truncated MCAP ({why}); '
+                    f'`omni-bag recover {f} OUT.mcap` may save its complete chunks')
+
+
+@contextmanager
+def _mapped(f: Path, magic: bool = True) -> Iterator[tuple[mmap.mmap, int]]:
+    """The file's bytes, mapped read-only, and their number; with ``magic``, only if it
+    starts with the MCAP magic."""
+    try:
+        fh = open(f, 'rb')
+    except OSError as err:
+        raise BagError(f'cannot read {f}: {err.strerror}') from None
+    with fh:
+        if os.fstat(fh.fileno()).st_size == 0:
+            raise BagError(f'{f}: not an MCAP file (empty)')
+        try:
+            mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+        except (OSError, ValueError) as err:
+            raise BagError(f'cannot read {f}: {err}') from None
+        with mm:
+            if magic and mm[:len(mcap_read.MAGIC)] != mcap_read.MAGIC:
+                raise BagError(f'{f}: not an MCAP file')
+            yield mm, len(mm)
+
+
+def _summary(f: Path, buf: mmap.mmap, size: int) -> Summary:
+    try:
+        summary = mcap_read.read_summary(buf, size)
+    except mcap_read.Damaged as err:
+        raise _damaged(f, str(err)) from None
+    if summary is None or summary.statistics is None:
+        raise BagError(f'{f}: no summary (a truncated file?); try `omni-bag recover {f} '
+                       'OUT.mcap`')
+    return summary
+
+
 def read_messages(path: str | Path, topics: Iterable[str] | None = None,
                   tolerate_truncation: bool = False) -> Iterator[BagMessage]:
-    """Messages in log-time order of a complete bag; with ``tolerate_truncation`` those of
-    every complete chunk of a file cut short (a killed writer), in file order."""
+    """Messages in log-time order of a complete bag, each chunk checked by its CRC (a
+    damaged bag raises BagError); with ``tolerate_truncation`` those of every intact chunk
+    of a file cut short or damaged (a killed writer, flipped bits), in file order."""
     f = bag_file(path)
     wanted = set(topics) if topics is not None else None
-    with open(f, 'rb') as fh:
-        magic = fh.read(8)
-        if magic != b'\x89MCAP0\r\n':
-            raise BagError(f'{f}: not an MCAP file')
-        fh.seek(0)
-        if not tolerate_truncation:
-            try:
-                reader = make_reader(fh)
-                for schema, channel, msg in reader.iter_messages(topics=wanted):
-                    yield BagMessage(channel.topic, schema.name if schema else '', msg.log_time,
-                                     msg.publish_time, msg.data)
-                return
-            except (McapError, EOFError, ValueError, KeyError) as err:
-                raise BagError(f'{f}: unreadable or truncated MCAP ({err}); '
-                               f'`omni-bag recover {f}` may save its complete chunks') from None
-        schemas: dict[int, Schema] = {}
-        channels: dict[int, Channel] = {}
+    with _mapped(f) as (buf, size):
+        if tolerate_truncation:
+            yield from _salvaged(buf, mcap_read.scan(buf, size), wanted)
+            return
+        summary = _summary(f, buf, size)
+        if not summary.chunk_indexes:  # no chunks (an empty bag), or messages outside them
+            yield from sorted(_salvaged(buf, mcap_read.scan(buf, size), wanted),
+                              key=lambda m: m.log_time_ns)
+            return
+        yield from _indexed(f, buf, size, summary, wanted)
+
+
+def _indexed(f: Path, buf: mmap.mmap, size: int, summary: Summary,
+             wanted: set[str] | None) -> Iterator[BagMessage]:
+    """The messages of the chunks the summary indexes, merged into log-time order (ties
+    in file order) holding only the chunks that overlap in time."""
+    schemas, channels = dict(summary.schemas), dict(summary.channels)
+
+    def needed(ci: ChunkIndex) -> bool:
+        return wanted is None or not ci.message_index_offsets or any(
+            c not in channels or channels[c].topic in wanted for c in ci.message_index_offsets)
+
+    order = sorted((ci for ci in summary.chunk_indexes if needed(ci)),
+                   key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))
+    queue: list[tuple[int, int, int, BagMessage]] = []
+    for ci in order:
+        off = ci.chunk_start_offset
+        while queue and queue[0][:2] < (ci.message_start_time, off):
+            yield heapq.heappop(queue)[3]
         try:
-            for record in StreamReader(fh, skip_magic=False).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    ch = channels[record.channel_id]
-                    if wanted is None or ch.topic in wanted:
-                        sc = schemas.get(ch.schema_id)
-                        yield BagMessage(ch.topic, sc.name if sc else '', record.log_time,
-                                         record.publish_time, record.data)
-        except (McapError, EOFError, ValueError, KeyError, AssertionError):
-            return  # the cut: everything before it has been yielded
+            recs = mcap_read.chunk_records(mcap_read.chunk_at(buf, off, size, ci.chunk_length))
+        except mcap_read.Damaged as err:
+            raise BagError(f'{f}: the chunk at byte {off} is damaged ({err}); '
+                           f'`omni-bag recover {f} OUT.mcap` saves the intact ones') from None
+        for i, r in enumerate(recs):
+            if isinstance(r, Schema):
+                schemas.setdefault(r.id, r)
+            elif isinstance(r, Channel):
+                channels.setdefault(r.id, r)
+            else:
+                ch = channels.get(r.channel_id)
+                if ch is None:
+                    raise _damaged(f, f'a message of channel {r.channel_id} in the chunk at '
+                                      f'byte {off}, and no channel record of that id')
+                if wanted is not None and ch.topic not in wanted:
+                    continue
+                sc = schemas.get(ch.schema_id)
+                heapq.heappush(queue, (r.log_time, off, i, BagMessage(
+                    ch.topic, sc.name if sc else '', r.log_time, r.publish_time, r.data)))
+    while queue:
+        yield heapq.heappop(queue)[3]
+
+
+def _salvaged(buf: mmap.mmap, found: mcap_read.Scan,
+              wanted: set[str] | None) -> Iterator[BagMessage]:
+    """The messages `mcap_read.scan` kept whose channel is known, in file order."""
+    for m in mcap_read.scan_messages(buf, found):
+        ch = found.channels.get(m.channel_id)
+        if ch is None or (wanted is not None and ch.topic not in wanted):
+            continue
+        sc = found.schemas.get(ch.schema_id)
+        yield BagMessage(ch.topic, sc.name if sc else '', m.log_time, m.publish_time, m.data)
 
 
 def bag_summary(path: str | Path) -> dict[str, Any]:
@@ -419,27 +513,19 @@ def bag_summary(path: str | Path) -> dict[str, Any]:
 
 def bag_contents(path: str | Path) -> tuple[dict[str, Any], dict[str, tuple[str, str]]]:
     """`bag_summary`'s figures and each schema (type name -> (encoding, text)) of a
-    complete MCAP file, from one read of its summary section."""
+    complete MCAP file, from one read of its summary section (checked by its CRC)."""
     f = bag_file(path)
-    with open(f, 'rb') as fh:
-        if fh.read(8) != b'\x89MCAP0\r\n':
-            raise BagError(f'{f}: not an MCAP file')
-        fh.seek(0)
-        try:
-            summary = make_reader(fh).get_summary()
-        except (McapError, EOFError, ValueError, KeyError) as err:
-            raise BagError(f'{f}: unreadable or truncated MCAP ({err}); '
-                           f'`omni-bag recover {f}` may save its complete chunks') from None
-    if summary is None or summary.statistics is None:
-        raise BagError(f'{f}: no summary (a truncated file?); try `omni-bag recover {f}`')
+    with _mapped(f) as (buf, size):
+        summary = _summary(f, buf, size)
     st = summary.statistics
+    assert st is not None
     topics = []
     for cid, ch in sorted(summary.channels.items()):
         sc = summary.schemas.get(ch.schema_id)
         topics.append({'name': ch.topic, 'type': sc.name if sc else '',
                        'count': int(st.channel_message_counts.get(cid, 0)),
                        'serialization_format': ch.message_encoding})
-    figures = {'file': str(f), 'size_bytes': f.stat().st_size, 'messages': st.message_count,
+    figures = {'file': str(f), 'size_bytes': size, 'messages': st.message_count,
                'start_ns': st.message_start_time, 'end_ns': st.message_end_time,
                'duration_s': (st.message_end_time - st.message_start_time) * 1e-9,
                'chunks': st.chunk_count, 'topics': topics}
@@ -448,29 +534,100 @@ def bag_contents(path: str | Path) -> tuple[dict[str, Any], dict[str, tuple[str,
     return figures, schemas
 
 
-def recover(src: str | Path, dst: str | Path) -> int:
-    """Rewrite the complete chunks of a truncated bag into a complete one; returns the
-    number of messages saved."""
-    src = bag_file(src)
-    qos: dict[str, list] = {}  # each topic's offered QoS, from its channel record
-    with open(src, 'rb') as fh:
+# --- recovery ------------------------------------------------------------------------------
+
+@dataclass
+class Recovery:
+    """What `recover` saved from a bag, and what it left out and why."""
+
+    output: Path
+    #: messages written, and the intact chunks they came from
+    messages: int = 0
+    chunks: int = 0
+    #: byte offset of each chunk left out -> why (CRC mismatch, cut short, ...)
+    skipped: dict[int, str] = field(default_factory=dict)
+    #: where the records stopped making sense, and where reading resumed
+    damage: list[str] = field(default_factory=list)
+    #: messages left out because no intact record describes their channel or its schema
+    unknown: int = 0
+    #: the summary section: 'intact', 'absent', or why it was not used
+    summary: str = ''
+
+    def report(self, most: int = 10) -> str:
+        """What the CLI prints: one line of what was saved, then one per kind of loss."""
+        def listed(items: list[str]) -> str:
+            more = f'; and {len(items) - most} more' if len(items) > most else ''
+            return '; '.join(items[:most]) + more
+
+        lines = [f'{self.messages} messages of {self.chunks} intact chunks saved to '
+                 f'{self.output}']
+        if self.skipped:
+            n = len(self.skipped)
+            lines.append(f"{n} chunk{'s' if n > 1 else ''} skipped: " + listed(
+                [f'byte {o}: {why}' for o, why in sorted(self.skipped.items())]))
+        if self.damage:
+            lines.append(f'damage: {listed(self.damage)}')
+        if self.unknown:
+            lines.append(f'{self.unknown} messages skipped: no intact record describes '
+                         'their channel or its schema')
+        lines.append(f'summary section: {self.summary}')
+        return '\n'.join(lines)
+
+
+def recover(src: str | Path, dst: str | Path) -> Recovery:
+    """Write every message of every intact chunk of a bag that is cut short or damaged
+    anywhere into a complete bag ``dst``, in file order, each topic with its recorded
+    schema, type hash and offered QoS (`mcap_read.scan` says how chunks are found and
+    checked). Raises BagError when nothing can be saved; what was left out and why is in
+    the returned `Recovery`."""
+    src, dst = bag_file(src), Path(dst)
+    if dst.exists() and dst.resolve() == src.resolve():
+        raise BagError(f'{dst}: recovering a bag onto itself would destroy it')
+    with _mapped(src, magic=False) as (buf, size):
+        found = mcap_read.scan(buf, size)
+        if not found.magic and not found.chunks:
+            raise BagError(f'{src}: not an MCAP file (no MCAP magic, no intact chunk)')
+        out = Recovery(dst, chunks=found.chunks, skipped=dict(found.skipped),
+                       damage=list(found.damage), summary=found.summary)
+        writer: BagWriter | None = None
+        topics: dict[int, str | None] = {}  # channel id -> topic written, None: left out
         try:
-            for record in StreamReader(fh, skip_magic=False).records:
-                if isinstance(record, Channel):
-                    try:
-                        qos[record.topic] = parse_qos(
-                            record.metadata.get('offered_qos_profiles', ''))
-                    except BagError:
-                        pass  # the default profile then
-        except (McapError, EOFError, ValueError, KeyError, AssertionError):
-            pass
-    writer = BagWriter(Path(dst))
-    n = 0
+            for m in mcap_read.scan_messages(buf, found):
+                if writer is None:
+                    writer = BagWriter(dst)
+                if m.channel_id not in topics:
+                    topics[m.channel_id] = _recovered_topic(writer, found, m.channel_id)
+                topic = topics[m.channel_id]
+                if topic is None:
+                    out.unknown += 1
+                    continue
+                writer.write(topic, m.data, m.log_time, m.publish_time)
+                out.messages += 1
+        finally:
+            if writer is not None:
+                writer.close()
+    if not out.messages:
+        if writer is not None:
+            writer.file_path.unlink()
+        raise BagError(f'{src}: no message to recover; ' +
+                       out.report().split('\n', 1)[-1].replace('\n', '; '))
+    return out
+
+
+def _recovered_topic(writer: BagWriter, found: mcap_read.Scan, cid: int) -> str | None:
+    """Register a channel's topic as the bag recorded it; None if it cannot be."""
+    ch = found.channels.get(cid)
+    sc = found.schemas.get(ch.schema_id) if ch is not None else None
+    if ch is None or sc is None:
+        return None
     try:
-        for m in read_messages(src, tolerate_truncation=True):
-            writer.add_topic(m.topic, m.type, qos.get(m.topic))
-            writer.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
-            n += 1
-    finally:
-        writer.close()
-    return n
+        qos = parse_qos(ch.metadata.get('offered_qos_profiles', ''))
+    except BagError:
+        qos = []
+    try:
+        writer.add_topic(ch.topic, sc.name, qos or None,
+                         definition=(sc.encoding, sc.data) if sc.data else None,
+                         hash_string=ch.metadata.get('topic_type_hash'))
+    except BagError:
+        return None
+    return ch.topic
