@@ -294,7 +294,7 @@ def test_the_player_plays_a_split_folder_in_order(ros_context, executor, tmp_pat
     w = bag.BagWriter(tmp_path / 's', folder=True, chunk_size=1024, max_bag_size=2048)
     w.add_topic('/chatter', 'std_msgs/msg/String')
     for k in range(200):
-        w.write("/chatter", serialize_message(String(data=str(k))), 10**9 + k * 10_000_000)
+        w.write('/chatter', serialize_message(String(data=str(k))), 10**9 + k * 10_000_000)
     w.close()
     assert len(w.files) >= 3
     got = listen(ros_context, executor, '/chatter', RELIABLE)
