@@ -62,4 +62,4 @@ lock: $(VENV)/.deps
 	  | { echo "# Exact versions of every package the project installs (pip -c); regenerate with 'make lock'."; cat; } > constraints.txt
 
 clean:
-	rm -rf $(VENV) ros_ws/build ros_ws/install ros_ws/log .pytest_cache
+	rm -rf $(VENV) ros_ws/build ros_ws/install ros_ws/log .pytest_cache .hypothesis

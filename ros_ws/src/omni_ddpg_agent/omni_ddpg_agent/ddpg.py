@@ -35,8 +35,9 @@ Design choices, all settings in `AgentConfig`:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import NamedTuple
+import numbers
+from dataclasses import dataclass, fields
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -92,7 +93,8 @@ class AgentConfig:
     """CAPS spatial term: std of the observation perturbation, observation units."""
 
     def __post_init__(self) -> None:
-        self.hidden = tuple(int(h) for h in self.hidden)
+        if isinstance(self.hidden, list):
+            self.hidden = tuple(self.hidden)
         self.validate()
 
     @property
@@ -101,7 +103,10 @@ class AgentConfig:
         return self.policy_delay or (2 if self.algo == 'td3' else 1)
 
     def validate(self) -> None:
-        """Raise ValueError on a setting out of range."""
+        """Raise ValueError on a setting of the wrong type (each field's annotation: a
+        float is a finite number, an int a whole number, a str a string, a bool true or
+        false) or out of range."""
+        check_field_types(self)
         if self.algo not in ALGOS:
             raise ValueError(f'algo must be one of {ALGOS}, got {self.algo!r}')
         if self.grad_clip_method not in GRAD_CLIP_METHODS:
@@ -119,6 +124,53 @@ class AgentConfig:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
         if not self.caps_sigma > 0.0:
             raise ValueError(f'caps_sigma must be positive, got {self.caps_sigma}')
+
+
+def _whole(value: Any) -> Any:
+    """``value`` as an int if it is a whole number (3 or 3.0; not a bool), else itself."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def check_field_types(obj: Any) -> None:
+    """Check (and normalise) each field of the dataclass ``obj`` against its annotation:
+    ``float`` a finite real number (stored as a float), ``int`` a whole number (3.0 is
+    stored as 3), ``bool`` true or false, ``str`` a string, ``tuple[int, ...]`` a sequence
+    of whole numbers (stored as a tuple of ints); other annotations are left to the
+    range checks. Raises ValueError naming the field."""
+    for f in fields(obj):
+        value, kind = getattr(obj, f.name), f.type
+        if kind == 'float':
+            ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+            if ok:
+                try:
+                    value = float(value)
+                except OverflowError:  # an integer past the float range
+                    ok = False
+            ok = ok and math.isfinite(value)
+            what = 'a finite number'
+        elif kind == 'int':
+            value = _whole(value)
+            ok, what = _is_int(value), 'a whole number'
+            value = int(value) if ok else value
+        elif kind == 'bool':
+            ok, what = isinstance(value, bool), 'true or false'
+        elif kind == 'str':
+            ok, what = isinstance(value, str), 'a string'
+        elif kind == 'tuple[int, ...]':
+            what = 'a list of whole numbers'
+            ok = isinstance(value, (tuple, list)) and all(_is_int(_whole(v)) for v in value)
+            value = tuple(int(_whole(v)) for v in value) if ok else value
+        else:
+            continue
+        if not ok:
+            raise ValueError(f'{f.name} must be {what}, got {value!r}')
+        setattr(obj, f.name, value)
 
 
 def mlp(sizes: list[int], out_act: nn.Module | None = None) -> nn.Sequential:

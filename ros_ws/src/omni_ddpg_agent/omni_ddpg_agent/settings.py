@@ -135,7 +135,8 @@ class TrainSettings(AgentConfig):
         return AgentConfig(**{f.name: getattr(self, f.name) for f in fields(AgentConfig)})
 
     def validate(self) -> None:
-        """Raise ValueError on a setting out of range (also on construction)."""
+        """Raise ValueError on a setting of the wrong type or out of range, naming it (also
+        on construction; see `omni_ddpg_agent.ddpg.check_field_types`)."""
         super().validate()
         checks = [
             (self.preset in PRESETS, f'preset must be one of {sorted(PRESETS)}'),
@@ -204,7 +205,7 @@ class TrainSettings(AgentConfig):
         known = {f.name for f in fields(cls)}
         unknown = set(d) - known
         if unknown:
-            raise ValueError(f'unknown settings {sorted(unknown)}')
+            raise ValueError(f'unknown settings {sorted(unknown, key=repr)}')
         return cls(**d)
 
 

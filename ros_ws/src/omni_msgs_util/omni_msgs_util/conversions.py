@@ -101,10 +101,13 @@ class SerializedTemplate:
 
     For a node that publishes the same layout at a high rate: ``publish(bytes)`` skips
     rclpy's Python-to-C conversion (about 9 us per Odometry here, against 1 us). Field
-    offsets are found by serializing the prototype with a distinct sentinel in each
-    field, so nothing depends on hand-computed CDR alignment; the output equals
-    ``serialize_message`` of the same message (tested). The prototype's strings and
-    sequence lengths are fixed at construction.
+    offsets are found by serializing the prototype twice, with a distinct sentinel in each
+    field and then with its bitwise complement: a field lies where the first serialization
+    holds its sentinel and the second its complement, which no other byte (a string's
+    included: it is the same in both) can do, so nothing depends on hand-computed CDR
+    alignment or on the prototype's strings. The output equals ``serialize_message`` of
+    the same message (tested). The prototype's strings and sequence lengths are fixed at
+    construction.
 
     :param msg: the prototype (its other fields are kept as they are).
     :param fields: paths of the patched fields, e.g. ``'header.stamp.sec'``,
@@ -114,27 +117,38 @@ class SerializedTemplate:
 
     def __init__(self, msg: Any, fields: Sequence[str], kinds: Sequence[str]) -> None:
         self._fmt = '<' + ''.join(kinds)
-        sentinels = []
-        for k, (path, kind) in enumerate(zip(fields, kinds)):
-            value = (0x5A5A0000 + k) if kind in 'iI' else (1.0 + k) * 1.23456789e-299
-            _set_path(msg, path, value)
-            sentinels.append(value)
-        raw = bytes(serialize_message(msg))
+        structs = [struct.Struct('<' + k) for k in kinds]
+        first = [struct.pack('<I', 0x5A5A0000 + k) if kind in 'iI'
+                 else struct.pack('<d', (1.0 + k) * 1.23456789e-299)
+                 for k, kind in enumerate(kinds)]
+        second = [bytes(b ^ 0xFF for b in p) for p in first]  # every byte differs
+        raws = []
+        for packed in (first, second):
+            for path, st, p in zip(fields, structs, packed):
+                _set_path(msg, path, st.unpack(p)[0])
+            raws.append(bytes(serialize_message(msg)))
         self._offsets = []
-        for value, kind in zip(sentinels, kinds):
-            packed = struct.pack('<' + kind, value)
-            at = raw.find(packed)
-            if at < 0 or raw.find(packed, at + 1) >= 0:
-                raise RuntimeError(f'cannot locate field {value!r} in {type(msg).__name__}')
-            self._offsets.append(at)
-        self._buf = bytearray(raw)
-        self._structs = [struct.Struct('<' + k) for k in kinds]
+        for path, a, b in zip(fields, first, second):
+            at = [i for i in _find_all(raws[0], a) if raws[1][i:i + len(b)] == b]
+            if len(at) != 1:
+                raise RuntimeError(f'cannot locate field {path!r} in {type(msg).__name__}')
+            self._offsets.append(at[0])
+        self._buf = bytearray(raws[1])
+        self._structs = structs
 
     def __call__(self, *values: float) -> bytes:
         buf = self._buf
         for st, at, v in zip(self._structs, self._offsets, values):
             st.pack_into(buf, at, v)
         return bytes(buf)
+
+
+def _find_all(raw: bytes, sub: bytes) -> list[int]:
+    out, at = [], raw.find(sub)
+    while at >= 0:
+        out.append(at)
+        at = raw.find(sub, at + 1)
+    return out
 
 
 _INDEX = re.compile(r'^(\w+)\[(\d+)\]$')
@@ -231,8 +245,12 @@ class JointStateWriter:
 
     def serialized(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
                    effort: Sequence[float]) -> bytes:
-        """The CDR bytes of the same message, for ``publish(bytes)``."""
+        """The CDR bytes of the same message, for ``publish(bytes)``; raises ValueError
+        unless each array has one value per joint (the layout is fixed)."""
         n = self._n
+        if not len(position) == len(velocity) == len(effort) == n:
+            raise ValueError(f'joint state: {n} values each expected (one per joint), got '
+                             f'{len(position)}, {len(velocity)} and {len(effort)}')
         if self._template is None:
             proto = JointState(header=Header(frame_id=''), name=list(self.msg.name),
                                position=[0.0] * n, velocity=[0.0] * n, effort=[0.0] * n)

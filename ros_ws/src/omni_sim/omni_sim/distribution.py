@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from .feasibility import check_feasible
+from .paths import RANDOM_DURATION_MAX
 from .trajectories import PlanarTrajectory, _finite, make_trajectory
 
 #: training draws reference seeds below this.
@@ -81,7 +82,8 @@ class ReferenceDistribution:
 
     :param speed_limits: (low, high) m/s: each reference's speed limit is drawn in it.
     :param max_accel: m/s^2. :param min_radius: m. :param max_yaw_rate: rad/s.
-    :param duration: a random-smooth reference's duration (with its 2 s ramps), s.
+    :param duration: a random-smooth reference's duration (with its 2 s ramps), s (more
+        than 4, at most `omni_sim.paths.RANDOM_DURATION_MAX`).
     :param extent: largest distance from the start, m.
     :param stop_share: share of the references that stop at every waypoint (0 to 1).
     :param start_offset: largest start position offset from the reference, m.
@@ -116,14 +118,18 @@ class ReferenceDistribution:
             raise ValueError(f'stop_share must be in [0, 1], got {self.stop_share!r}')
         if self.duration <= 4.0:
             raise ValueError(f'duration must exceed 4 s (two 2 s ramps), got {self.duration!r}')
+        if self.duration > RANDOM_DURATION_MAX:
+            raise ValueError(f'duration must be at most {RANDOM_DURATION_MAX:g} s, got '
+                             f'{self.duration!r}')
 
     @classmethod
     def of(cls, params: Mapping[str, Any]) -> ReferenceDistribution:
         """From a mapping of the fields (as ``TaskConfig.trajectory`` holds them)."""
         unknown = set(params) - {f.name for f in fields(cls)}
         if unknown:
-            raise ValueError(f'unknown reference distribution field(s) {sorted(unknown)}; '
-                             f'known: {[f.name for f in fields(cls)]}')
+            raise ValueError('unknown reference distribution field(s) '
+                             f'{sorted(unknown, key=repr)}; known: '
+                             f'{[f.name for f in fields(cls)]}')
         return cls(**params)
 
     def as_dict(self) -> dict[str, Any]:
@@ -232,7 +238,8 @@ class DomainRandomization:
         if isinstance(spec, Mapping):
             unknown = set(spec) - {f.name for f in fields(cls)}
             if unknown:
-                raise ValueError(f'unknown domain randomisation field(s) {sorted(unknown)}')
+                raise ValueError('unknown domain randomisation field(s) '
+                                 f'{sorted(unknown, key=repr)}')
             return cls(**spec)
         raise ValueError(f'randomize must be true, false or a mapping of '
                          f'{[f.name for f in fields(cls)]}, got {spec!r}')

@@ -11,6 +11,7 @@ bound and the time) rather than tracked badly.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +22,10 @@ from .params import RobotParams, SimConfig
 
 #: default sampling period of `check_feasible`, s (the physics period).
 DEFAULT_DT = 0.005
+#: the most samples `check_feasible` takes (5000 s of reference at the default period); a
+#: longer reference is refused, so that a check's time and memory stay bounded.
+MAX_SAMPLES = 1_000_000
+_CHUNK = 50_000  # samples evaluated at once
 
 
 class InfeasibleReference(ValueError):
@@ -97,7 +102,8 @@ def check_feasible(traj, params: RobotParams | None = None, config: SimConfig | 
         periodic kinds; finite kinds rest afterwards).
     :param dt: sampling period, s (default 5 ms).
     :raises InfeasibleReference: at the largest excess of the first limit broken (wheel
-        speed first), naming it; ValueError if the reference is not finite.
+        speed first), naming it; ValueError if the reference is not finite, or longer than
+        `MAX_SAMPLES` periods.
     :returns: the largest demands and the bounds.
     """
     params = params or RobotParams()
@@ -106,21 +112,33 @@ def check_feasible(traj, params: RobotParams | None = None, config: SimConfig | 
     dt = DEFAULT_DT if dt is None else float(dt)
     if not dt > 0.0:
         raise ValueError(f'dt must be positive, got {dt!r}')
+    if not (math.isfinite(t_end) and t_end >= 0.0):
+        raise ValueError(f'the reference must last a finite time >= 0, got {t_end!r} s')
+    if not t_end / dt <= MAX_SAMPLES - 1:
+        raise ValueError(f'the reference is too long to check: {t_end:.6g} s is more than '
+                         f'{MAX_SAMPLES} periods of {dt:g} s')
     t = np.linspace(0.0, t_end, max(2, int(np.ceil(t_end / dt)) + 1))
-    ref = traj.sample(t)
-    w, u = drive_demand(ref.pose, ref.velocity, ref.acceleration, params)
-    if not (np.isfinite(w).all() and np.isfinite(u).all()):
-        k = int(np.argmax(~(np.isfinite(w).all(-1) & np.isfinite(u).all(-1))))
-        raise ValueError(f'the reference is not finite at t = {t[k]:.2f} s')
-    aw, au = np.abs(w), np.abs(u)
-    if config.drive_mode == 'velocity' and aw.max() > config.wheel_speed_max:
-        k, i = np.unravel_index(int(np.argmax(aw)), aw.shape)
-        raise InfeasibleReference('wheel_speed_max', float(aw[k, i]), config.wheel_speed_max,
-                                  float(t[k]), int(i))
-    if au.max() > params.u_max:
-        k, i = np.unravel_index(int(np.argmax(au)), au.shape)
-        raise InfeasibleReference('u_max', float(au[k, i]), params.u_max, float(t[k]), int(i))
-    return Feasibility(float(aw.max()), config.wheel_speed_max, float(au.max()), params.u_max)
+    # the largest |wheel speed| and |u|: (value, t, wheel); the first of equal maxima
+    best = {'w': (-1.0, 0.0, 0), 'u': (-1.0, 0.0, 0)}
+    for lo in range(0, len(t), _CHUNK):
+        tc = t[lo:lo + _CHUNK]
+        ref = traj.sample(tc)
+        w, u = drive_demand(ref.pose, ref.velocity, ref.acceleration, params)
+        if not (np.isfinite(w).all() and np.isfinite(u).all()):
+            k = int(np.argmax(~(np.isfinite(w).all(-1) & np.isfinite(u).all(-1))))
+            raise ValueError(f'the reference is not finite at t = {tc[k]:.2f} s')
+        for key, a in (('w', np.abs(w)), ('u', np.abs(u))):
+            k, i = np.unravel_index(int(np.argmax(a)), a.shape)
+            if a[k, i] > best[key][0]:
+                best[key] = (float(a[k, i]), float(tc[k]), int(i))
+    wheel, drive = best['w'], best['u']
+    if config.drive_mode == 'velocity' and wheel[0] > config.wheel_speed_max:
+        raise InfeasibleReference('wheel_speed_max', wheel[0], config.wheel_speed_max,
+                                  wheel[1], wheel[2])
+    if drive[0] > params.u_max:
+        raise InfeasibleReference('u_max', drive[0], params.u_max, drive[1], drive[2])
+    return Feasibility(wheel[0], config.wheel_speed_max, drive[0], params.u_max)
 
 
-__all__ = ['DEFAULT_DT', 'Feasibility', 'InfeasibleReference', 'check_feasible', 'drive_demand']
+__all__ = ['DEFAULT_DT', 'MAX_SAMPLES', 'Feasibility', 'InfeasibleReference', 'check_feasible',
+           'drive_demand']

@@ -204,6 +204,8 @@ class Waypoints(PlanarTrajectory):
         return Planar(p, v, acc, jerk, rest_dir)
 
 
+#: the longest `RandomSmooth`, s.
+RANDOM_DURATION_MAX = 600.0
 #: `RandomSmooth` checks the radius of curvature where the speed is at least this, m/s.
 RADIUS_SPEED_MIN = 0.05
 _MAX_DRAWS = 200
@@ -305,7 +307,9 @@ class RandomSmooth(PlanarTrajectory):
     0.25 Hz, within 2.5 m of the start, 20 s.
 
     :param seed: the generator's seed (integer >= 0).
-    :param duration: s, including both ramps. :param ramp: ramp-in and ramp-out time, s.
+    :param duration: s, including both ramps (at most `RANDOM_DURATION_MAX`, 600 s: a draw
+        integrates the whole path, and up to 200 draws are tried).
+    :param ramp: ramp-in and ramp-out time, s.
     :param bandwidth: highest frequency of g and h, Hz. :param components: sinusoids each.
     :param max_speed: m/s. :param max_accel: m/s^2. :param min_radius: m.
     :param extent: largest distance from ``start``, m. :param start: (x, y), m.
@@ -336,6 +340,9 @@ class RandomSmooth(PlanarTrajectory):
             _finite(name, getattr(self, name), positive=True)
         if self.duration <= 2.0 * self.ramp:
             raise ValueError(f'duration must exceed 2 ramp = {2.0 * self.ramp!r} s, got '
+                             f'{self.duration!r}')
+        if self.duration > RANDOM_DURATION_MAX:
+            raise ValueError(f'duration must be at most {RANDOM_DURATION_MAX:g} s, got '
                              f'{self.duration!r}')
         _pair('start', self.start)
         object.__setattr__(self, '_spline', self._draw())
@@ -441,8 +448,9 @@ class PathFollower:
     positions (those within ``merge_distance`` of the previous point are dropped, so a
     path that starts at the robot is fine) and holds the robot's heading. It is refused
     (`PathRejected`, counted in `rejected` per reason) when there is no odometry yet, the
-    path is empty, a pose is not finite, its frame is not one of ``frames``, it is shorter
-    than ``min_length``, or the robot cannot drive it (`omni_sim.feasibility`).
+    path is empty, a pose (or the robot's) is not finite, its frame is not one of
+    ``frames``, it is shorter than ``min_length``, or the robot cannot drive it
+    (`omni_sim.feasibility`, or a path too long or too large to drive at all).
 
     :param max_speed: m/s. :param max_accel: m/s^2. :param stop_at_waypoints: stop at
         every pose. :param corner_radius: m. :param min_length: m.
@@ -466,6 +474,9 @@ class PathFollower:
             _finite(name, getattr(self, name), positive=True)
         for name in ('min_length', 'merge_distance'):
             _finite(name, getattr(self, name), nonneg=True)
+        if not isinstance(self.stop_at_waypoints, bool):
+            raise ValueError(f'stop_at_waypoints must be true or false, got '
+                             f'{self.stop_at_waypoints!r}')
 
     def _reject(self, reason: str, message: str) -> PathRejected:
         self.rejected[reason] += 1
@@ -487,25 +498,32 @@ class PathFollower:
         if not np.isfinite(poses).all():
             k = int(np.argmax(~np.isfinite(poses).all(axis=1)))
             raise self._reject('non_finite', f'pose {k} is not finite: {poses[k].tolist()}')
+        robot_pose = np.asarray(robot_pose, dtype=float)
+        if not np.isfinite(robot_pose[:3]).all():
+            raise self._reject('non_finite', 'the robot pose (odometry) is not finite: '
+                               f'{robot_pose[:3].tolist()}')
         if frame_id not in frames:
             raise self._reject('frame', f'frame {frame_id!r} is not the odometry frame '
                                f'{sorted(set(frames))}')
-        pts = [np.asarray(robot_pose[:2], dtype=float)]
+        pts = [robot_pose[:2]]
+        merge = max(self.merge_distance, SAME_POINT)  # (Waypoints refuses closer points)
         for p in poses[:, :2]:
-            if math.dist(p, pts[-1]) > self.merge_distance:
+            if math.dist(p, pts[-1]) > merge:
                 pts.append(p)
         length = float(sum(math.dist(a, b) for a, b in zip(pts, pts[1:], strict=False)))
         if len(pts) < 2 or length < self.min_length:
             raise self._reject('too_short', f'the path is {length:.3f} m long from the robot; '
                                f'at least {self.min_length} m needed')
-        traj = Waypoints(points=tuple(tuple(p) for p in np.asarray(pts).tolist()),
-                         max_speed=self.max_speed, max_accel=self.max_accel,
-                         stop_at_waypoints=self.stop_at_waypoints,
-                         corner_radius=self.corner_radius, heading=float(robot_pose[2]))
         try:
+            traj = Waypoints(points=tuple(tuple(p) for p in np.asarray(pts).tolist()),
+                             max_speed=self.max_speed, max_accel=self.max_accel,
+                             stop_at_waypoints=self.stop_at_waypoints,
+                             corner_radius=self.corner_radius, heading=float(robot_pose[2]))
             check_feasible(traj, self.params, self.config)
         except InfeasibleReference as err:
             raise self._reject('infeasible', str(err)) from None
+        except ValueError as err:  # coordinates or a length past what can be driven
+            raise self._reject('infeasible', f'the path cannot be driven: {err}') from None
         self.accepted += 1
         return traj
 
@@ -535,7 +553,7 @@ def reference_from_parameters(task: str, trajectory: str | dict[str, Any],
             raise ValueError(f"parameter 'trajectory': not YAML: {err}") from None
         if trajectory is None:
             trajectory = {}
-    if not isinstance(trajectory, dict):
+    if not isinstance(trajectory, dict) or not all(isinstance(k, str) for k in trajectory):
         raise ValueError("parameter 'trajectory': must be a mapping of the parameters of "
                          f'{task!r}, e.g. "{{radius: 0.3}}", got {trajectory!r}')
     params: dict[str, Any] = {'heading': legacy.get('heading', 0.0)}
@@ -553,5 +571,5 @@ def reference_from_parameters(task: str, trajectory: str | dict[str, Any],
         raise ValueError(f"parameters 'task'/'trajectory' ({task}): {err}") from None
 
 
-__all__ = ['PATH_REJECTIONS', 'RADIUS_SPEED_MIN', 'PathFollower', 'PathRejected',
-           'RandomSmooth', 'Waypoints', 'reference_from_parameters']
+__all__ = ['PATH_REJECTIONS', 'RADIUS_SPEED_MIN', 'RANDOM_DURATION_MAX', 'PathFollower',
+           'PathRejected', 'RandomSmooth', 'Waypoints', 'reference_from_parameters']

@@ -7,7 +7,6 @@ spaces, rewards and episode rules.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -20,7 +19,7 @@ from .feasibility import check_feasible
 from .kinematics import wrap_angle
 from .params import PERTURBED, RobotParams, SimConfig, perturbed_params
 from .rewards import REWARDS, TrackingReward, out_of_bounds, paper_r1, paper_r2, tracking_reward
-from .trajectories import PlanarTrajectory, RefSample, kinds, make_trajectory
+from .trajectories import PlanarTrajectory, RefSample, _finite, _pair, kinds, make_trajectory
 
 OBSERVATIONS = ('error', 'paper')
 #: where an episode starts: at the origin (the paper) or on the reference's first pose.
@@ -107,21 +106,25 @@ class TaskConfig:
             raise ValueError('trajectory must be a mapping of the parameters of '
                              f'{self.task!r}, got {self.trajectory!r}')
         object.__setattr__(self, 'trajectory', dict(self.trajectory))
+        names = [k for k in self.trajectory if not isinstance(k, str)]
+        if names:
+            raise ValueError(f'trajectory: parameter names must be strings, got {names!r}')
         object.__setattr__(self, 'randomize', DomainRandomization.of(self.randomize))
-        if not isinstance(self.resample, bool):
-            raise ValueError(f'resample must be true or false, got {self.resample!r}')
         if self.reward not in REWARDS:
             raise ValueError(f'reward must be one of {REWARDS}, got {self.reward!r}')
         if self.observation not in OBSERVATIONS:
             raise ValueError(
                 f'observation must be one of {OBSERVATIONS}, got {self.observation!r}')
-        length = self.episode_length
-        if length is not None and (not math.isfinite(length) or length <= 0.0):
-            raise ValueError(f'episode_length must be positive, got {length!r}')
-        if not math.isfinite(self.bound) or self.bound <= 0.0:
-            raise ValueError(f'bound must be positive, got {self.bound!r}')
-        if not math.isfinite(self.init_pose_noise) or self.init_pose_noise < 0.0:
-            raise ValueError(f'init_pose_noise must be >= 0, got {self.init_pose_noise!r}')
+        if self.episode_length is not None:
+            _finite('episode_length', self.episode_length, positive=True)
+        _finite('bound', self.bound, positive=True)
+        _finite('init_pose_noise', self.init_pose_noise, nonneg=True)
+        _pair('point_goal', self.point_goal)
+        for name in ('circle_radius', 'circle_omega', 'point_duration'):
+            _finite(name, getattr(self, name))
+        for name in ('check_feasible', 'resample'):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f'{name} must be true or false, got {getattr(self, name)!r}')
         if self.start not in STARTS:
             raise ValueError(f'start must be one of {STARTS}, got {self.start!r}')
         if self.resample:
@@ -158,7 +161,7 @@ class TaskConfig:
         if not self.resample:
             raise ValueError('reference_distribution: the task does not resample')
         params = dict(self.trajectory)
-        if 'speed_limits' in params:
+        if isinstance(params.get('speed_limits'), list):
             params['speed_limits'] = tuple(params['speed_limits'])
         return ReferenceDistribution.of(params)
 
@@ -183,7 +186,7 @@ class TaskConfig:
                                      f'{params[name]!r} disagree: give one of them')
                 else:
                     params[name] = value
-        if self.task == 'point':
+        if self.task == 'point' and isinstance(params.get('goal'), list):
             params['goal'] = tuple(params['goal'])
         return make_trajectory(self.task, **params)
 
@@ -192,7 +195,7 @@ def _same(a: Any, b: Any) -> bool:
     """Whether two parameter values are equal (numbers, or pairs as tuples or lists)."""
     try:
         return bool(np.array_equal(np.asarray(a, dtype=float), np.asarray(b, dtype=float)))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return a == b
 
 

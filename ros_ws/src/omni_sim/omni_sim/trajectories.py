@@ -52,12 +52,21 @@ class Planar(NamedTuple):
 
 def _finite(name: str, value: float, positive: bool = False, nonneg: bool = False) -> None:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) \
-            or not math.isfinite(value):
+            or not _isfinite(value):
         raise ValueError(f'{name} must be a finite number, got {value!r}')
     if positive and value <= 0.0:
         raise ValueError(f'{name} must be positive, got {value!r}')
     if nonneg and value < 0.0:
         raise ValueError(f'{name} must be non-negative, got {value!r}')
+
+
+def _isfinite(value: numbers.Real) -> bool:
+    """Whether a real number is finite as a float (an integer past the float range is
+    not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def _pair(name: str, value: Any) -> None:
@@ -110,11 +119,12 @@ class Heading:
         if isinstance(spec, dict):
             unknown = set(spec) - {'mode', 'value', 'rate', 'amplitude', 'period'}
             if unknown:
-                raise ValueError(f'unknown heading field(s) {sorted(unknown)}')
+                raise ValueError(f'unknown heading field(s) {sorted(unknown, key=repr)}')
             return cls(**spec)
         if isinstance(spec, bool) or not isinstance(spec, (int, float)):
             raise ValueError(f'heading must be a number (rad), a mode {HEADING_MODES} or a '
                              f'dict of its fields, got {spec!r}')
+        _finite('heading', spec)
         return cls(mode='constant', value=float(spec))
 
     def as_dict(self) -> dict[str, Any]:
@@ -187,10 +197,34 @@ class PlanarTrajectory:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'heading', Heading.of(self.heading))
-        self._validate()
+        try:
+            with np.errstate(all='ignore'):  # (what overflows is refused below)
+                self._validate()
+                self._check_finite()
+        except (OverflowError, ZeroDivisionError) as err:
+            raise ValueError(f'{self.kind}: these parameters overflow ({err}): sizes, speeds '
+                             'or times too far apart') from None
 
     def _validate(self) -> None:
         """Check the kind's own fields, raising ValueError that names the field."""
+
+    def _check_finite(self) -> None:
+        """Refuse fields that are each in range but together overflow (a speed of 1e-300
+        along sides of 1e300 m, a duration of 1e150 s): the duration and the reference at
+        its joins and along one pass must be finite (ValueError naming the kind; an
+        OverflowError or ZeroDivisionError on the way becomes one in `__post_init__`)."""
+        d = float(self.duration)
+        if not math.isfinite(d):
+            raise ValueError(f'{self.kind}: these parameters give a duration of {d!r} s '
+                             '(sizes, speeds or times too far apart)')
+        t = np.concatenate([np.linspace(0.0, d, 9), np.asarray(self.joins, dtype=float).ravel()])
+        ref = self.sample(t)
+        for name, a in zip(ref._fields, ref):
+            if not np.isfinite(a).all():
+                k = int(np.argmax(~np.isfinite(a).all(axis=-1)))
+                raise ValueError(f'{self.kind}: these parameters give a {name} that is not '
+                                 f'finite at t = {float(t[k])!r} s (sizes, speeds or times '
+                                 'too far apart)')
 
     @property
     def duration(self) -> float:
@@ -328,15 +362,21 @@ class Circle(PlanarTrajectory):
                       _stack2(-R * w**3 * c, R * w**3 * s))
 
 
+#: the largest ``sides`` of a polygon and ``nx``, ``ny`` of a Lissajous curve.
+INTEGER_MAX = 1000
+
+
 def _integer(obj: PlanarTrajectory, name: str, minimum: int) -> None:
-    """Check that field ``name`` is a whole number >= ``minimum`` (a float such as 3.0, as
-    configuration files may give, is stored as the int)."""
+    """Check that field ``name`` is a whole number in [``minimum``, `INTEGER_MAX`] (a float
+    such as 3.0, as configuration files may give, is stored as the int)."""
     value = getattr(obj, name)
     if isinstance(value, float) and value.is_integer():
         value = int(value)
         object.__setattr__(obj, name, value)
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(f'{name} must be a whole number >= {minimum}, got {value!r}')
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) \
+            or not minimum <= value <= INTEGER_MAX:
+        raise ValueError(f'{name} must be a whole number from {minimum} to {INTEGER_MAX}, '
+                         f'got {value!r}')
 
 
 def _flag(name: str, value: Any) -> None:
@@ -443,8 +483,8 @@ class Lissajous(PlanarTrajectory):
 
     :param ax: amplitude along x, m (> 0).
     :param ay: amplitude along y, m (> 0).
-    :param nx: cycles along x per period (whole number >= 1).
-    :param ny: cycles along y per period (whole number >= 1).
+    :param nx: cycles along x per period (whole number, 1 to 1000).
+    :param ny: cycles along y per period (whole number, 1 to 1000).
     :param phase: phase of x at t = 0, rad.
     :param period: time of one lap, s (> 0).
     :param center: (cx, cy), m.
@@ -618,7 +658,7 @@ class Polygon(_RoundedPolygon):
     on vertex 0. Velocity and acceleration are zero at each corner (continuous); the
     jerk jumps there, and so does the tangent heading (by the exterior angle, at rest).
 
-    :param sides: number of sides (whole number >= 3).
+    :param sides: number of sides (whole number, 3 to 1000).
     :param side: length of a side of the sharp polygon (corner to corner), m (> 0).
     :param corner_radius: radius of the arcs, m (> 0; at most side / (2 tan(pi / sides)));
         unused with stops.
@@ -782,10 +822,12 @@ def _load_kinds() -> None:
 def make_trajectory(kind: str, /, **params: Any) -> PlanarTrajectory:
     """Build the trajectory of ``kind`` (see `kinds`) from its parameters.
 
-    :raises ValueError: for an unknown kind, an unknown parameter or a bad value, naming it.
+    :raises ValueError: for an unknown kind, an unknown parameter or a bad value, naming it
+        (also for values each in range that together overflow: a duration or a reference
+        that is not finite).
     """
     _load_kinds()
-    cls = KINDS.get(kind)
+    cls = KINDS.get(kind) if isinstance(kind, str) else None
     if cls is None:
         raise ValueError(f'task (trajectory kind) must be one of {tuple(KINDS)}, got {kind!r}')
     known = {f.name for f in fields(cls)}  # (not the ClassVars kind and periodic)
