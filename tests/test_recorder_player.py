@@ -177,6 +177,17 @@ def test_the_recorder_splits_by_size_and_lists_every_file(ros_context, executor,
     assert set(got) <= set(talker.sent)
 
 
+def test_recover_names_the_file_of_a_split_bag(tmp_path):
+    w = bag.BagWriter(tmp_path / 's', folder=True, chunk_size=1024, max_bag_size=2048)
+    w.add_topic('/chatter', 'std_msgs/msg/String')
+    for k in range(100):
+        w.write('/chatter', serialize_message(String(data=str(k))), 10**9 + k)
+    w.close()
+    with pytest.raises(bag.BagError, match=f'recover one of them .*{w.files[-1].path.name}'):
+        bag.recover(tmp_path / 's', tmp_path / 'out.mcap')
+    assert bag.recover(w.files[-1].path, tmp_path / 'out.mcap').messages == w.files[-1].count
+
+
 def test_the_writer_splits_by_duration(tmp_path):
     w = bag.BagWriter(tmp_path / 'd', folder=True, max_bag_duration=1.0)
     w.add_topic('/chatter', 'std_msgs/msg/String')

@@ -697,6 +697,10 @@ def recover(src: str | Path, dst: str | Path) -> Recovery:
     schema, type hash and offered QoS (`mcap_read.scan` says how chunks are found and
     checked). Raises BagError when nothing can be saved; what was left out and why is in
     the returned `Recovery`."""
+    if Path(src).is_dir() and len(list(Path(src).glob('*.mcap'))) > 1:
+        files = sorted(Path(src).glob('*.mcap'), key=lambda f: (len(f.name), f.name))
+        raise BagError(f'{src}: a bag split into {len(files)} files; recover one of them (a '
+                       f'killed recorder leaves the last, {files[-1]}, cut short)')
     src, dst = bag_file(src), Path(dst)
     if dst.exists() and dst.resolve() == src.resolve():
         raise BagError(f'{dst}: recovering a bag onto itself would destroy it')
