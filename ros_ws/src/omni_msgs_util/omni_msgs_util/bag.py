@@ -341,6 +341,7 @@ class BagWriter:
             self.path.mkdir(parents=True)
         elif self.path.suffix != '.mcap':
             raise BagError(f'{self.path}: a bag file must end in .mcap')
+        self._splitting = bool(self.max_bag_size or self.max_bag_duration)
         self._schema_text: dict[str, tuple[str, bytes]] = {}  # type -> (encoding, data)
         self.files: list[FileInfo] = []
         self.start_ns: int | None = None
@@ -366,6 +367,7 @@ class BagWriter:
         except OSError as err:
             raise BagError(f'cannot write {path}: {err.strerror}') from None
         self.files.append(FileInfo(path))
+        self._cur = self.files[-1]
         self._w = Writer(self._f, chunk_size=self.chunk_size, compression=(
             CompressionType.ZSTD if self.compression == 'zstd' else CompressionType.NONE))
         self._w.start(profile='ros2', library='omni_msgs_util')
@@ -405,7 +407,7 @@ class BagWriter:
         self.topics[name] = info
 
     def _should_split(self, log_time_ns: int) -> bool:
-        cur = self.files[-1]
+        cur = self._cur
         if cur.count == 0:
             return False
         if self.max_bag_size and self._f.tell() >= self.max_bag_size:
@@ -415,27 +417,36 @@ class BagWriter:
 
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
-        """Append one serialized (CDR) message; raises BagError when the disk refuses."""
+        """Append one serialized (CDR) message; raises BagError when the disk refuses.
+        (The recorder's hot path: a few microseconds, no more work than needed.)"""
         info = self.topics[topic]
-        log_time_ns = int(log_time_ns)
+        t = int(log_time_ns)
         try:
-            if self._should_split(log_time_ns):
+            if self._splitting and self._should_split(t):
                 self._finish_file()
                 self._open_file()
-            self._w.add_message(channel_id=info.channel_id, log_time=log_time_ns,
-                                data=bytes(data), publish_time=int(publish_time_ns
-                                                                  if publish_time_ns is not None
-                                                                  else log_time_ns),
-                                sequence=info.count)
+            self._w.add_message(channel_id=info.channel_id, log_time=t,
+                                data=data if type(data) is bytes else bytes(data),
+                                publish_time=t if publish_time_ns is None
+                                else int(publish_time_ns), sequence=info.count)
         except OSError as err:
             raise BagError(f'cannot write {self.file_path}: {err.strerror}') from None
         info.count += 1
         self.count += 1
-        for span in (self, self.files[-1]):
-            span.start_ns = log_time_ns if span.start_ns is None else min(span.start_ns,
-                                                                           log_time_ns)
-            span.end_ns = log_time_ns if span.end_ns is None else max(span.end_ns, log_time_ns)
-        self.files[-1].count += 1
+        cur = self._cur
+        cur.count += 1
+        if self.start_ns is None:
+            self.start_ns = self.end_ns = t
+        elif t < self.start_ns:
+            self.start_ns = t
+        elif t > self.end_ns:
+            self.end_ns = t
+        if cur.start_ns is None:
+            cur.start_ns = cur.end_ns = t
+        elif t < cur.start_ns:
+            cur.start_ns = t
+        elif t > cur.end_ns:
+            cur.end_ns = t
 
     def flush(self) -> None:
         self._f.flush()

@@ -250,14 +250,15 @@ class RecorderNode(Node):
                 self._subscribe(name, types[0])
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
-        if self.failed or self.writer.closed:  # what arrives after close is not recorded
+        writer = self.writer
+        if self.failed or writer.closed:  # what arrives after close is not recorded
             return
-        receive = int(info.get('received_timestamp') or time.time_ns())
-        send = int(info.get('source_timestamp') or receive)
+        receive = info.get('received_timestamp') or time.time_ns()
+        send = info.get('source_timestamp') or receive
         try:
-            if topic not in self.writer.topics:
+            if topic not in writer.topics:
                 self._add_topic(topic)
-            self.writer.write(topic, data, receive, send)
+            writer.write(topic, data, receive, send)
         except bag.BagError as err:
             self._fail(str(err))
             return
