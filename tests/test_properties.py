@@ -45,6 +45,15 @@ from omni_sim.tracking import TaskConfig
 from omni_sim.trajectories import KINDS, Heading, PlanarTrajectory, kinds, make_trajectory
 
 
+@pytest.fixture(scope='module', autouse=True)
+def ieee_subnormals():
+    """Subnormal floats as IEEE 754 has them: a training run earlier in the same process
+    (omni-train's ``flush_denormals``, on by default) sets flush-to-zero for the whole
+    process, and hypothesis's float strategies refuse to run without subnormals."""
+    import torch
+    torch.set_flush_denormal(False)
+
+
 def bounded(n: int) -> settings:
     """``n`` examples, the same ones every run, nothing stored between runs."""
     return settings(max_examples=n, deadline=None, derandomize=True, database=None,

@@ -366,7 +366,10 @@ def test_omni_bag_commands_of_its_readme(system_run, layout, key):
         saved = list(bag.read_messages(cut, tolerate_truncation=True))
         recovered = list(bag.read_messages(layout / fill['OUT.mcap']))  # complete
         assert 0 < len(recovered) == len(saved) < len(list(bag.read_messages(source)))
-        assert proc.stdout.strip() == f"{len(saved)} messages saved to {fill['OUT.mcap']}"
+        first = proc.stdout.splitlines()[0]
+        assert re.fullmatch(rf"{len(saved)} messages of \d+ intact chunks saved to "
+                            rf"{re.escape(fill['OUT.mcap'])}", first), proc.stdout
+        assert 'summary section:' in proc.stdout  # a cut file: no summary, and it says so
         def key(m):
             return m.log_time_ns, m.topic, m.data
 

@@ -133,7 +133,9 @@ class SerializedTemplate:
             if len(at) != 1:
                 raise RuntimeError(f'cannot locate field {path!r} in {type(msg).__name__}')
             self._offsets.append(at[0])
-        self._buf = bytearray(raws[1])
+        for path, st, p in zip(fields, structs, first):  # the prototype as first serialized
+            _set_path(msg, path, st.unpack(p)[0])
+        self._buf = bytearray(raws[0])
         self._structs = structs
 
     def __call__(self, *values: float) -> bytes:
