@@ -20,7 +20,8 @@ help:
 	@echo 'make test       the test suite (about 6 minutes on 2 cores; short fault, bench and soak runs)'
 	@echo 'make test-slow  the long runs left out of make test (five-kill fault loops, whole bench smokes)'
 	@echo 'make bench      every benchmark; results in bench/results/'
-	@echo 'make soak       the full system for 10 minutes (bench/results/soak.json)'
+	@echo 'make soak       the full system for 10 minutes, then sim_node under a 10-minute hostile'
+	@echo '                flood (bench/results/soak.json, bench/results/flood.json)'
 	@echo 'make colcon     build the workspace with colcon into ros_ws/install'
 	@echo 'make lint       ruff'
 
@@ -50,6 +51,7 @@ bench: $(VENV)/.installed
 
 soak: $(VENV)/.installed
 	$(PY) bench/soak.py --minutes 10
+	$(PY) bench/flood.py --seconds 600
 
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .

@@ -12,9 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import rclpy
+from geometry_msgs.msg import PoseWithCovarianceStamped
 from helpers import Probe, params, spin_for, spin_until
 from nav_msgs.msg import Odometry
-from std_msgs.msg import Float64MultiArray
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from omni_ddpg_agent.agent_node import AgentNode
@@ -115,6 +117,38 @@ def test_bad_commands_are_rejected_and_the_node_keeps_running(ros_context, execu
     probe.send([1.0, 1.0, 1.0])  # still alive: a valid command is answered
     assert spin_until(executor, lambda: len(probe.odom) == 1, 5.0)
     assert np.isfinite(conv.odometry_state(probe.odom[0])[1]).all()
+
+
+def test_oversize_and_malformed_input_is_refused_before_conversion(ros_context, executor):
+    sim, probe = start(executor, ros_context, SimNode(
+        context=ros_context, parameter_overrides=params(lockstep=True, max_input_bytes=512)),
+        Probe(ros_context))
+    wait_matched(executor, probe)
+    big = Float64MultiArray(data=[1.0, 1.0, 1.0])
+    big.layout.dim = [MultiArrayDimension(label='x' * 1000)]
+    size = len(serialize_message(big))
+    assert size > 512 and len(serialize_message(Float64MultiArray(data=[1.0] * 3))) == 44
+    probe.cmd_pub.publish(big)  # 3 valid values, but over 1 kB serialized
+    probe.cmd_pub.publish(b'\x00\x01\x00\x00\xff\xff\xff\x7f')  # CDR that does not decode
+    assert spin_until(executor, lambda: sim.filter.rejected['oversize'] == 1
+                      and sim.filter.rejected['malformed'] == 1, 5.0)
+    assert sim.tick == 0 and sim.cmd_input.largest_bytes == size
+    assert sim.filter.counts()['rejected'] == 2
+    probe.send([1.0, 1.0, 1.0])  # 44 bytes: taken
+    assert spin_until(executor, lambda: sim.tick == 1, 5.0)
+    assert sim.cmd_input.counts() == {'received': 3, 'oversize': 1, 'malformed': 1,
+                                      'largest_bytes': size}
+    pose_pub = probe.create_publisher(PoseWithCovarianceStamped, 'initialpose', 10)
+    assert spin_until(executor, lambda: pose_pub.get_subscription_count() > 0, 10.0)
+    pose = PoseWithCovarianceStamped()
+    pose.header.frame_id = 'f' * 1000  # over 512 bytes; a pose is 372
+    pose_pub.publish(pose)
+    pose.header.frame_id = 'odom'
+    pose.pose.pose.position.x = math.nan
+    pose_pub.publish(pose)
+    assert spin_until(executor, lambda: sim.pose_input.received == 2, 5.0)
+    assert sim.initialpose == {'accepted': 0, 'non_finite': 1, 'oversize': 1, 'malformed': 0}
+    assert sim.episode == 1
 
 
 def test_commands_past_the_bound_are_clipped_and_counted(ros_context, executor):

@@ -12,6 +12,7 @@ agent_node:
     reset_on_start: false   # call reset_service once at start (true in lockstep)
     reset_service: /sim_node/reset
     wheel_speed_max: 40.0   # command bound, rad/s
+    max_input_bytes: 4096   # larger serialized /odom, /reference are refused unconverted
     pid_kp: 4.0             # 1/s
     pid_ki: 1.0             # 1/s^2
     pid_kp_phi: 4.0         # 1/s

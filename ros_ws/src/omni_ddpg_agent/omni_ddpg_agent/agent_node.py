@@ -14,6 +14,10 @@ Policies: ``general`` (the default: the shipped general tracker, `shipped.GENERA
 ``pid`` (gains ``pid_*``), ``computed-torque`` (needs ``drive_mode:=voltage`` on the
 simulator; see `controllers.CLASSICAL`) or an actor file exported by ``omni-train``. Only
 an actor or training imports torch.
+
+An ``odom`` or ``reference`` over ``max_input_bytes`` serialized is refused before it is
+converted (`omni_msgs_util.node_tools.BoundedInput`; counts in ``odom_input``,
+``reference_input``).
 """
 
 from __future__ import annotations
@@ -31,6 +35,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from omni_msgs_util import conversions as conv
 from omni_msgs_util import topics
 from omni_msgs_util.node_tools import (
+    MAX_INPUT_BYTES,
+    BoundedInput,
     ParameterError,
     check_no_unknown_parameters,
     declare,
@@ -70,6 +76,9 @@ class AgentNode(Node):
         reset_service = declare(self, 'reset_service', topics.SIM_RESET_DEFAULT,
                                 'the simulator reset service (std_srvs/Trigger)')
         wheel_speed_max = declare(self, 'wheel_speed_max', 40.0, 'command bound, rad/s')
+        max_input_bytes = declare(self, 'max_input_bytes', MAX_INPUT_BYTES,
+                                  'largest serialized /odom or /reference taken, bytes')
+        ensure(max_input_bytes > 0, 'max_input_bytes', 'must be positive')
         gains = {'kp': declare(self, 'pid_kp', 4.0, 'PID position gain, 1/s'),
                  'ki': declare(self, 'pid_ki', 1.0, 'PID integral gain, 1/s^2'),
                  'kp_phi': declare(self, 'pid_kp_phi', 4.0, 'PID heading gain, 1/s'),
@@ -108,9 +117,11 @@ class AgentNode(Node):
                                              topics.RELIABLE)
         self.create_subscription(Header, topics.EPISODE_START, self._on_episode_start,
                                  topics.LATCHED)
-        self.create_subscription(Odometry, topics.ODOM, self._on_odom, topics.RELIABLE)
-        self.create_subscription(MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference,
-                                 topics.RELIABLE)
+        self.odom_input = BoundedInput(self, Odometry, topics.ODOM, self._on_odom,
+                                       topics.RELIABLE, max_input_bytes, self._refused('/odom'))
+        self.reference_input = BoundedInput(
+            self, MultiDOFJointTrajectory, topics.REFERENCE, self._on_reference,
+            topics.RELIABLE, max_input_bytes, self._refused('/reference'))
         if not self.lockstep:
             self.create_timer(1.0 / rate_hz, self._watchdog, clock=self._steady)
         self._reset_client = self.create_client(Trigger, reset_service)
@@ -154,6 +165,12 @@ class AgentNode(Node):
         self.core.reset()
 
     # --- callbacks --------------------------------------------------------------------
+
+    def _refused(self, topic: str):
+        def warn(reason: str, size: int) -> None:
+            self.get_logger().warn(f'rejected {topic} ({reason}, {size} bytes)',
+                                   throttle_duration_sec=1.0)
+        return warn
 
     def _on_episode_start(self, msg: Header) -> None:
         if self.gate.announced(conv.time_to_ns(msg.stamp)):

@@ -1,17 +1,24 @@
 """Small helpers every node of the project shares: typed parameters with clear errors,
-and the Jazzy ``main()`` pattern."""
+inputs bounded in size (`BoundedInput`), the middleware's memory bounded
+(`bound_middleware_memory`), and the Jazzy ``main()`` pattern."""
 
 from __future__ import annotations
 
+import ctypes
 import math
+import os
+import platform
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 
 
 class ParameterError(ValueError):
@@ -81,14 +88,105 @@ def ensure(condition: bool, name: str, message: str) -> None:
         raise ParameterError(f"parameter '{name}': {message}")
 
 
+#: Default bound on one serialized input message, bytes (`BoundedInput`): far above a
+#: legitimate command or pose (44 bytes for three wheel speeds, about 370 for a pose).
+MAX_INPUT_BYTES = 4096
+
+
+class BoundedInput:
+    """A subscription that refuses a message over ``max_bytes`` before it is converted.
+
+    It subscribes to the serialized message (``raw=True``): a message over ``max_bytes``
+    (its CDR bytes) is counted as ``oversize`` and dropped without being converted to
+    Python objects; one that does not deserialize as ``msg_type`` is counted as
+    ``malformed``; every other one is deserialized and passed to ``callback``.
+    ``on_refused(reason, size)`` is told of each refusal. Counts: `counts`.
+    """
+
+    def __init__(self, node: Node, msg_type: type, topic: str, callback: Callable[[Any], None],
+                 qos: QoSProfile, max_bytes: int = MAX_INPUT_BYTES,
+                 on_refused: Callable[[str, int], None] | None = None) -> None:
+        if max_bytes <= 0:
+            raise ValueError(f'max_bytes must be positive, got {max_bytes}')
+        self.msg_type, self.callback, self.max_bytes = msg_type, callback, max_bytes
+        self.on_refused = on_refused
+        self.received = self.oversize = self.malformed = 0
+        self.largest_bytes = 0  # the largest message seen, refused or not
+        self.subscription = node.create_subscription(msg_type, topic, self._on_raw, qos,
+                                                     raw=True)
+
+    def _on_raw(self, data: bytes) -> None:
+        self.received += 1
+        size = len(data)
+        self.largest_bytes = max(self.largest_bytes, size)
+        if size > self.max_bytes:
+            self.oversize += 1
+            self._refused('oversize', size)
+            return
+        try:
+            msg = deserialize_message(data, self.msg_type)
+        except Exception:  # noqa: BLE001 (rclpy raises several kinds on bad CDR)
+            self.malformed += 1
+            self._refused('malformed', size)
+            return
+        self.callback(msg)
+
+    def _refused(self, reason: str, size: int) -> None:
+        if self.on_refused is not None:
+            self.on_refused(reason, size)
+
+    def counts(self) -> dict[str, int]:
+        return {'received': self.received, 'oversize': self.oversize,
+                'malformed': self.malformed, 'largest_bytes': self.largest_bytes}
+
+
+#: The Fast DDS profile `bound_middleware_memory` gives the node processes.
+FASTDDS_PROFILE = Path(__file__).resolve().with_name('fastdds_profile.xml')
+#: Allocations from this size up are mapped and unmapped on their own (glibc).
+MMAP_THRESHOLD_BYTES = 128 * 1024
+_M_MMAP_THRESHOLD = -3  # mallopt parameter (malloc.h)
+
+
+def bound_middleware_memory() -> bool:
+    """Bound what a flood of large messages leaves in this process's memory; call it before
+    the first ``rclpy.init`` of the process (`run_node` does). Returns whether it applied.
+
+    rmw_fastrtps keeps the buffers of each reader's sample pool at the largest size they
+    ever held (PREALLOCATED_WITH_REALLOC), and a reliable publisher with a deep history
+    keeps many large samples in flight, so each flood leaves its peak behind. With
+    `FASTDDS_PROFILE` (``RMW_FASTRTPS_USE_QOS_FROM_XML=1``) a released sample's buffer is
+    freed (DYNAMIC), and glibc is told to map every allocation from
+    `MMAP_THRESHOLD_BYTES` up on its own, so freed buffers go back to the system rather than
+    fragmenting the heap. Nothing changes when another RMW is selected or the environment
+    already names a Fast DDS profile or ``RMW_FASTRTPS_USE_QOS_FROM_XML``: that
+    configuration is the user's.
+    """
+    if os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') != 'rmw_fastrtps_cpp':
+        return False
+    if not FASTDDS_PROFILE.is_file() or any(k in os.environ for k in (
+            'FASTRTPS_DEFAULT_PROFILES_FILE',
+            'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_FASTRTPS_USE_QOS_FROM_XML')):
+        return False
+    os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(FASTDDS_PROFILE)
+    os.environ['RMW_FASTRTPS_USE_QOS_FROM_XML'] = '1'
+    if platform.libc_ver()[0] == 'glibc':
+        try:
+            ctypes.CDLL(None).mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+        except (OSError, AttributeError):
+            pass
+    return True
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              until: Callable[[Node], bool] | None = None) -> int:
     """Create the node and spin it until shutdown (the Jazzy pattern), or until
-    ``until(node)`` holds.
+    ``until(node)`` holds; the process's middleware memory bounded first
+    (`bound_middleware_memory`).
 
     A `ValueError` from the node's constructor (bad parameter) is printed and gives
     exit status 2.
     """
+    bound_middleware_memory()
     try:
         rclpy.init(args=args)
     except Exception as err:  # e.g. a --params-file that is missing or not YAML

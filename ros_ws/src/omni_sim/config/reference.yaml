@@ -20,4 +20,6 @@ reference_node:
     path_min_length: 0.05   # shorter paths are rejected, m
     wheel_speed_max: 40.0   # wheel-speed bound references are checked against, rad/s
     u_max: 20.0             # drive-input bound references are checked against
+    max_input_bytes: 4096   # larger serialized /odom are refused unconverted
+    max_path_bytes: 1048576 # larger serialized ~/path are refused unconverted (about 13,000 poses)
     check_feasible: true    # refuse a configured reference past these bounds (paths always are)

@@ -23,6 +23,7 @@ sim_node:
     lockstep: false     # true: one control period per command, publish /clock
     publish_clock: false
     cmd_timeout: 0.5    # s without a valid command before the wheels stop
+    max_input_bytes: 4096  # larger serialized /wheel_cmd, /initialpose are refused unconverted
     initial_pose: [0.0, 0.0, 0.0]  # reset pose x (m), y (m), phi (rad)
     # Frames and covariances
     odom_frame: odom

@@ -1,7 +1,9 @@
 """Checking of incoming wheel commands (ROS-free): what the simulator does with bad input.
 
 A command is rejected when it does not have exactly three values or any value is NaN or
-infinite; otherwise values past the bound are clipped. Both are counted.
+infinite; otherwise values past the bound are clipped. Both are counted. A node counts here
+too the commands it refused before conversion (`CommandFilter.refuse`: over its size limit,
+or not decodable).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-REJECT_REASONS = ('wrong_length', 'non_finite')
+REJECT_REASONS = ('wrong_length', 'non_finite', 'oversize', 'malformed')
 
 
 @dataclass
@@ -49,6 +51,12 @@ class CommandFilter:
             return out, None
         self.rejected[reason] += 1
         return None, reason
+
+    def refuse(self, reason: str) -> None:
+        """Count a command refused before `check` saw it (``'oversize'``, ``'malformed'``)."""
+        if reason not in self.rejected:
+            raise ValueError(f'unknown reason {reason!r}')
+        self.rejected[reason] += 1
 
     def counts(self) -> dict[str, int]:
         return {'accepted': self.accepted, 'clipped': self.clipped,

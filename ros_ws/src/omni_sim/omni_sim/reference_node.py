@@ -20,7 +20,9 @@ it). A bad path is rejected with a logged reason, counted per reason in
 
 ``reference_path`` (nav_msgs/Path, latched) holds the whole trajectory for viewers.
 Service ``~/restart`` (std_srvs/Trigger) restarts the trajectory at the next odometry.
-Names and profiles: `omni_msgs_util.topics`.
+Names and profiles: `omni_msgs_util.topics`. An ``odom`` over ``max_input_bytes`` or a
+path over ``max_path_bytes`` (serialized) is refused before it is converted
+(`omni_msgs_util.node_tools.BoundedInput`; counts in ``odom_input``, ``path_input``).
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from omni_msgs_util import conversions as conv
 from omni_msgs_util import topics
 from omni_msgs_util.node_tools import (
+    MAX_INPUT_BYTES,
+    BoundedInput,
     ParameterError,
     check_no_unknown_parameters,
     declare,
@@ -47,6 +51,9 @@ from .feasibility import check_feasible
 from .params import RobotParams, SimConfig
 from .paths import PathFollower, PathRejected, reference_from_parameters
 from .trajectories import kinds
+
+#: Default bound on a serialized ~/path, bytes: about 13,000 poses.
+MAX_PATH_BYTES = 1 << 20
 
 
 class ReferenceNode(Node):
@@ -85,6 +92,12 @@ class ReferenceNode(Node):
         u_max = declare(self, 'u_max', 20.0, 'drive-input bound checked')
         ensure(wheel_max > 0.0, 'wheel_speed_max', 'must be positive')
         ensure(u_max > 0.0, 'u_max', 'must be positive')
+        max_input_bytes = declare(self, 'max_input_bytes', MAX_INPUT_BYTES,
+                                  'largest serialized /odom taken, bytes')
+        max_path_bytes = declare(self, 'max_path_bytes', MAX_PATH_BYTES,
+                                 'largest serialized ~/path taken, bytes')
+        ensure(max_input_bytes > 0, 'max_input_bytes', 'must be positive')
+        ensure(max_path_bytes > 0, 'max_path_bytes', 'must be positive')
         feasible = declare(self, 'check_feasible', True,
                            'refuse a reference past wheel_speed_max or u_max')
         check_no_unknown_parameters(self, ('use_sim_time',))
@@ -114,8 +127,10 @@ class ReferenceNode(Node):
         self.path_pub = self.create_publisher(Path, topics.REFERENCE_PATH, LATCHED)
         # Episode starts first: when both are waiting, the executor takes this one first.
         self.create_subscription(Header, topics.EPISODE_START, self._on_episode_start, LATCHED)
-        self.create_subscription(Odometry, topics.ODOM, self._on_odom, RELIABLE)
-        self.create_subscription(Path, topics.PATH, self._on_path, RELIABLE)
+        self.odom_input = BoundedInput(self, Odometry, topics.ODOM, self._on_odom, RELIABLE,
+                                       max_input_bytes, self._refused('/odom'))
+        self.path_input = BoundedInput(self, Path, topics.PATH, self._on_path, RELIABLE,
+                                       max_path_bytes, self._refused('~/path'))
         self.create_service(Trigger, topics.REFERENCE_RESTART, self._on_restart)
         if self.rate_hz > 0.0:
             self.create_timer(1.0 / self.rate_hz, self._on_timer)
@@ -140,6 +155,12 @@ class ReferenceNode(Node):
     def _publish_path(self, stamp_ns: int) -> None:
         self.path_pub.publish(conv.path(stamp_ns, self.trajectory.path(self._path_points),
                                         self.frame_id))
+
+    def _refused(self, topic: str):
+        def warn(reason: str, size: int) -> None:
+            self.get_logger().warn(f'rejected {topic} ({reason}, {size} bytes)',
+                                   throttle_duration_sec=1.0)
+        return warn
 
     def _on_episode_start(self, msg: Header) -> None:
         start = conv.time_to_ns(msg.stamp)

@@ -6,7 +6,9 @@ Subscribes ``wheel_cmd`` (std_msgs/Float64MultiArray, 3 wheel speeds, rad/s) and
 ``publish_clock``, ``/clock`` (names and profiles in `omni_msgs_util.topics`). Service
 ``~/reset`` (std_srvs/Trigger) puts the robot at rest at the ``initial_pose`` parameter
 and replies with the new episode's start (`omni_msgs_util.reset_protocol`). Parameters:
-see ``config/sim.yaml`` and the package README.
+see ``config/sim.yaml`` and the package README. Inputs over ``max_input_bytes`` serialized
+are refused before rclpy converts them (`omni_msgs_util.node_tools.BoundedInput`), so a
+flood of huge messages costs neither conversion nor memory.
 
 Time: the node counts control periods (ticks). Stamps are ``epoch + tick * period``:
 in lockstep the epoch is 0 and one valid command advances one tick; at a fixed rate the
@@ -33,6 +35,8 @@ from std_srvs.srv import Trigger
 from omni_msgs_util import conversions as conv
 from omni_msgs_util import topics
 from omni_msgs_util.node_tools import (
+    MAX_INPUT_BYTES,
+    BoundedInput,
     ParameterError,
     check_no_unknown_parameters,
     declare,
@@ -80,6 +84,11 @@ class SimNode(Node):
         self.cmd_timeout = declare(self, 'cmd_timeout', 0.5,
                                    's without a valid command before the wheels are stopped')
         ensure(self.cmd_timeout > 0.0, 'cmd_timeout', 'must be positive')
+        max_input_bytes = declare(
+            self, 'max_input_bytes', MAX_INPUT_BYTES,
+            'largest serialized /wheel_cmd or /initialpose taken, bytes; larger ones are '
+            'refused unconverted')
+        ensure(max_input_bytes > 0, 'max_input_bytes', 'must be positive')
         self._initial_pose = declare(self, 'initial_pose', [0.0, 0.0, 0.0],
                                      'reset pose [x (m), y (m), phi (rad)]')
         ensure(len(self._initial_pose) == 3, 'initial_pose', 'must be [x, y, phi]')
@@ -115,6 +124,8 @@ class SimNode(Node):
         self.timeouts = 0
         self.watchdog_delays_ns: list[int] = []
         self.odom_published = 0
+        self.resets = 0
+        self.initialpose = {'accepted': 0, 'non_finite': 0, 'oversize': 0, 'malformed': 0}
         self._cmd = np.zeros(3)
         self._last_cmd_steady = None
         self._timed_out = True
@@ -132,9 +143,11 @@ class SimNode(Node):
             if (self.lockstep or publish_clock) else None
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                               topics.DIAGNOSTICS_QOS)
-        self.create_subscription(Float64MultiArray, topics.WHEEL_CMD, self._on_cmd, RELIABLE)
-        self.create_subscription(PoseWithCovarianceStamped, topics.INITIALPOSE,
-                                 self._on_initialpose, RELIABLE)
+        self.cmd_input = BoundedInput(self, Float64MultiArray, topics.WHEEL_CMD, self._on_cmd,
+                                      RELIABLE, max_input_bytes, self._on_cmd_refused)
+        self.pose_input = BoundedInput(self, PoseWithCovarianceStamped, topics.INITIALPOSE,
+                                       self._on_initialpose, RELIABLE, max_input_bytes,
+                                       self._on_pose_refused)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._steady)
         if not self.lockstep:
@@ -197,6 +210,17 @@ class SimNode(Node):
             self._cmd = cmd
             self._last_cmd_steady = self._steady.now().nanoseconds
 
+    def _on_cmd_refused(self, reason: str, size: int) -> None:
+        self.filter.refuse(reason)
+        self.get_logger().warn(
+            f'rejected /wheel_cmd ({reason}, {size} bytes); {self.filter.rejected_total} so far',
+            throttle_duration_sec=1.0)
+
+    def _on_pose_refused(self, reason: str, size: int) -> None:
+        self.initialpose[reason] += 1
+        self.get_logger().warn(f'rejected /initialpose ({reason}, {size} bytes)',
+                               throttle_duration_sec=1.0)
+
     def _on_timer(self) -> None:
         now = self._steady.now().nanoseconds
         due = (now - self._start_steady_ns) // self.period_ns - self.tick
@@ -227,6 +251,7 @@ class SimNode(Node):
             response.success, response.message = False, 'initial_pose must be [x, y, phi]'
             return response
         self._start_episode(pose)
+        self.resets += 1
         response.success = True
         response.message = reset_reply(self.episode_start_ns)
         return response
@@ -235,11 +260,18 @@ class SimNode(Node):
         p = msg.pose.pose
         pose = np.array([p.position.x, p.position.y, conv.quaternion_to_yaw(p.orientation)])
         if np.isfinite(pose).all():
+            self.initialpose['accepted'] += 1
             self._start_episode(pose)
+        else:
+            self.initialpose['non_finite'] += 1
 
     def _publish_diagnostics(self) -> None:
         values = {**self.filter.counts(), 'ticks': self.tick, 'episode': self.episode,
-                  'timeouts': self.timeouts, 'nonfinite_states': self.nonfinite_states}
+                  'timeouts': self.timeouts, 'nonfinite_states': self.nonfinite_states,
+                  'wheel_cmd_received': self.cmd_input.received,
+                  'initialpose_received': self.pose_input.received,
+                  **{f'initialpose_{k}': v for k, v in self.initialpose.items()},
+                  'resets': self.resets}
         status = DiagnosticStatus(
             level=DiagnosticStatus.OK, name='sim_node: wheel commands',
             message='lockstep' if self.lockstep else 'fixed rate', hardware_id='omni_sim',
