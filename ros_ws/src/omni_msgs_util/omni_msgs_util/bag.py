@@ -433,20 +433,14 @@ class BagWriter:
             raise BagError(f'cannot write {self.file_path}: {err.strerror}') from None
         info.count += 1
         self.count += 1
-        cur = self._cur
-        cur.count += 1
-        if self.start_ns is None:
-            self.start_ns = self.end_ns = t
-        elif t < self.start_ns:
-            self.start_ns = t
-        elif t > self.end_ns:
-            self.end_ns = t
-        if cur.start_ns is None:
-            cur.start_ns = cur.end_ns = t
-        elif t < cur.start_ns:
-            cur.start_ns = t
-        elif t > cur.end_ns:
-            cur.end_ns = t
+        self._cur.count += 1
+        for span in (self, self._cur):  # the bag's and the file's time span
+            if span.start_ns is None:
+                span.start_ns = span.end_ns = t
+            elif t < span.start_ns:
+                span.start_ns = t
+            elif t > span.end_ns:
+                span.end_ns = t
 
     def flush(self) -> None:
         self._f.flush()

@@ -204,10 +204,10 @@ class ReferenceDistribution:
         return {'mode': 'rate', 'value': value, 'rate': rate, 'amplitude': amplitude,
                 'period': period}
 
-    def _waypoints(self, rng: np.random.Generator, v_max: float,
-                   heading: dict[str, Any]) -> PlanarTrajectory:
+    def _polyline(self, rng: np.random.Generator, legs: int) -> list[tuple[float, float]]:
+        """From the origin, ``legs`` straight legs of 0.3 to 1.5 m within ``extent``."""
         points = [(0.0, 0.0)]
-        for _ in range(int(rng.integers(2, 6))):
+        for _ in range(legs):
             for _ in range(20):  # a leg that stays within extent
                 ang, length = rng.uniform(0.0, 2.0 * math.pi), rng.uniform(0.3, 1.5)
                 p = (points[-1][0] + length * math.cos(ang),
@@ -215,20 +215,17 @@ class ReferenceDistribution:
                 if math.hypot(*p) <= self.extent:
                     points.append(p)
                     break
+        return points
+
+    def _waypoints(self, rng: np.random.Generator, v_max: float,
+                   heading: dict[str, Any]) -> PlanarTrajectory:
+        points = self._polyline(rng, int(rng.integers(2, 6)))
         accel = float(rng.uniform(0.3, 1.0)) * self.max_accel
         return make_trajectory('waypoints', points=tuple(points), max_speed=v_max,
                                max_accel=accel, stop_at_waypoints=True, heading=heading)
 
     def _planner_path(self, rng: np.random.Generator, v_max: float) -> PlanarTrajectory:
-        points = [(0.0, 0.0)]
-        for _ in range(int(rng.integers(3, 9))):
-            for _ in range(20):  # a leg that stays within extent
-                ang, length = rng.uniform(0.0, 2.0 * math.pi), rng.uniform(0.3, 1.5)
-                p = (points[-1][0] + length * math.cos(ang),
-                     points[-1][1] + length * math.sin(ang))
-                if math.hypot(*p) <= self.extent:
-                    points.append(p)
-                    break
+        points = self._polyline(rng, int(rng.integers(3, 9)))
         accel = float(rng.uniform(0.3, 1.0)) * self.max_accel
         radius = float(rng.uniform(0.1, 0.4))
         offset = float(rng.uniform(-math.pi, math.pi))
