@@ -62,15 +62,19 @@ def test_set_up_descriptions():
         nodes('replay', {})
 
 
-def test_omni_launch_runs_a_set_up_in_one_process(tmp_path):
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_omni_launch_runs_a_set_up_in_one_process(tmp_path, sig):
+    """Stopped by Ctrl-C or by SIGTERM (``docker stop``, systemd): the same clean end,
+    exit 0, no traceback, the bag finished."""
     bag = tmp_path / 'run.mcap'
     proc = subprocess.Popen([sys.executable, '-m', 'omni_ddpg_agent.setups', 'run_policy',
                              'policy:=pid', f'bag:={bag}'], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     time.sleep(8.0)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
+    assert 'Traceback' not in err and 'Error' not in err, err
     from omni_msgs_util.bag import bag_summary
     topics = {t['name']: t['count'] for t in bag_summary(bag)['topics']}
     assert topics['/odom'] > 100 and topics['/wheel_cmd'] > 100 and topics['/reference'] > 100

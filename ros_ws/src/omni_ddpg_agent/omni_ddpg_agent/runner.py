@@ -8,7 +8,8 @@ executor, then the context::
     with Runner('train', {'task': 'point', 'train_args': '--steps 3000'}) as r:
         r.spin_until(lambda: r.node('agent_node').training_done, timeout=600.0)
 
-`run` is ``omni-launch``: a set-up until a node reports it is done, or until Ctrl-C.
+`run` is ``omni-launch``: a set-up until a node reports it is done, or until Ctrl-C or SIGTERM
+(taken between callbacks, `StopOnSignals`).
 `omni-demo`, ``ros_train``, the benchmarks and the node tests all start their nodes here.
 """
 
@@ -25,6 +26,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from omni_msgs_util.node_tools import SPIN_TURN_S, StopOnSignals
 from omni_msgs_util.recorder_node import RecorderNode
 
 from .setups import NodeSpec, nodes
@@ -42,20 +44,29 @@ def spin_until(executor: Executor, condition: Callable[[], bool], timeout: float
     """Spin ``executor`` until ``condition()`` holds or ``timeout`` s (wall) have passed.
 
     :returns: whether the condition holds at the end.
+    :raises KeyboardInterrupt: after SIGINT or SIGTERM, once the callback it came in has
+        finished (`StopOnSignals`).
     """
     end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=period)
+    with StopOnSignals() as stop:
+        while time.monotonic() < end and not stop:
+            if condition():
+                return True
+            executor.spin_once(timeout_sec=period)
+    if stop:
+        raise KeyboardInterrupt
     return bool(condition())
 
 
 def spin_for(executor: Executor, seconds: float, period: float = SPIN_PERIOD) -> None:
-    """Spin ``executor`` for ``seconds`` s of wall time."""
+    """Spin ``executor`` for ``seconds`` s of wall time (SIGINT and SIGTERM as in
+    `spin_until`)."""
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=period)
+    with StopOnSignals() as stop:
+        while time.monotonic() < end and not stop:
+            executor.spin_once(timeout_sec=period)
+    if stop:
+        raise KeyboardInterrupt
 
 
 def build(spec: NodeSpec, context: Context, **extra: Any) -> Node:
@@ -161,7 +172,7 @@ class Runner:
         spin_for(self.executor, seconds)
 
     def ok(self) -> bool:
-        """Whether the context is still up (Ctrl-C shuts it down)."""
+        """Whether the context is still up."""
         return self.context is not None and self.context.ok()
 
     def close(self) -> None:
@@ -202,7 +213,8 @@ def run(setup: str, args: dict[str, Any] | None = None,
         until: Callable[[Runner], bool] | None = None, timeout: float | None = None,
         on_start: Callable[[Runner], None] | None = None) -> bool:
     """Run ``setup`` until ``until(runner)`` holds (default: a node is `finished`), the
-    ``timeout`` (s, wall) passes, or Ctrl-C.
+    ``timeout`` (s, wall) passes, or SIGINT or SIGTERM (taken between callbacks; the nodes
+    are then closed as at the end, recorders last).
 
     :param on_start: called once the nodes are built, before spinning.
     :returns: whether it stopped because the condition held.
@@ -211,11 +223,11 @@ def run(setup: str, args: dict[str, Any] | None = None,
     until = until or (lambda r: any(finished(n) for n in r.nodes))
     end = None if timeout is None else time.monotonic() + timeout
     try:
-        with Runner(setup, args) as r:
+        with StopOnSignals() as stop, Runner(setup, args) as r:
             if on_start is not None:
                 on_start(r)
-            while r.ok() and (end is None or time.monotonic() < end):
-                r.executor.spin_once(timeout_sec=0.1)
+            while not stop and r.ok() and (end is None or time.monotonic() < end):
+                r.executor.spin_once(timeout_sec=SPIN_TURN_S)
                 if until(r):
                     r.spin_for(0.2)  # what is still in flight (a recorder's last messages)
                     return True

@@ -1,6 +1,7 @@
 """Small helpers every node of the project shares: typed parameters with clear errors,
 inputs bounded in size (`BoundedInput`), the middleware's memory bounded
-(`bound_middleware_memory`), and the Jazzy ``main()`` pattern."""
+(`bound_middleware_memory`), SIGINT and SIGTERM taken between callbacks
+(`StopOnSignals`), and the Jazzy ``main()`` pattern."""
 
 from __future__ import annotations
 
@@ -8,17 +9,20 @@ import ctypes
 import math
 import os
 import platform
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
 
 
 class ParameterError(ValueError):
@@ -177,36 +181,84 @@ def bound_middleware_memory() -> bool:
     return True
 
 
+class StopOnSignals:
+    """SIGINT and SIGTERM as a request to stop, taken between callbacks.
+
+    Python's default SIGINT handler raises KeyboardInterrupt wherever the main thread is,
+    and can so cut a callback between two steps that belong together (a bag writer that
+    has counted a message but not stored it, a publisher half-way through a step);
+    SIGTERM, which ``docker stop``, systemd and ``ros2 launch`` send, would kill the
+    process without any clean-up. Inside ``with StopOnSignals() as stop:`` either signal
+    only sets ``stop`` (true from then on, ``stop.signal`` the number), and the loop that
+    spins with a bounded timeout ends at its next turn; a second signal raises
+    KeyboardInterrupt at once (the user insists). Outside the main thread, where Python
+    cannot take signals, it installs nothing and stays false.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+    def _handle(self, signum: int, _frame: Any) -> None:
+        if self.signal is not None:
+            raise KeyboardInterrupt
+        self.signal = signum
+
+    def __enter__(self) -> StopOnSignals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
+
+
+SPIN_TURN_S = 0.1
+"""The longest a spinning ``main()`` waits before it looks for a stop request (s)."""
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              until: Callable[[Node], bool] | None = None) -> int:
-    """Create the node and spin it until shutdown (the Jazzy pattern), or until
+    """Create the node and spin it until SIGINT, SIGTERM or shutdown, or until
     ``until(node)`` holds; the process's middleware memory bounded first
-    (`bound_middleware_memory`).
+    (`bound_middleware_memory`). A signal stops the spinning between callbacks
+    (`StopOnSignals`), and the node is destroyed cleanly, so what it writes is whole.
 
     A `ValueError` from the node's constructor (bad parameter) is printed and gives
     exit status 2.
     """
     bound_middleware_memory()
-    try:
-        rclpy.init(args=args)
+    try:  # signals are ours (StopOnSignals), not rclpy's KeyboardInterrupt
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as err:  # e.g. a --params-file that is missing or not YAML
         print(f'error: cannot start ROS: {err}', file=sys.stderr)
         return 2
     node = None
+    executor = None
     try:
-        try:
-            node = factory()
-        except ValueError as err:
-            print(f'error: {err}', file=sys.stderr)
-            return 2
-        if until is None:
-            rclpy.spin(node)
-        else:
-            while rclpy.ok() and not until(node):
-                rclpy.spin_once(node, timeout_sec=0.1)
+        with StopOnSignals() as stop:
+            try:
+                node = factory()
+            except ValueError as err:
+                print(f'error: {err}', file=sys.stderr)
+                return 2
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while not stop and rclpy.ok() and (until is None or not until(node)):
+                executor.spin_once(timeout_sec=SPIN_TURN_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
