@@ -1,5 +1,6 @@
 """The highest /odom rate recorder_node records without loss, against a bare raw
-subscriber (counting only) at the same rates, in the same run.
+subscriber (counting only) at the same rates, in the same run; and at the highest rate,
+where both lose, what each takes per second (rclpy's executor is the ceiling of both).
 
 A second process publishes Odometry (reliable, depth 1000) at a paced rate for a few
 seconds; this process runs either the recorder (raw subscription + MCAP writer) or the
@@ -90,6 +91,17 @@ def run(kind: str, rate: float, seconds: float) -> tuple[int, int]:
         return sent, got
 
 
+def saturated(rows: list[dict], seconds: float) -> dict:
+    """At the highest rate sent, where both lose: what each took per second (the
+    executor's ceiling, which the lossless rates above only bracket by factors of 2),
+    and the recorder's share of the bare subscriber's."""
+    top = max(r['rate_hz'] for r in rows)
+    got = {r['kind']: r['recorded'] / seconds for r in rows if r['rate_hz'] == top}
+    return {'rate_hz': top, 'taken_per_s': got,
+            'recorder_share_of_bare': got['recorder'] / got['bare_subscriber']
+            if got.get('bare_subscriber') else None}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--quick', action='store_true')
@@ -116,6 +128,7 @@ def main() -> None:
         'runs': rows, 'max_lossless_rate_hz': best,
         'ratio_to_bare': best['recorder'] / best['bare_subscriber']
         if best['bare_subscriber'] else None,
+        'saturated': saturated(rows, seconds),
         'system_rate_hz': 50 * 6, 'note': 'the system publishes about 300 messages/s '
         '(6 topics at 50 Hz); lockstep training runs faster, see ros_loop',
     }, args.quick)
