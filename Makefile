@@ -20,8 +20,9 @@ help:
 	@echo 'make test       the test suite (about 8 minutes on 2 cores; short fault, bench and soak runs)'
 	@echo 'make test-slow  the long runs left out of make test (five-kill fault loops, whole bench smokes)'
 	@echo 'make bench      every benchmark; results in bench/results/'
-	@echo 'make soak       the full system for 10 minutes, then sim_node under a 10-minute hostile'
-	@echo '                flood (bench/results/soak.json, bench/results/flood.json)'
+	@echo 'make soak       the full system for 10 minutes, then sim, reference, agent and recorder'
+	@echo '                nodes each under a 10-minute hostile flood (about 55 minutes;'
+	@echo '                bench/results/soak.json, bench/results/flood.soak-*.json)'
 	@echo 'make colcon     build the workspace with colcon into ros_ws/install'
 	@echo 'make lint       ruff'
 
@@ -51,7 +52,8 @@ bench: $(VENV)/.installed
 
 soak: $(VENV)/.installed
 	$(PY) bench/soak.py --minutes 10
-	$(PY) bench/flood.py --seconds 600
+	for target in sim reference agent recorder; do \
+		$(PY) bench/flood.py --target $$target --seconds 600 --label soak-$$target || exit 1; done
 
 lint: $(VENV)/.installed
 	$(VENV)/bin/ruff check .

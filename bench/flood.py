@@ -1,12 +1,14 @@
-"""sim_node under a flood of hostile input from another process: its resident memory, its
+"""A node under a flood of hostile input from another process: its resident memory, its
 rate, what it published, and what it counted against what the flood sent.
 
-    python bench/flood.py [--quick] [--seconds 60] [--mix full|small|large] [--seed 1]
-                          [--param NAME:=VALUE ...] [--baseline typed] [--label NAME]
+    python bench/flood.py [--target sim|reference|agent|recorder] [--quick] [--seconds 60]
+                          [--mix full|small|large] [--seed 1] [--param NAME:=VALUE ...]
+                          [--baseline typed] [--label NAME]
 
-Three processes: sim_node at 50 Hz (fixed rate, ``python -m omni_sim.sim_node``), the
-flood (``bench/flood_publisher.py``, whose docstring gives the mix) and this one, which
-listens to ``/odom`` and ``/diagnostics`` and samples the node's VmRSS
+Three processes: the node (`TARGETS`; sim_node at 50 Hz, fixed rate, by default), the
+flood (``bench/flood_publisher.py --target``, whose docstring gives the mix) and this one,
+which listens to what the node publishes (``/odom``, ``/reference``, ``/wheel_cmd``; the
+recorder's counts come from its bag) and ``/diagnostics``, and samples the node's VmRSS
 (``/proc/PID/status``) every 0.5 s. Growth is counted from the end of the warm-up
 (``--warmup``, 10 s into the flood) to the largest sample after it. The rates, between
 the first and the last diagnostics of the flood: the node's ticks over the wall time
@@ -16,8 +18,8 @@ non-finite value are counted. ``--baseline typed`` runs the node as
 it was before the bounds, for comparison: typed subscriptions of the same depth instead
 of `BoundedInput`, and without `bound_middleware_memory` (``--env`` can still set a Fast
 DDS profile); ``--param`` passes node parameters (``max_input_bytes:=1``
-refuses every message unconverted). Results: ``bench/results/flood[.LABEL].json``
-(``.quick.json`` with ``--quick``: 20 s).
+refuses every message unconverted). Results: ``bench/results/flood[.LABEL].json``, the
+label defaulting to the target other than sim (``.quick.json`` with ``--quick``: 20 s).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import json
 import math
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -40,6 +43,7 @@ from _common import versions, write  # noqa: E402
 
 RSS_GROWTH_MAX_MB = 20.0
 RATE_MIN_FRACTION = 0.9  # of the 50 Hz ticks over the flood
+RECORDER_BYTES_PER_S = 40e6  # what the recorder's flood puts in its bag, with a margin
 
 # The node as it was before the bounds: typed subscriptions (same topics, same QoS), every
 # message converted by rclpy (the counts as BoundedInput keeps them), and rmw_fastrtps's
@@ -78,26 +82,84 @@ def vm_rss_mb(pid: int) -> float | None:
     return None
 
 
+#: What each target runs and watches: the node (module and parameters; ``{bag}`` is the
+#: recorder's output), the topic it publishes whose rate and values are checked, and the
+#: name of its ``/diagnostics`` status. reference_node publishes on its own 50 Hz timer
+#: besides its answers to odometry; agent_node publishes a command per pair and its
+#: watchdog zero commands while no pair arrives, so its rate is that of the watchdog's
+#: 50 Hz ticks (as sim_node's is its ticks); the recorder publishes nothing (its counts
+#: come from its bag).
+TARGETS = {
+    'sim': {'module': 'omni_sim.sim_node', 'params': (), 'output': '/odom',
+            'diag': 'sim_node'},
+    'reference': {'module': 'omni_sim.reference_node', 'params': ('rate_hz:=50.0',),
+                  'output': '/reference', 'diag': 'reference_node'},
+    'agent': {'module': 'omni_ddpg_agent.agent_node', 'params': (), 'output': '/wheel_cmd',
+              'diag': 'agent_node'},
+    'recorder': {'module': 'omni_msgs_util.recorder_node',
+                 'params': ('topics:=[/wheel_cmd,/initialpose]', 'output:={bag}'),
+                 'output': None, 'diag': None},
+}
+#: The flood publisher's topic names (as it publishes them) -> the target's input names.
+INPUTS = {'odom': 'odom', '/reference_node/path': 'path', 'reference': 'reference',
+          'wheel_cmd': 'wheel_cmd', 'initialpose': 'initialpose'}
+
+
+def finite_values(topic: str, data: bytes) -> bool:
+    """Whether a message the target published holds only finite numbers."""
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64MultiArray
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+    if topic == '/odom':
+        msg = deserialize_message(data, Odometry)
+        p, t = msg.pose.pose, msg.twist.twist
+        values = [p.position.x, p.position.y, p.orientation.z, p.orientation.w,
+                  t.linear.x, t.linear.y, t.angular.z]
+    elif topic == '/reference':
+        msg = deserialize_message(data, MultiDOFJointTrajectory)
+        values = []
+        for pt in msg.points:
+            for tf in pt.transforms:
+                values += [tf.translation.x, tf.translation.y, tf.rotation.z, tf.rotation.w]
+            for tw in list(pt.velocities) + list(pt.accelerations):
+                values += [tw.linear.x, tw.linear.y, tw.angular.z]
+    else:
+        values = list(deserialize_message(data, Float64MultiArray).data)
+    return all(math.isfinite(v) for v in values)
+
+
 def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
         node_params: tuple[str, ...] = (), baseline: str | None = None,
-        env: dict[str, str] | None = None, flood_args: tuple[str, ...] = ()) -> dict:
-    """One flood against a fresh sim_node; the figures as a dict (see the module doc)."""
+        env: dict[str, str] | None = None, flood_args: tuple[str, ...] = (),
+        target: str = 'sim') -> dict:
+    """One flood against a fresh node of ``target`` (`TARGETS`); the figures as a dict
+    (see the module doc)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.serialization import deserialize_message
 
-    from omni_msgs_util import topics
+    from omni_msgs_util import bag, topics
 
+    spec = TARGETS[target]
+    if baseline is not None and target != 'sim':
+        raise ValueError('--baseline typed is the sim node as it was; only with --target sim')
     os.environ.setdefault('ROS_DOMAIN_ID', str(random.randrange(100, 200)))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     flood_env = dict(os.environ)
     node_env = {**os.environ, **(env or {})}  # env: for the node only
-    ros_args = ['--ros-args'] + [a for p in node_params for a in ('-p', p)]
-    node_cmd = ([sys.executable, '-c', TYPED_BASELINE] if baseline == 'typed'
-                else [sys.executable, '-m', 'omni_sim.sim_node'])
     logs = tempfile.TemporaryDirectory()
+    bag_path = Path(logs.name) / 'flood.mcap'
+    if target == 'recorder':  # the bag holds what the recorder takes: about 40 MB/s
+        need, free = RECORDER_BYTES_PER_S * seconds, shutil.disk_usage(logs.name).free
+        if free < need:
+            logs.cleanup()
+            raise RuntimeError(f'the recorder flood of {seconds:.0f} s writes about '
+                               f'{need / 1e9:.1f} GB; {logs.name} has {free / 1e9:.1f} GB free')
+    params = [p.format(bag=bag_path) for p in spec['params']] + list(node_params)
+    ros_args = ['--ros-args'] + [a for p in params for a in ('-p', p)]
+    node_cmd = ([sys.executable, '-c', TYPED_BASELINE] if baseline == 'typed'
+                else [sys.executable, '-m', spec['module']])
     node_log = open(Path(logs.name) / 'node.log', 'w+')  # noqa: SIM115 (closed below)
     flood_log = open(Path(logs.name) / 'flood.log', 'w+')  # noqa: SIM115
 
@@ -113,42 +175,51 @@ def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
     mon = rclpy.create_node('flood_monitor', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(mon)
-    odom = {'received': 0, 'nonfinite': 0, 'times': []}
+    out_topic = spec['output']
+    output = {'received': 0, 'nonfinite': 0, 'times': []}
     diags: list[tuple[float, dict[str, int]]] = []
 
-    def on_odom(data: bytes) -> None:
-        msg = deserialize_message(data, Odometry)
-        p, t = msg.pose.pose, msg.twist.twist
-        values = (p.position.x, p.position.y, p.orientation.z, p.orientation.w,
-                  t.linear.x, t.linear.y, t.angular.z)
-        odom['received'] += 1
-        odom['times'].append(time.monotonic())
-        if not all(math.isfinite(v) for v in values):
-            odom['nonfinite'] += 1
+    def on_output(data: bytes) -> None:
+        output['received'] += 1
+        output['times'].append(time.monotonic())
+        if not finite_values(out_topic, data):
+            output['nonfinite'] += 1
 
     def on_diag(msg: DiagnosticArray) -> None:
         for s in msg.status:
-            if s.name.startswith('sim_node'):
+            if spec['diag'] and s.name.startswith(spec['diag']):
                 diags.append((time.monotonic(), {kv.key: int(kv.value) for kv in s.values}))
 
-    mon.create_subscription(Odometry, topics.ODOM, on_odom, topics.reliable(100), raw=True)
+    if out_topic is not None:
+        types = {'/odom': 'nav_msgs.msg:Odometry', '/reference':
+                 'trajectory_msgs.msg:MultiDOFJointTrajectory',
+                 '/wheel_cmd': 'std_msgs.msg:Float64MultiArray'}
+        module, cls = types[out_topic].split(':')
+        mon.create_subscription(getattr(__import__(module, fromlist=[cls]), cls), out_topic,
+                                on_output, topics.reliable(100), raw=True)
     mon.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag, topics.reliable(100))
+
+    def started() -> bool:
+        if out_topic is None:  # the recorder: subscribed (to /initialpose once published)
+            return mon.count_subscribers('/wheel_cmd') > 0
+        return output['received'] > 0
+
     rss: list[tuple[float, float]] = []
     flood = None
     try:
-        end = time.monotonic() + 30.0
-        while not odom['received'] and time.monotonic() < end and node.poll() is None:
+        end = time.monotonic() + 60.0
+        while not started() and time.monotonic() < end and node.poll() is None:
             executor.spin_once(timeout_sec=0.1)
-        if not odom['received']:
-            raise RuntimeError(f'sim_node did not start: {tail(node_log)}')
+        if not started():
+            raise RuntimeError(f'{target} did not start: {tail(node_log)}')
         t_quiet = time.monotonic() + 2.0
         while time.monotonic() < t_quiet:
             executor.spin_once(timeout_sec=0.05)
         rss_start = vm_rss_mb(node.pid)
         diag_base = diags[-1][1] if diags else {}
         flood = subprocess.Popen([sys.executable, str(HERE / 'flood_publisher.py'),
-                                  '--seconds', str(seconds), '--mix', mix, '--seed', str(seed),
-                                  *flood_args],
+                                  '--target', target, '--seconds', str(seconds), '--mix', mix,
+                                  '--seed', str(seed), *flood_args],
                                  env=flood_env, stdout=subprocess.PIPE, stderr=flood_log,
                                  text=True)
         t0 = None  # the flood's start: the diagnostics before the first one that counts it
@@ -156,15 +227,15 @@ def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
         while flood.poll() is None:
             executor.spin_once(timeout_sec=0.02)
             now = time.monotonic()
-            if t0 is None and len(diags) > 1 and (
-                    diags[-1][1].get('wheel_cmd_received', 0)
-                    + diags[-1][1].get('initialpose_received', 0) > 0):
+            if t0 is None and len(diags) > 1 and sum(
+                    v - diag_base.get(k, 0) for k, v in diags[-1][1].items()
+                    if k.endswith('received')) > 0:
                 t0 = diags[-2][0]
             if now >= next_sample:
                 rss.append((now, vm_rss_mb(node.pid) or 0.0))
                 next_sample += 0.5
             if node.poll() is not None:
-                raise RuntimeError(f'sim_node died: {tail(node_log)}')
+                raise RuntimeError(f'{target} died: {tail(node_log)}')
         t_end = time.monotonic()
         drain = t_end + 2.5  # the diagnostics after the flood (1 Hz)
         while time.monotonic() < drain:
@@ -179,7 +250,7 @@ def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
             flood.kill()
         node.send_signal(signal.SIGINT)
         try:
-            node.wait(10)
+            node.wait(30)
         except subprocess.TimeoutExpired:
             node.kill()
         executor.shutdown()
@@ -187,43 +258,37 @@ def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
         rclpy.try_shutdown(context=context)
         node_log.close()
         flood_log.close()
+        recorded = {}
+        if target == 'recorder' and node.returncode == 0:
+            summary = bag.bag_summary(bag_path)
+            recorded = {t['name']: t['count'] for t in summary['topics']}
+            recorded['bag_bytes'] = summary['size_bytes']
         logs.cleanup()
-    t0 = t0 if t0 is not None else t_end - report['wall_s']
-    in_flood = [(t, c) for t, c in diags if t0 <= t <= t_end]
+    t0 = t0 if t0 is not None else t_end - report['wall_s'] - 1.0
     final = diags[-1][1] if diags else {}
-    first, last = in_flood[0], in_flood[-1]
 
-    # the tick count follows wall time (a reset takes the next tick); a stalled timer drops
-    # its backlog past 10 periods, so ticks fall behind
-    rate_hz = (last[1]['ticks'] - first[1]['ticks']) / (last[0] - first[0])
-    in_window = [t for t in odom['times'] if first[0] <= t <= last[0]]
-    odom_rate_hz = len(in_window) / (last[0] - first[0])
-    after_warm = [(t, r) for t, r in rss if t >= t0 + warmup]
-    warm_rss = after_warm[0][1] if after_warm else None
-    growth = max(r for _, r in after_warm) - warm_rss if after_warm else None
-    gaps = [b - a for a, b in zip(odom['times'], odom['times'][1:]) if a >= t0]
-    sent = report['sent']
-    cmd_sent = sum(sent.get(k, 0) for k in ('small', 'floats', 'strings'))
-    pose_sent = sum(sent.get(k, 0) for k in ('pose', 'pose_frame'))
     def delta(key: str) -> int:
         return final.get(key, 0) - diag_base.get(key, 0)
 
-    counted = {
-        'wheel_cmd': {'sent': cmd_sent, 'received': delta('wheel_cmd_received'),
-                      'accepted': delta('accepted'), 'clipped': delta('clipped'),
-                      **{f'rejected_{r}': delta(f'rejected_{r}')
-                         for r in ('wrong_length', 'non_finite', 'oversize', 'malformed')},
-                      'dropped_by_queue': cmd_sent - delta('wheel_cmd_received')},
-        'initialpose': {'sent': pose_sent, 'received': delta('initialpose_received'),
-                        **{k: delta(f'initialpose_{k}')
-                           for k in ('accepted', 'non_finite', 'oversize', 'malformed')},
-                        'dropped_by_queue': pose_sent - delta('initialpose_received')},
-        'reset': {'calls': report['service_calls'], 'served': delta('resets'),
-                  'replies_received': report['service_replies']},
-    }
-    return {
-        'mix': mix, 'seed': seed, 'seconds': seconds, 'warmup_s': warmup,
-        'baseline': baseline or 'bounded', 'node_params': list(node_params),
+    window = (t0 + 1.0, t_end)  # the flood, less a second for it to reach the node
+    in_window = [t for t in output['times'] if window[0] <= t <= window[1]]
+    out_rate_hz = len(in_window) / (window[1] - window[0]) if out_topic else None
+    rate_hz = out_rate_hz
+    ticks = {'sim': 'ticks', 'agent': 'watchdog_ticks'}.get(target)
+    if ticks:
+        # the tick count follows wall time (a reset takes the next tick); a stalled timer
+        # drops its backlog past 10 periods, so ticks fall behind
+        in_flood = [(t, c) for t, c in diags if t0 <= t <= t_end]
+        first, last = in_flood[0], in_flood[-1]
+        rate_hz = (last[1][ticks] - first[1][ticks]) / (last[0] - first[0])
+    after_warm = [(t, r) for t, r in rss if t >= t0 + warmup]
+    warm_rss = after_warm[0][1] if after_warm else None
+    growth = max(r for _, r in after_warm) - warm_rss if after_warm else None
+    gaps = [b - a for a, b in zip(output['times'], output['times'][1:]) if a >= t0]
+    counted = count(target, report, delta, recorded)
+    result = {
+        'target': target, 'mix': mix, 'seed': seed, 'seconds': seconds, 'warmup_s': warmup,
+        'baseline': baseline or 'bounded', 'node_params': params,
         'flood_args': list(flood_args),
         'env': {k: v for k, v in (env or {}).items() if k.startswith(('FAST', 'RMW', 'MALLOC'))},
         'flood': report,
@@ -232,15 +297,58 @@ def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
                    'end_of_flood': rss[-1][1] if rss else None, 'after': rss_after,
                    'growth_after_warmup': growth, 'bound': RSS_GROWTH_MAX_MB,
                    'samples': [(round(t - t0, 1), round(r, 1)) for t, r in rss]},
-        'rate_hz': rate_hz, 'rate_window_s': last[0] - first[0],
-        'odom': {'received': odom['received'], 'rate_hz': odom_rate_hz,
-                 'nonfinite': odom['nonfinite'], 'max_gap_s': max(gaps) if gaps else None},
+        'rate_hz': rate_hz,
+        'output': None if out_topic is None else {
+            'topic': out_topic, 'received': output['received'], 'rate_hz': out_rate_hz,
+            'nonfinite': output['nonfinite'], 'max_gap_s': max(gaps) if gaps else None},
         'counted': counted,
         'node_exit': node.returncode,
-        'met': bool(growth is not None and growth <= RSS_GROWTH_MAX_MB
-                    and min(rate_hz, odom_rate_hz) >= RATE_MIN_FRACTION * 50.0
-                    and odom['nonfinite'] == 0),
     }
+    result['met'] = bool(
+        growth is not None and growth <= RSS_GROWTH_MAX_MB and node.returncode == 0
+        and (out_topic is None or (min(rate_hz, out_rate_hz if target != 'agent' else
+                                       rate_hz) >= RATE_MIN_FRACTION * 50.0
+                                   and output['nonfinite'] == 0)))
+    if target == 'sim':
+        result['odom'] = result['output']  # the name earlier results use
+    return result
+
+
+def count(target: str, report: dict, delta, recorded: dict) -> dict:
+    """What the flood sent on each input against what the node counted: received, refused
+    for a reason, accepted, and dropped by the keep-last queue (sent - received)."""
+    sent = {INPUTS[t]: v['messages'] for t, v in report['per_topic'].items()}
+    if target == 'sim':
+        cmd_sent, pose_sent = sent.get('wheel_cmd', 0), sent.get('initialpose', 0)
+        return {
+            'wheel_cmd': {'sent': cmd_sent, 'received': delta('wheel_cmd_received'),
+                          'accepted': delta('accepted'), 'clipped': delta('clipped'),
+                          **{f'rejected_{r}': delta(f'rejected_{r}')
+                             for r in ('wrong_length', 'non_finite', 'oversize', 'malformed')},
+                          'dropped_by_queue': cmd_sent - delta('wheel_cmd_received')},
+            'initialpose': {'sent': pose_sent, 'received': delta('initialpose_received'),
+                            **{k: delta(f'initialpose_{k}')
+                               for k in ('accepted', 'non_finite', 'oversize', 'malformed')},
+                            'dropped_by_queue': pose_sent - delta('initialpose_received')},
+            'reset': {'calls': report['service_calls'], 'served': delta('resets'),
+                      'replies_received': report['service_replies']},
+        }
+    if target == 'recorder':
+        return {name: {'sent': n, 'recorded': recorded.get(f'/{name}', 0),
+                       'dropped_by_queue': n - recorded.get(f'/{name}', 0)}
+                for name, n in sent.items()} | {'bag_bytes': recorded.get('bag_bytes', 0)}
+    counted = {name: {'sent': n, **{k: delta(f'{name}_{k}')
+                                    for k in ('received', 'oversize', 'malformed')},
+                      'dropped_by_queue': n - delta(f'{name}_received')}
+               for name, n in sent.items()}
+    extras = {'reference': ('published', 'corrections', 'paths_accepted', 'paths_rejected'),
+              'agent': ('commands', 'nonfinite_commands', 'stale_zeros', 'bad_odometry',
+                        'bad_references', 'wrong_episode', 'watchdog_ticks')}
+    counted['node'] = {k: delta(k) for k in extras[target]}
+    if target == 'reference':
+        counted['reset'] = {'calls': report['service_calls'],
+                            'replies_received': report['service_replies']}
+    return counted
 
 
 def main() -> None:
@@ -248,10 +356,11 @@ def main() -> None:
     ap.add_argument('--quick', action='store_true', help='20 s, results in *.quick.json')
     ap.add_argument('--seconds', type=float, default=None, help='60 (20 with --quick)')
     ap.add_argument('--warmup', type=float, default=10.0)
+    ap.add_argument('--target', choices=tuple(TARGETS), default='sim')
     ap.add_argument('--mix', choices=('full', 'small', 'large'), default='full')
     ap.add_argument('--seed', type=int, default=1)
-    ap.add_argument('--param', action='append', default=[], help='NAME:=VALUE for sim_node')
-    ap.add_argument('--env', action='append', default=[], help='NAME=VALUE for sim_node')
+    ap.add_argument('--param', action='append', default=[], help='NAME:=VALUE for the node')
+    ap.add_argument('--env', action='append', default=[], help='NAME=VALUE for the node')
     ap.add_argument('--baseline', choices=('typed',), default=None)
     ap.add_argument('--flood-arg', action='append', default=[],
                     help='passed to flood_publisher.py (e.g. --flood-arg=--depth=1000)')
@@ -260,9 +369,11 @@ def main() -> None:
     seconds = args.seconds or (20.0 if args.quick else 60.0)
     env = dict(e.split('=', 1) for e in args.env)
     result = run(seconds, args.mix, args.seed, min(args.warmup, seconds / 2),
-                 tuple(args.param), args.baseline, env, tuple(args.flood_arg))
-    write('flood' + (f'.{args.label}' if args.label else ''), {
-        'description': 'sim_node under a flood of hostile input: memory, rate, counts',
+                 tuple(args.param), args.baseline, env, tuple(args.flood_arg), args.target)
+    label = args.label or (None if args.target == 'sim' else args.target)
+    write('flood' + (f'.{label}' if label else ''), {
+        'description': f'{args.target} node under a flood of hostile input: memory, rate, '
+                       'counts',
         'versions': versions('ros-jazzy-rclpy'), **result}, args.quick)
 
 

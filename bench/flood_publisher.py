@@ -20,6 +20,11 @@ the large ones, each renormalised):
 * 2 % poses with 10,000-character frame ids;
 * and every 500th message a call of the target's service (``~/reset`` of sim_node).
 
+``--target reference`` and ``agent`` send the analogue on those nodes' inputs (`_targets`:
+odometry with hostile values and names of up to 100,000 characters, paths of up to 100,000
+poses, references of up to 10,000 points); ``--target recorder`` the sim mix with the large
+messages a tenth as large, since the recorder writes what it takes to disk.
+
 Messages are serialized once, into pools drawn from the seed (the large kinds 24 distinct
 messages each, the small 2,000), then published as bytes in a seeded order: the rate is
 that of one Python publisher that does nothing else (about 2,000 messages/s on 2 cores).
@@ -88,8 +93,8 @@ def cmd_floats(rng: random.Random) -> Float64MultiArray:
     return Float64MultiArray(data=_values(rng, rng.choice([1000, 100_000])))
 
 
-def cmd_strings(rng: random.Random) -> Float64MultiArray:
-    dims = [MultiArrayDimension(label=_text(rng, rng.randint(1, 100_000)),
+def cmd_strings(rng: random.Random, longest: int = 100_000) -> Float64MultiArray:
+    dims = [MultiArrayDimension(label=_text(rng, rng.randint(1, longest)),
                                 size=rng.randint(0, 2**32 - 1), stride=rng.randint(0, 2**32 - 1))
             for _ in range(rng.randint(1, 50))]
     msg = Float64MultiArray(data=_values(rng, _small_length(rng)))
@@ -187,6 +192,18 @@ def _targets() -> dict[str, dict]:
                 'pose': ('reference', MultiDOFJointTrajectory, lambda r: reference(r, 1)),
                 'pose_frame': ('reference', MultiDOFJointTrajectory,
                                lambda r: reference(r, 1, 10_000)),
+            },
+            'service': None},
+        'recorder': {  # the sim kinds with large messages a tenth as large: every message
+            # the recorder takes goes to disk (a 60 s flood writes about 2 GB)
+            'kinds': {
+                'small': ('wheel_cmd', Float64MultiArray, cmd_small),
+                'floats': ('wheel_cmd', Float64MultiArray,
+                           lambda r: Float64MultiArray(data=_values(r, r.choice([1000, 10_000])))),
+                'strings': ('wheel_cmd', Float64MultiArray, lambda r: cmd_strings(r, 10_000)),
+                'pose': ('initialpose', PoseWithCovarianceStamped, pose),
+                'pose_frame': ('initialpose', PoseWithCovarianceStamped,
+                               lambda r: pose(r, 10_000)),
             },
             'service': None},
     }

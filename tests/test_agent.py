@@ -178,6 +178,31 @@ def test_agent_refuses_non_finite_references_and_counts_them(ros_context, execut
     assert agent.commands == 1
 
 
+def test_agent_refuses_non_finite_odometry_and_never_sends_a_non_finite_command(
+        ros_context, executor):
+    """Found by the agent's flood: a NaN odometry paired with a reference made the
+    controller's command NaN, and 1e308 (finite) overflows it; neither is ever sent."""
+    from std_msgs.msg import Float64MultiArray
+
+    from omni_msgs_util import topics
+    agent = AgentNode(context=ros_context, parameter_overrides=params(policy='pid'))
+    sent: list[Float64MultiArray] = []
+    probe = rclpy.create_node('cmd_probe', context=ros_context)
+    probe.create_subscription(Float64MultiArray, topics.WHEEL_CMD, sent.append, 100)
+    executor.add_node(agent)
+    executor.add_node(probe)
+    assert spin_until(executor, lambda: agent.cmd_pub.get_subscription_count() > 0, 10.0)
+    agent._on_odom(conv.odometry(10, np.array([math.nan, 0, 0, 0, 0, 0])))
+    agent._on_reference(conv.reference(10, 10, [1, 0, 0], [0, 0, 0], [0, 0, 0]))
+    assert agent.bad_odometry == 1 and agent.commands == 0
+    agent._on_odom(conv.odometry(20, np.array([1e308, -1e308, 0, 1e308, 0, 0])))
+    agent._on_reference(conv.reference(20, 20, [-1e308, 1e308, 0], [1e308, 0, 0], [0, 0, 0]))
+    assert agent.commands == 1 and agent.nonfinite_commands == 1
+    assert spin_until(executor, lambda: len(sent) >= 1, 5.0)
+    assert list(sent[-1].data) == [0.0, 0.0, 0.0]
+    assert agent.counts()['bad_odometry'] == 1 and agent.counts()['nonfinite_commands'] == 1
+
+
 @pytest.mark.parametrize('message', ['episode_start_ns=10', 'reset done'])
 def test_agent_acts_from_the_episode_its_reset_reply_names_and_never_on_a_bad_one(
         ros_context, executor, message):

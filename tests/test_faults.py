@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import csv
 import json
+import queue
 import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -111,15 +113,23 @@ def test_trainer_killed_resumes_and_finishes(tmp_path, times, steps):
             str(steps), '--envs', '4', '--hidden', '32', '32', '--batch-size', '64',
             '--learning-starts', '1000', '--checkpoint-every', '3000', '--eval-every', '2000',
             '--updates-per-step', '0.5', '--no-progress']
-    resumed_from, proc = _kill_and_resume(
+    resumed_from, proc, lost = _kill_and_resume(
         base + ['--out', str(out)],
         [sys.executable, '-m', 'omni_ddpg_agent.train', '--resume', str(out)], out, times,
         random.Random(0))
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((out / 'summary.json').read_text())
     print(json.dumps({'kills': len(resumed_from), 'resumed_from_steps': resumed_from,
-                      'checkpoint_every': 3000, 'final_steps': summary['steps']}))
+                      'checkpoint_every': 3000, 'final_steps': summary['steps'],
+                      'lost_steps': [s['unsaved_steps'] for s in lost],
+                      'lost_updates': [s['unsaved_updates'] for s in lost]}))
     assert len(resumed_from) == times and summary['steps'] == steps
+    # what each kill lost, measured (the status the session gave just before its kill):
+    # the steps and updates since the checkpoint the next session resumed from
+    for status, resumed in zip(lost, resumed_from):
+        assert status['checkpoint_step'] == resumed
+        assert 0 <= status['unsaved_steps'] == status['step'] - resumed < 3000 + 4
+        assert status['unsaved_updates'] >= 0
     assert resumed_from == sorted(set(resumed_from)) and resumed_from[0] > 0  # each further
     # nothing lost and nothing twice in the logs, across the deaths
     expected = list(range(2000, steps + 1, 2000))
@@ -131,14 +141,21 @@ def test_trainer_killed_resumes_and_finishes(tmp_path, times, steps):
 
 
 def _kill_and_resume(cmd: list[str], resume: list[str], out: Path, times: int,
-                     rng: random.Random) -> tuple[list[int], subprocess.CompletedProcess]:
-    """Start ``cmd``; SIGKILL it at a random moment (0-1.5 s) after it wrote a new
-    checkpoint in ``out``; start ``resume``; ``times`` kills in all, then let the last
-    session finish. Returns the step of the checkpoint each kill left (every one loads)
-    and the finished session."""
+                     rng: random.Random) -> tuple[list[int], subprocess.CompletedProcess,
+                                                  list[dict]]:
+    """Start ``cmd``; at a random moment (0-1.5 s) after it wrote a new checkpoint in
+    ``out``, ask it where it is (SIGUSR1: one JSON status line on stderr), then SIGKILL it
+    as soon as it answers; start ``resume``; ``times`` kills in all, then let the last
+    session finish. Returns the step of the checkpoint each kill left (every one loads),
+    the finished session, and each killed session's last status: what the kill lost."""
     resumed_from: list[int] = []
+    statuses: list[dict] = []
     while len(resumed_from) < times:
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)
+        lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=lambda p=proc, q=lines: [q.put(x) for x in p.stderr],
+                         daemon=True).start()
         deadline = time.monotonic() + 120
         seen = _checkpoint_id(out)
         while proc.poll() is None and _checkpoint_id(out) == seen \
@@ -147,11 +164,23 @@ def _kill_and_resume(cmd: list[str], resume: list[str], out: Path, times: int,
         time.sleep(rng.uniform(0.0, 1.5))
         if proc.poll() is not None:
             break
+        proc.send_signal(signal.SIGUSR1)
+        status = None
+        while status is None and proc.poll() is None:
+            try:
+                line = lines.get(timeout=10.0)
+            except queue.Empty:
+                break
+            if line.startswith('{"omni_train_status"'):
+                status = json.loads(line)['omni_train_status']
         proc.send_signal(signal.SIGKILL)
         proc.wait()
+        assert status is not None, 'no status on SIGUSR1'
+        statuses.append(status)
         resumed_from.append(_checkpoint_step(out))  # never corrupt: it always loads
         cmd = resume
-    return resumed_from, subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    return resumed_from, subprocess.run(cmd, capture_output=True, text=True, timeout=600), \
+        statuses
 
 
 def _checkpoint_id(out: Path) -> tuple[int, int] | None:
@@ -253,9 +282,15 @@ def test_training_over_topics_killed_resumes_and_finishes(tmp_path, times, steps
     out = tmp_path / 'ros-run'
     cmd = [sys.executable, '-m', 'omni_ddpg_agent.ros_train', '--out', str(out), '--steps',
            str(steps), '--checkpoint-every', '1000']
-    resumed_from, proc = _kill_and_resume(cmd, cmd + ['--resume'], out, times,
-                                          random.Random(1))
+    resumed_from, proc, lost = _kill_and_resume(cmd, cmd + ['--resume'], out, times,
+                                                random.Random(1))
     assert proc.returncode == 0, proc.stderr[-2000:]
     record = json.loads((out / 'ros_train.json').read_text())
+    print(json.dumps({'kills': len(resumed_from), 'resumed_from_steps': resumed_from,
+                      'checkpoint_every': 1000, 'lost_steps': [s['unsaved_steps'] for s in lost],
+                      'lost_updates': [s['unsaved_updates'] for s in lost]}))
     assert len(resumed_from) == times and record['steps'] == steps
+    for status, resumed in zip(lost, resumed_from):
+        assert status['checkpoint_step'] == resumed
+        assert 0 <= status['unsaved_steps'] == status['step'] - resumed < 1000 + 1
     assert resumed_from == sorted(set(resumed_from)) and resumed_from[0] > 0  # each further

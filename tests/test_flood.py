@@ -1,4 +1,7 @@
-"""sim_node bounded under a flood of hostile input from another process.
+"""Every node that takes input from the graph, bounded under a flood of hostile input
+from another process: sim_node (below), and reference_node, agent_node and recorder_node
+(`test_every_node_with_graph_input_stays_bounded_under_a_hostile_flood`; their messages in
+``bench/flood_publisher.py``, their figures in the README's Reliability section).
 
 sim_node runs at 50 Hz in a process of its own (``python -m omni_sim.sim_node``); a second
 process (``bench/flood_publisher.py``, seed 1) publishes as fast as one Python publisher
@@ -73,3 +76,48 @@ def check(result: dict) -> None:
     (20.0, 5.0), pytest.param(60.0, 10.0, marks=pytest.mark.slow, id='60s')])
 def test_sim_node_memory_stays_bounded_under_a_hostile_flood(seconds, warmup):
     check(flood.run(seconds, 'full', seed=1, warmup=warmup))
+
+
+def check_node(result: dict) -> None:
+    """The figures every node's flood must meet: memory, rate, finite output, and counts
+    that add up (each input's messages received, refused for size, and dropped by the
+    queue, against what was sent)."""
+    print(json.dumps({k: v for k, v in result.items() if k != 'rss_mb'}
+                     | {'rss_mb': {k: v for k, v in result['rss_mb'].items() if k != 'samples'}}))
+    rss, counted, out = result['rss_mb'], result['counted'], result['output']
+    assert result['node_exit'] == 0
+    assert rss['growth_after_warmup'] <= flood.RSS_GROWTH_MAX_MB, rss
+    inputs = {k: v for k, v in counted.items() if isinstance(v, dict) and 'sent' in v}
+    assert len(inputs) == 2, counted
+    for name, c in inputs.items():
+        taken = c.get('received', c.get('recorded'))
+        assert 0 < taken <= c['sent'] and c['dropped_by_queue'] == c['sent'] - taken, name
+    if out is None:  # the recorder: what it took is in its bag
+        assert counted['bag_bytes'] > 1_000_000
+        return
+    assert result['rate_hz'] >= flood.RATE_MIN_FRACTION * 50.0
+    assert out['received'] > 0 and out['nonfinite'] == 0
+    assert sum(c['oversize'] for c in inputs.values()) > 0  # large ones refused unconverted
+    node = counted['node']
+    if result['target'] == 'reference':
+        assert out['rate_hz'] >= flood.RATE_MIN_FRACTION * 50.0
+        assert node['paths_accepted'] + node['paths_rejected'] <= \
+            inputs['path']['received'] - inputs['path']['oversize']
+        assert node['paths_rejected'] > 0
+    else:  # the agent: hostile inputs refused; what it sent was finite (above)
+        assert node['bad_odometry'] > 0 and node['bad_references'] > 0
+        assert node['nonfinite_commands'] <= node['commands']
+
+
+@pytest.mark.parametrize('target, seconds, warmup', [
+    ('reference', 16.0, 8.0), ('agent', 16.0, 8.0), ('recorder', 12.0, 4.0),
+    *(pytest.param(t, 60.0, 10.0, marks=pytest.mark.slow, id=f'{t}-60s')
+      for t in ('reference', 'agent', 'recorder'))])
+def test_every_node_with_graph_input_stays_bounded_under_a_hostile_flood(target, seconds,
+                                                                        warmup):
+    """reference_node (``odom``, ``~/path``), agent_node (``odom``, ``reference``) and
+    recorder_node (``/wheel_cmd``, ``/initialpose``), each flooded like sim_node (the
+    module docstring; ``bench/flood_publisher.py`` gives each target's messages). The
+    reference and agent nodes reach their working size about 8 s into the flood (the
+    Python objects of the largest messages they accept, torch for the agent's actor)."""
+    check_node(flood.run(seconds, 'full', seed=1, warmup=warmup, target=target))

@@ -17,7 +17,8 @@ an actor or training imports torch.
 
 An ``odom`` or ``reference`` over ``max_input_bytes`` serialized is refused before it is
 converted (`omni_msgs_util.node_tools.BoundedInput`; counts in ``odom_input``,
-``reference_input``).
+``reference_input``). Once a second ``/diagnostics`` carries `AgentNode.counts`
+(``agent_node: inputs``).
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ from omni_msgs_util.node_tools import (
     check_no_unknown_parameters,
     declare,
     ensure,
+    input_counts,
+    publish_counts,
     run_node,
 )
 from omni_msgs_util.pairing import StampPairer
@@ -106,7 +109,8 @@ class AgentNode(Node):
         self.gate = EpisodeGate(awaiting_reset=reset_on_start or self.learner is not None)
         self.latency = LatencyMeter()
         self.latencies_ns = self.latency.samples_ns  # odometry received -> command sent
-        self.commands = self.stale_zeros = 0
+        self.commands = self.stale_zeros = self.watchdog_ticks = 0
+        self.bad_odometry = self.nonfinite_commands = 0
         self.log: list[ControlRecord] = []
         self.keep_log = False
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -125,8 +129,21 @@ class AgentNode(Node):
         if not self.lockstep:
             self.create_timer(1.0 / rate_hz, self._watchdog, clock=self._steady)
         self._reset_client = self.create_client(Trigger, reset_service)
+        publish_counts(self, 'agent_node: inputs', self.counts)
         if self.gate.awaiting_reset:
             self._reset_timer = self.create_timer(0.05, self._try_reset, clock=self._steady)
+
+    def counts(self) -> dict[str, int]:
+        """What ``/diagnostics`` says once a second: each input's counts, odometries and
+        references refused as malformed or non-finite, pairs of another episode, commands
+        published, controller outputs replaced by zeros for being non-finite, the
+        watchdog's zero commands and its ticks."""
+        return {**input_counts(odom=self.odom_input, reference=self.reference_input),
+                'bad_odometry': self.bad_odometry,
+                'bad_references': self.gate.bad_references,
+                'wrong_episode': self.gate.wrong_episode, 'commands': self.commands,
+                'nonfinite_commands': self.nonfinite_commands,
+                'stale_zeros': self.stale_zeros, 'watchdog_ticks': self.watchdog_ticks}
 
     @property
     def training_done(self) -> bool:
@@ -178,6 +195,11 @@ class AgentNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         stamp, state = conv.odometry_state(msg)
+        if not np.isfinite(state).all():
+            self.bad_odometry += 1
+            self.get_logger().warn(f'rejected a non-finite /odom; {self.bad_odometry} so far',
+                                   throttle_duration_sec=1.0)
+            return
         self.latency.arrived(stamp)
         self._maybe_act(self.pairer.add_first(stamp, state))
 
@@ -199,18 +221,27 @@ class AgentNode(Node):
             return
         stamp, state, ref = pair
         step = self.core.step(state, RefSample(ref.pose, ref.velocity, ref.acceleration))
-        if step.command is not None:
-            self.cmd_pub.publish(conv.wheel_command(step.command))
+        command = step.command
+        if command is not None and not np.isfinite(command).all():
+            # finite but absurd inputs (1e308) can still overflow a controller: never sent
+            self.nonfinite_commands += 1
+            self.get_logger().warn('the controller gave a non-finite command; commanding zero '
+                                   f'wheel speeds ({self.nonfinite_commands} so far)',
+                                   throttle_duration_sec=1.0)
+            command = np.zeros(3)
+        if command is not None:
+            self.cmd_pub.publish(conv.wheel_command(command))
             self.latency.acted(stamp)
             self.commands += 1
             self._last_pair_steady = self._steady.now().nanoseconds
             self._stale = False
             if self.keep_log:
-                self.log.append(ControlRecord(stamp, state, ref.pose, step.command))
+                self.log.append(ControlRecord(stamp, state, ref.pose, command))
         if step.reset:
             self._request_reset()
 
     def _watchdog(self) -> None:
+        self.watchdog_ticks += 1
         age = (self._steady.now().nanoseconds - self._last_pair_steady) * 1e-9
         if age > self.stale_timeout:
             if not self._stale:

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from .runner import Runner
+from .train import report_on_sigusr1
 
 
 def train_over_topics(out: Path, task: str, train_args: str, timeout: float = 3600.0,
@@ -35,7 +36,9 @@ def train_over_topics(out: Path, task: str, train_args: str, timeout: float = 36
     with Runner('train', args) as r:
         agent, sim = r.node('agent_node'), r.node('sim_node')
         t0 = time.monotonic()
-        if not r.spin_until(lambda: agent.training_done, timeout):
+        with report_on_sigusr1(agent.learner.trainer):  # kill -USR1: where it is
+            done = r.spin_until(lambda: agent.training_done, timeout)
+        if not done:
             raise TimeoutError(f'training over topics did not finish in {timeout} s')
         wall = time.monotonic() - t0
         record = json.loads((out / 'ros_train.json').read_text())

@@ -13,11 +13,15 @@ This module holds the loop (`Trainer`) and the command line; the logs are
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import signal
 import sys
+import threading
 import time
 from collections import deque
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -128,6 +132,16 @@ class Trainer:
         self._next_eval = (self.global_step // s.eval_every + 1) * s.eval_every
         self._next_ckpt = (self.global_step // s.checkpoint_every + 1) * s.checkpoint_every
         self._sps = (self._t0, self.global_step)
+        self.saved_at = (self.global_step, self.agent.updates)  # what a kill now would keep
+
+    def status(self) -> dict[str, Any]:
+        """Where the run is, and what a kill now would lose (the steps and updates since
+        the last checkpoint): printed as one JSON line on SIGUSR1 (`report_on_sigusr1`)."""
+        return {'step': self.global_step, 'updates': self.agent.updates,
+                'checkpoint_step': self.saved_at[0], 'checkpoint_updates': self.saved_at[1],
+                'unsaved_steps': self.global_step - self.saved_at[0],
+                'unsaved_updates': self.agent.updates - self.saved_at[1],
+                'wall_time_s': self.wall_time()}
 
     # --- checkpoints --------------------------------------------------------------------
 
@@ -137,6 +151,7 @@ class Trainer:
         if self._log is not None and not self._log.closed:
             self._log.flush()
         ckpt.save(self)
+        self.saved_at = (self.global_step, self.agent.updates)
 
     @classmethod
     def resume(cls, out: Path, steps: int | None = None) -> Trainer:
@@ -335,6 +350,27 @@ class Trainer:
                 'replay_bytes_per_transition': self.buffer.bytes_per_transition}
 
 
+@contextlib.contextmanager
+def report_on_sigusr1(trainer: Trainer) -> Iterator[None]:
+    """``kill -USR1 PID`` prints ``{"omni_train_status": trainer.status()}`` on stderr
+    (as ``dd`` reports on a signal), the run going on; nothing where signals cannot be
+    taken (not the main thread, no SIGUSR1)."""
+    if not hasattr(signal, 'SIGUSR1') or \
+            threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def report(_signum: int, _frame: Any) -> None:
+        print(json.dumps({'omni_train_status': trainer.status()}), file=sys.stderr,
+              flush=True)
+
+    old = signal.signal(signal.SIGUSR1, report)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGUSR1, old)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser('omni-train', __doc__.split('\n')[0])
     args = ap.parse_args(argv)
@@ -352,7 +388,8 @@ def main(argv: list[str] | None = None) -> int:
                                  '--out')
             trainer = Trainer(s, out)
             (out / 'settings.json').write_text(json.dumps(s.to_dict(), indent=2))
-        summary = trainer.run()
+        with report_on_sigusr1(trainer):
+            summary = trainer.run()
     except (ValueError, PolicyFileError) as err:
         print(f'omni-train: error: {err}', file=sys.stderr)
         return 2

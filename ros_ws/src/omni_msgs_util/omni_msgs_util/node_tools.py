@@ -1,5 +1,6 @@
 """Small helpers every node of the project shares: typed parameters with clear errors,
-inputs bounded in size (`BoundedInput`), the middleware's memory bounded
+inputs bounded in size (`BoundedInput`) and their counts on ``/diagnostics``
+(`publish_counts`), the middleware's memory bounded
 (`bound_middleware_memory`), SIGINT and SIGTERM taken between callbacks
 (`StopOnSignals`), and the Jazzy ``main()`` pattern."""
 
@@ -17,12 +18,16 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
+
+from .topics import DIAGNOSTICS, DIAGNOSTICS_QOS
 
 
 class ParameterError(ValueError):
@@ -142,6 +147,32 @@ class BoundedInput:
     def counts(self) -> dict[str, int]:
         return {'received': self.received, 'oversize': self.oversize,
                 'malformed': self.malformed, 'largest_bytes': self.largest_bytes}
+
+
+DIAGNOSTICS_PERIOD_S = 1.0
+
+
+def publish_counts(node: Node, name: str, values: Callable[[], dict[str, int]]) -> None:
+    """Publish ``values()`` on ``/diagnostics`` every `DIAGNOSTICS_PERIOD_S` s of steady
+    time (also when simulated time stands still), as one OK DiagnosticStatus called
+    ``name`` with hardware_id ``omni``: what a node received, refused and published, for
+    ``ros2 topic echo /diagnostics``, rqt_runtime_monitor and the flood tests."""
+    pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
+
+    def send() -> None:
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=name, hardware_id='omni',
+                                  values=[KeyValue(key=k, value=str(v))
+                                          for k, v in values().items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = node.get_clock().now().to_msg()
+        pub.publish(msg)
+
+    node.create_timer(DIAGNOSTICS_PERIOD_S, send, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def input_counts(**inputs: BoundedInput) -> dict[str, int]:
+    """Each input's `BoundedInput.counts`, keys prefixed with its name (``odom_received``)."""
+    return {f'{name}_{k}': v for name, i in inputs.items() for k, v in i.counts().items()}
 
 
 #: The Fast DDS profile `bound_middleware_memory` gives the node processes.

@@ -35,7 +35,7 @@ SIM_RESET = '~/reset'
 SIM_RESET_DEFAULT = '/sim_node/reset'
 #: reference_node's restart service (std_srvs/Trigger).
 REFERENCE_RESTART = '~/restart'
-#: reference_node's input of paths to follow (nav_msgs/Path, reliable), private to the node
+#: reference_node's input of paths to follow (nav_msgs/Path, `PATH_QOS`), private to the node
 #: (``/reference_node/path``); not in `TYPES`, which lists the recorded system topics.
 PATH = '~/path'
 
@@ -81,3 +81,6 @@ RELIABLE = reliable()
 LATCHED = latched()
 CLOCK_QOS = reliable(1)
 DIAGNOSTICS_QOS = reliable(10)
+#: reference_node's ~/path: reliable, keep the last 1. A newer path replaces the one before
+#: anyway, and a queue of large paths is memory held for nothing.
+PATH_QOS = reliable(1)

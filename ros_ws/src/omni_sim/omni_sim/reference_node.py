@@ -23,6 +23,7 @@ Service ``~/restart`` (std_srvs/Trigger) restarts the trajectory at the next odo
 Names and profiles: `omni_msgs_util.topics`. An ``odom`` over ``max_input_bytes`` or a
 path over ``max_path_bytes`` (serialized) is refused before it is converted
 (`omni_msgs_util.node_tools.BoundedInput`; counts in ``odom_input``, ``path_input``).
+Once a second ``/diagnostics`` carries `ReferenceNode.counts` (``reference_node: inputs``).
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ from omni_msgs_util.node_tools import (
     check_no_unknown_parameters,
     declare,
     ensure,
+    input_counts,
+    publish_counts,
     run_node,
 )
 from omni_msgs_util.topics import LATCHED, RELIABLE
@@ -129,12 +132,21 @@ class ReferenceNode(Node):
         self.create_subscription(Header, topics.EPISODE_START, self._on_episode_start, LATCHED)
         self.odom_input = BoundedInput(self, Odometry, topics.ODOM, self._on_odom, RELIABLE,
                                        max_input_bytes, self._refused('/odom'))
-        self.path_input = BoundedInput(self, Path, topics.PATH, self._on_path, RELIABLE,
+        self.path_input = BoundedInput(self, Path, topics.PATH, self._on_path, topics.PATH_QOS,
                                        max_path_bytes, self._refused('~/path'))
         self.create_service(Trigger, topics.REFERENCE_RESTART, self._on_restart)
         if self.rate_hz > 0.0:
             self.create_timer(1.0 / self.rate_hz, self._on_timer)
+        publish_counts(self, 'reference_node: inputs', self.counts)
         self._publish_path(self.get_clock().now().nanoseconds)
+
+    def counts(self) -> dict[str, int]:
+        """What ``/diagnostics`` says once a second: each input's counts, references
+        published, paths accepted and rejected."""
+        return {**input_counts(odom=self.odom_input, path=self.path_input),
+                'published': self.published, 'corrections': self.corrections,
+                'paths_accepted': self.paths_accepted,
+                'paths_rejected': sum(self.path_rejections.values())}
 
     @property
     def paths_accepted(self) -> int:
