@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from omni_msgs_util.metrics import format_table, tracking_metrics
+from omni_msgs_util.node_tools import bound_middleware_memory
 
 from .runner import Runner
 from .shipped import GENERAL, shipped_policy
@@ -132,6 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.duration <= 0:
         ap.error('--duration must be positive')
+    bound_middleware_memory()  # before the process's first rclpy.init, as run_node does
     out = args.out or Path('runs') / time.strftime('demo-%Y%m%d-%H%M%S')
     if args.policy == 'train':
         policy = str(train_policy(args.task, args.train_steps, out))

@@ -140,7 +140,10 @@ def parse(argv: list[str]) -> tuple[str, dict[str, str]]:
 def main(argv: list[str] | None = None) -> int:
     """omni-launch SETUP [name:=value ...]: the set-up's nodes in one process, until a node
     is done (training, replay) or Ctrl-C."""
+    from omni_msgs_util.node_tools import bound_middleware_memory
+
     from .runner import run
+    bound_middleware_memory()  # before the process's first rclpy.init, as run_node does
     setup, args = parse(sys.argv[1:] if argv is None else argv)
 
     def started(r) -> None:
