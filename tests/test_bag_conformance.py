@@ -78,11 +78,13 @@ def check_ours(path: Path) -> None:
         for topic, ch in f['channels'].items():
             assert ch['serialization_format'] == 'cdr'
             assert ch['type_description_hash'].startswith('RIHS01_')
-            (qos,) = ch['offered_qos_profiles']
-            assert qos['reliability'] in ('reliable', 'best_effort')
-            assert qos['durability'] in ('volatile', 'transient_local')
+            offered = ch['offered_qos_profiles']  # one per publisher (/diagnostics: several)
+            assert offered
+            for qos in offered:
+                assert qos['reliability'] in ('reliable', 'best_effort')
+                assert qos['durability'] in ('volatile', 'transient_local')
             if 'storage_files' in meta:
-                assert listed[topic]['topic_metadata']['offered_qos_profiles'] == [qos]
+                assert listed[topic]['topic_metadata']['offered_qos_profiles'] == offered
         for type_name, (encoding, text) in f['schemas'].items():
             assert encoding == 'ros2msg'
             assert text == full_text(type_name, SHARE), type_name

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from omni_sim import dynamics
 from omni_sim.dynamics import OmniSim, plain_numpy_step
 from omni_sim.kinematics import body_matrix, body_velocity, wheel_matrix, wheel_speeds
 from omni_sim.params import RobotParams, SimConfig
@@ -212,3 +213,13 @@ def test_time_counts_control_periods():
     run(sim, np.zeros((2, 3)), 10)
     sim.reset(indices=[1])
     np.testing.assert_allclose(sim.time, [0.2, 0.0])
+
+
+def test_warm_up_compiles_the_kernel_and_leaves_the_simulator_unchanged():
+    sim = OmniSim(num_robots=2)
+    sim.set_state(np.array([[0.1, 0.2, 0.3, 0.4, 0.5, 0.6], [1, 2, 3, 0, 0, 0]], float))
+    before = sim.state_dict()
+    sim.warm_up()
+    assert dynamics._step_kernel.signatures  # compiled (or loaded from the cache)
+    after = sim.state_dict()
+    assert all(np.array_equal(before[k], after[k]) for k in before)

@@ -224,7 +224,9 @@ def test_omni_launch_run_policy_records_a_complete_bag(system_run, layout):
     msgs = list(bag.read_messages(path))  # complete: a cut file raises
     counts = {t: sum(1 for m in msgs if m.topic == t) for t in ('/odom', '/wheel_cmd',
                                                                 '/reference')}
-    assert min(counts.values()) > 400, counts
+    # 400 /odom after both recorders subscribed and the agent commanded: a command and a
+    # reference answer each (a few may still be in flight at Ctrl-C)
+    assert min(counts.values()) >= 390, counts
     # every /odom this process heard is in the bag, as sent, up to the last one before
     # Ctrl-C (the recorder takes what is in flight after the other nodes are gone)
     odom = [m.data for m in msgs if m.topic == '/odom']

@@ -336,6 +336,15 @@ class OmniSim:
         else:
             self._plant, self._own = _plant_row(self.params)[None, :], False
 
+    def warm_up(self) -> None:
+        """Compile the step kernel (or load it from numba's cache) now, on copies of the
+        state, so that the first `step` takes microseconds rather than the 0.3 s the first
+        call costs: a node calls this before its clock starts. The simulator is unchanged."""
+        copies = [getattr(self, name).copy() for name in ('_s', '_z', '_u', '_w', '_sat')]
+        s, z, u, w, sat = copies
+        _step_kernel(s, z, np.zeros((self.num_robots, 3)), u, w, sat, self._plant, self._drive,
+                     self.config.physics_dt, self.config.substeps, self._velocity_mode)
+
     def step(self, command: np.ndarray) -> np.ndarray:
         """Hold ``command`` (wheel speeds, rad/s, or u) for one control period.
 

@@ -113,6 +113,7 @@ class SimNode(Node):
             raise ParameterError(f'parameter {err}') from None
 
         self.sim = OmniSim(self.params, self.config)
+        self.sim.warm_up()  # the kernel's first call would otherwise stall the first tick
         self.period_ns = int(round(1e9 / rate_hz))
         bound = self.config.wheel_speed_max if self.config.drive_mode == 'velocity' \
             else self.params.u_max
