@@ -17,7 +17,7 @@ all: test
 
 help:
 	@echo 'make demo       run the closed loop (simulator, reference, controller) and print a table'
-	@echo 'make test       the test suite (about 8 minutes on 2 cores; short fault, bench and soak runs)'
+	@echo 'make test       the test suite (about 9 minutes on 2 cores; short fault, bench and soak runs)'
 	@echo 'make test-slow  the long runs left out of make test (five-kill fault loops, whole bench smokes)'
 	@echo 'make bench      every benchmark; results in bench/results/'
 	@echo 'make soak       the full system for 10 minutes, then sim, reference, agent and recorder'
