@@ -89,8 +89,9 @@ def cmd_small(rng: random.Random) -> Float64MultiArray:
     return msg
 
 
-def cmd_floats(rng: random.Random) -> Float64MultiArray:
-    return Float64MultiArray(data=_values(rng, rng.choice([1000, 100_000])))
+def cmd_floats(rng: random.Random, sizes: tuple[int, int] = (1000, 100_000)
+               ) -> Float64MultiArray:
+    return Float64MultiArray(data=_values(rng, rng.choice(sizes)))
 
 
 def cmd_strings(rng: random.Random, longest: int = 100_000) -> Float64MultiArray:
@@ -199,7 +200,7 @@ def _targets() -> dict[str, dict]:
             'kinds': {
                 'small': ('wheel_cmd', Float64MultiArray, cmd_small),
                 'floats': ('wheel_cmd', Float64MultiArray,
-                           lambda r: Float64MultiArray(data=_values(r, r.choice([1000, 10_000])))),
+                           lambda r: cmd_floats(r, (1000, 10_000))),
                 'strings': ('wheel_cmd', Float64MultiArray, lambda r: cmd_strings(r, 10_000)),
                 'pose': ('initialpose', PoseWithCovarianceStamped, pose),
                 'pose_frame': ('initialpose', PoseWithCovarianceStamped,
