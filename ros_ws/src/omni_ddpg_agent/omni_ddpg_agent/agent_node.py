@@ -43,6 +43,8 @@ from omni_msgs_util.node_tools import (
     declare,
     ensure,
     input_counts,
+    non_negative,
+    positive,
     publish_counts,
     run_node,
 )
@@ -60,7 +62,7 @@ class AgentNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('agent_node', **kwargs)
-        policy = declare(self, 'policy', GENERAL_NAME,
+        self.policy = policy = declare(self, 'policy', GENERAL_NAME,
                          f"'{GENERAL_NAME}' (the shipped general tracker), one of "
                          f'{sorted(CLASSICAL)}, or an exported actor file')
         self.mode = declare(self, 'mode', 'infer', "'infer' or 'train'")
@@ -71,9 +73,10 @@ class AgentNode(Node):
         rate_hz = declare(self, 'rate_hz', 50.0, 'control rate, Hz')
         ensure(rate_hz > 0.0, 'rate_hz', 'must be positive')
         self.lockstep = declare(self, 'lockstep', False, 'the simulator runs in lockstep')
-        self.stale_timeout = declare(self, 'stale_timeout', 0.2,
-                                     's without a fresh odometry/reference pair before zeros')
-        ensure(self.stale_timeout > 0.0, 'stale_timeout', 'must be positive')
+        self.stale_timeout = declare(
+            self, 'stale_timeout', 0.2,
+            's without a fresh odometry/reference pair before zeros (live)', check=positive,
+            apply=lambda v: setattr(self, 'stale_timeout', v), low=0.0)
         reset_on_start = declare(self, 'reset_on_start', False,
                                  'call the reset service once at start (always in train mode)')
         reset_service = declare(self, 'reset_service', topics.SIM_RESET_DEFAULT,
@@ -82,10 +85,12 @@ class AgentNode(Node):
         max_input_bytes = declare(self, 'max_input_bytes', MAX_INPUT_BYTES,
                                   'largest serialized /odom or /reference taken, bytes')
         ensure(max_input_bytes > 0, 'max_input_bytes', 'must be positive')
-        gains = {'kp': declare(self, 'pid_kp', 4.0, 'PID position gain, 1/s'),
-                 'ki': declare(self, 'pid_ki', 1.0, 'PID integral gain, 1/s^2'),
-                 'kp_phi': declare(self, 'pid_kp_phi', 4.0, 'PID heading gain, 1/s'),
-                 'dt': 1.0 / rate_hz, 'wheel_speed_max': wheel_speed_max}
+        gains = {key: declare(self, f'pid_{key}', default, f'{doc} (live, policy pid)',
+                              check=non_negative, low=0.0, apply=self._gain_setter(key))
+                 for key, default, doc in (('kp', 4.0, 'PID position gain, 1/s'),
+                                           ('ki', 1.0, 'PID integral gain, 1/s^2'),
+                                           ('kp_phi', 4.0, 'PID heading gain, 1/s'))}
+        gains.update(dt=1.0 / rate_hz, wheel_speed_max=wheel_speed_max)
         check_no_unknown_parameters(self, ('use_sim_time',))
         self.trainer, self.learner = None, None
         if self.mode == 'train':
@@ -132,6 +137,13 @@ class AgentNode(Node):
         publish_counts(self, 'agent_node: inputs', self.counts)
         if self.gate.awaiting_reset:
             self._reset_timer = self.create_timer(0.05, self._try_reset, clock=self._steady)
+
+    def _gain_setter(self, key: str):
+        def apply(value: float) -> None:
+            controller = getattr(getattr(self, 'core', None), 'controller', None)
+            if self.policy == 'pid' and controller is not None:
+                setattr(controller, key, value)
+        return apply
 
     def counts(self) -> dict[str, int]:
         """What ``/diagnostics`` says once a second: each input's counts, odometries and

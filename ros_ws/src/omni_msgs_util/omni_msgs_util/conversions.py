@@ -10,6 +10,8 @@ Messages:
 * ``/joint_states`` sensor_msgs/JointState: wheel angles (rad), speeds (rad/s), torques
   (N m).
 * ``/wheel_cmd`` std_msgs/Float64MultiArray: three wheel speeds (rad/s).
+* ``cmd_vel`` geometry_msgs/Twist or TwistStamped: body velocity ``[vx, vy, omega]`` in
+  base_link (m/s, rad/s).
 * ``/reference`` trajectory_msgs/MultiDOFJointTrajectory with one joint (``base_link``)
   and one point: the reference pose (``transforms[0]``, in ``header.frame_id``),
   velocity and acceleration (``velocities[0]``, ``accelerations[0]``, world frame,
@@ -292,6 +294,14 @@ def wheel_command(speeds: Sequence[float]) -> Float64MultiArray:
 def wheel_command_array(msg: Float64MultiArray) -> np.ndarray:
     """The data of a ``/wheel_cmd`` as float64 (length and values unchecked)."""
     return np.asarray(msg.data, dtype=np.float64)
+
+
+def twist_array(msg: Any) -> np.ndarray:
+    """``[vx (m/s), vy (m/s), omega (rad/s)]`` of a ``cmd_vel``: a geometry_msgs/Twist, or
+    the twist of a TwistStamped, in the robot frame (base_link, REP 103). The other three
+    components (z, roll and pitch rates) mean nothing for a planar robot and are not read."""
+    t = getattr(msg, 'twist', msg)
+    return np.array([t.linear.x, t.linear.y, t.angular.z], dtype=np.float64)
 
 
 # --- reference ------------------------------------------------------------------------

@@ -14,15 +14,24 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rclpy.signals import SignalHandlerOptions
@@ -72,20 +81,170 @@ def _coerce(name: str, value: Any, default: Any) -> Any:
     raise TypeError(f'unsupported default for {name}: {default!r}')
 
 
-def declare(node: Node, name: str, default: Any, description: str = '') -> Any:
-    """Declare ``name`` with ``default`` and return its value, checked against the type of
-    the default (an integer is accepted for a number). Raises `ParameterError`."""
-    descriptor = ParameterDescriptor(description=description, dynamic_typing=True)
-    value = node.declare_parameter(name, default, descriptor).value
+@dataclass
+class _Spec:
+    """What `declare` knows of a parameter: its default (the type), its check, its live
+    applier (None: read-only)."""
+
+    default: Any
+    check: Callable[[Any], str | None] | None
+    apply: Callable[[Any], None] | None
+
+
+_SPECS = '_omni_parameter_specs'
+
+
+def _specs(node: Node) -> dict[str, _Spec]:
+    specs = node.__dict__.get(_SPECS)
+    if specs is None:
+        specs = node.__dict__[_SPECS] = {}
+        node.add_on_set_parameters_callback(lambda params: _on_set(node, params))
+    return specs
+
+
+def _on_set(node: Node, params: list[Parameter]) -> SetParametersResult:
+    """The nodes' on-set callback: each value of a parameter `declare` knows is coerced and
+    checked; if all pass, the live ones are applied (not while being declared: the node is
+    not built yet). Refusals carry the reason ``ros2 param set`` prints."""
+    specs = node.__dict__.get(_SPECS, {})
+    checked = []
+    for param in params:
+        spec = specs.get(param.name)
+        if spec is None:
+            continue
+        try:
+            value = _coerce(param.name, param.value, spec.default)
+        except ParameterError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        problem = spec.check(value) if spec.check is not None else None
+        if problem:
+            return SetParametersResult(successful=False,
+                                       reason=f"parameter '{param.name}': {problem}")
+        checked.append((spec, value, param.name))
+    for spec, value, name in checked:
+        if spec.apply is not None and node.has_parameter(name):
+            try:
+                spec.apply(value)
+            except ValueError as err:
+                return SetParametersResult(successful=False,
+                                           reason=f"parameter '{name}': {err}")
+    return SetParametersResult(successful=True)
+
+
+def _widen(value: Any, default: Any) -> Any:
+    """An integer (or a list of them) given for a number parameter, as a float: YAML and
+    ``-p`` write ``rate_hz: 50`` for 50.0, which a statically typed double refuses."""
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if (isinstance(default, (list, tuple)) and default and isinstance(default[0], float)
+            and isinstance(value, (list, tuple)) and value
+            and all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
+        return [float(v) for v in value]
+    return value
+
+
+def declare(node: Node, name: str, default: Any, description: str = '', *,
+            check: Callable[[Any], str | None] | None = None,
+            apply: Callable[[Any], None] | None = None,
+            low: float | None = None, high: float | None = None) -> Any:
+    """Declare ``name``, statically typed by ``default``, and return its value.
+
+    :param check: returns why a value is refused (or None): at start-up and on every
+        ``ros2 param set``, which then fails with that reason.
+    :param apply: takes a new value while the node runs; a parameter without one is
+        read-only (a change could not take effect).
+    :param low: with ``high``, the range in the descriptor (inclusive), which
+        ``ros2 param describe`` shows and rclpy enforces.
+    :raises ParameterError: a bad type or value, the parameter named.
+    """
+    descriptor = ParameterDescriptor(description=description, read_only=apply is None)
+    if low is not None or high is not None:
+        lo = -math.inf if low is None else low
+        hi = math.inf if high is None else high
+        if isinstance(default, int) and not isinstance(default, bool):
+            big = 2 ** 63 - 1
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(max(lo, -big)), to_value=int(min(hi, big)), step=0)]
+        else:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(lo), to_value=float(hi), step=0.0)]
+    _specs(node)[name] = _Spec(default, check, apply)
+    overrides = getattr(node, '_parameter_overrides', None)
+    if overrides and name in overrides:
+        widened = _widen(overrides[name].value, default)
+        if widened is not overrides[name].value:
+            overrides[name] = Parameter(name, value=widened)
+    try:
+        value = node.declare_parameter(name, default, descriptor).value
+    except (InvalidParameterTypeException, InvalidParameterValueException) as err:
+        raise ParameterError(f"parameter '{name}': {_reason(err)}") from None
     return _coerce(name, value, default)
+
+
+def _reason(err: Exception) -> str:
+    """The useful part of rclpy's exception text."""
+    text = str(err)
+    return text.split('Reason: ', 1)[-1].strip() if 'Reason: ' in text else text
+
+
+def positive(value: float) -> str | None:
+    """A `declare` check: the value must be above zero."""
+    return None if value > 0 else 'must be positive'
+
+
+def non_negative(value: float) -> str | None:
+    """A `declare` check: the value must not be below zero."""
+    return None if value >= 0 else 'must be >= 0'
+
+
+_PROCESS_ARGS: list[str] | None = None
+
+
+def _shared_keys(args: Sequence[str]) -> set[str]:
+    """Parameter names set in wildcard sections (``/**``, ``/**/name``) of the
+    ``--params-file`` files among ``args``: a file shared by several nodes, where each node
+    takes what it knows."""
+    files, it, in_ros = [], iter(args), False
+    for arg in it:
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file':
+            files.append(next(it, ''))
+    keys: set[str] = set()
+    for f in files:
+        try:
+            data = yaml.safe_load(Path(f).read_text()) or {}
+        except (OSError, yaml.YAMLError):
+            continue  # rcl has read it already, or refused it
+        for section, body in (data.items() if isinstance(data, dict) else ()):
+            if '*' in str(section) and isinstance(body, dict):
+                keys.update(_flatten(body.get('ros__parameters') or {}))
+    return keys
+
+
+def _flatten(tree: dict, prefix: str = '') -> set[str]:
+    out = set()
+    for k, v in tree.items():
+        out |= _flatten(v, f'{prefix}{k}.') if isinstance(v, dict) else {f'{prefix}{k}'}
+    return out
 
 
 def check_no_unknown_parameters(node: Node, extra_known: Sequence[str] = ()) -> None:
     """Raise `ParameterError` if an override (YAML or command line) names a parameter
-    the node never declared, listing what it knows."""
+    the node never declared, listing what it knows. A name from a wildcard section of a
+    parameter file (``/**:``, shared by the nodes of a launch) is not refused: it is meant
+    for another node."""
     overrides = getattr(node, '_parameter_overrides', {}) or {}
     known = set(node._parameters) | set(extra_known)  # noqa: SLF001 (rclpy keeps them here)
     unknown = sorted(k for k in overrides if k not in known and not k.startswith('qos_overrides.'))
+    shared = _shared_keys(sys.argv if _PROCESS_ARGS is None else _PROCESS_ARGS)
+    ignored = [k for k in unknown if k in shared]
+    if ignored:
+        node.get_logger().info(f'parameter(s) {ignored} of a shared (/**) section are not '
+                               "this node's; ignored")
+    unknown = [k for k in unknown if k not in shared]
     if unknown:
         raise ParameterError(
             f"unknown parameter(s) {unknown} for node '{node.get_name()}'; "
@@ -266,6 +425,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     A `ValueError` from the node's constructor (bad parameter) is printed and gives
     exit status 2.
     """
+    global _PROCESS_ARGS
+    _PROCESS_ARGS = list(sys.argv if args is None else args)
     bound_middleware_memory()
     try:  # signals are ours (StopOnSignals), not rclpy's KeyboardInterrupt
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)

@@ -22,6 +22,9 @@ ODOM = 'odom'
 JOINT_STATES = 'joint_states'
 EPISODE_START = 'episode_start'
 WHEEL_CMD = 'wheel_cmd'
+#: sim_node's body-velocity command (geometry_msgs/Twist or TwistStamped), as teleop and
+#: nav2 send it.
+CMD_VEL = 'cmd_vel'
 INITIALPOSE = 'initialpose'
 REFERENCE = 'reference'
 REFERENCE_PATH = 'reference_path'

@@ -15,16 +15,17 @@ sim_node:
     rate_hz: 50.0       # control rate, Hz
     physics_dt: 0.005   # RK4 period, s (divides 1 / rate_hz)
     drive_mode: velocity  # velocity (wheel speeds, rad/s) or voltage (u)
-    wheel_speed_max: 40.0  # command bound, rad/s
-    drive_kp: 1.5       # wheel-speed loop gain, u per rad/s
-    drive_ki: 5.0       # wheel-speed loop integral gain, u per rad
+    wheel_speed_max: 40.0  # command bound, rad/s (live)
+    drive_kp: 1.5       # wheel-speed loop gain, u per rad/s (live)
+    drive_ki: 5.0       # wheel-speed loop integral gain, u per rad (live)
     drive_feedforward: true
     # Time and safety
     lockstep: false     # true: one control period per command, publish /clock
     publish_clock: false
-    cmd_timeout: 0.5    # s without a valid command before the wheels stop
+    cmd_timeout: 0.5    # s without a valid command before the wheels stop (live)
+    cmd_vel_stamped: false  # cmd_vel is geometry_msgs/TwistStamped (else Twist)
     max_input_bytes: 4096  # larger serialized /wheel_cmd, /initialpose are refused unconverted
-    initial_pose: [0.0, 0.0, 0.0]  # reset pose x (m), y (m), phi (rad)
+    initial_pose: [0.0, 0.0, 0.0]  # reset pose x (m), y (m), phi (rad) (live)
     # Frames and covariances
     odom_frame: odom
     base_frame: base_link

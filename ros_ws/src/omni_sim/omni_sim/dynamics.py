@@ -30,6 +30,7 @@ numpy: the reference that tests and benchmarks compare the kernel with.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numba
@@ -250,6 +251,14 @@ class OmniSim:
     def plant_coefficients(self) -> np.ndarray:
         """Per robot ``a1, a2, a3, b1, b2, r, L, u_max`` of its plant, shape ``(N, 8)``."""
         return np.broadcast_to(self._plant, (self.num_robots, 8)).copy()
+
+    def set_drive_gains(self, kp: float | None = None, ki: float | None = None) -> None:
+        """New gains of the wheel-speed loop (`SimConfig.drive_kp`, ``drive_ki``), from the
+        next step on; the loop's integral state is kept. Raises ValueError for a bad gain."""
+        self.config = dataclasses.replace(
+            self.config, drive_kp=self.config.drive_kp if kp is None else kp,
+            drive_ki=self.config.drive_ki if ki is None else ki)
+        self._drive[0], self._drive[1] = self.config.drive_kp, self.config.drive_ki
 
     def set_robot_params(self, params: RobotParams | list[RobotParams],
                          indices: np.ndarray | None = None) -> None:

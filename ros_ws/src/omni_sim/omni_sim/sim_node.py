@@ -1,14 +1,23 @@
 """sim_node: the simulated robot on ROS 2 topics.
 
-Subscribes ``wheel_cmd`` (std_msgs/Float64MultiArray, 3 wheel speeds, rad/s) and
-``initialpose`` (geometry_msgs/PoseWithCovarianceStamped: reset at that pose); publishes
+Subscribes ``wheel_cmd`` (std_msgs/Float64MultiArray, 3 wheel speeds, rad/s), ``cmd_vel``
+(geometry_msgs/Twist, or TwistStamped with ``cmd_vel_stamped``: the body velocity, turned
+into wheel speeds by the inverse kinematics; velocity drive only) and ``initialpose``
+(geometry_msgs/PoseWithCovarianceStamped: reset at that pose); publishes
 ``odom``, ``joint_states``, ``episode_start``, ``/diagnostics`` and, in lockstep or with
 ``publish_clock``, ``/clock`` (names and profiles in `omni_msgs_util.topics`). Service
 ``~/reset`` (std_srvs/Trigger) puts the robot at rest at the ``initial_pose`` parameter
 and replies with the new episode's start (`omni_msgs_util.reset_protocol`). Parameters:
 see ``config/sim.yaml`` and the package README. Inputs over ``max_input_bytes`` serialized
 are refused before rclpy converts them (`omni_msgs_util.node_tools.BoundedInput`), so a
-flood of huge messages costs neither conversion nor memory.
+flood of huge messages costs neither conversion nor memory. Both command inputs go
+through the same filter and watchdog; when both are used, the newest command wins, and
+a command that replaces a still-fresh one of the other input is counted
+(``input_switches``).
+
+Live parameters (``ros2 param set``): ``cmd_timeout``, ``drive_kp``, ``drive_ki``,
+``wheel_speed_max``, ``initial_pose`` and the covariances; a bad value is refused with
+the reason. The others are read-only: a change could not take effect without a restart.
 
 Time: the node counts control periods (ticks). Stamps are ``epoch + tick * period``:
 in lockstep the epoch is 0 and one valid command advances one tick; at a fixed rate the
@@ -23,7 +32,7 @@ import dataclasses
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -41,6 +50,8 @@ from omni_msgs_util.node_tools import (
     check_no_unknown_parameters,
     declare,
     ensure,
+    non_negative,
+    positive,
     run_node,
 )
 from omni_msgs_util.reset_protocol import reset_reply
@@ -48,6 +59,7 @@ from omni_msgs_util.topics import LATCHED, RELIABLE
 
 from .command import CommandFilter
 from .dynamics import OmniSim
+from .kinematics import wheel_matrix
 from .params import RobotParams, SimConfig
 
 ROBOT_DOCS = {
@@ -74,37 +86,51 @@ class SimNode(Node):
             name: declare(self, name, getattr(sim_defaults, name), doc) for name, doc in (
                 ('physics_dt', 'RK4 integration period, s'),
                 ('drive_mode', "'velocity' (wheel speeds, rad/s) or 'voltage' (u)"),
-                ('wheel_speed_max', 'bound on commanded wheel speeds, rad/s'),
-                ('drive_kp', 'wheel-speed loop gain, u per rad/s'),
-                ('drive_ki', 'wheel-speed loop integral gain, u per rad'),
                 ('drive_feedforward', 'add the steady-state input of the setpoint'))}
+        sim_kwargs['wheel_speed_max'] = declare(
+            self, 'wheel_speed_max', sim_defaults.wheel_speed_max,
+            'bound on commanded wheel speeds, rad/s (live)', check=positive,
+            apply=self._set_wheel_speed_max, low=0.0)
+        for name, doc in (('drive_kp', 'wheel-speed loop gain, u per rad/s (live)'),
+                          ('drive_ki', 'wheel-speed loop integral gain, u per rad (live)')):
+            sim_kwargs[name] = declare(
+                self, name, getattr(sim_defaults, name), doc, check=non_negative, low=0.0,
+                apply=lambda v, n=name: self.sim.set_drive_gains(**{n[6:]: v}))
         self.lockstep = declare(self, 'lockstep', False,
                                 'advance one control period per command; publish /clock')
         publish_clock = declare(self, 'publish_clock', False, 'publish /clock at a fixed rate')
-        self.cmd_timeout = declare(self, 'cmd_timeout', 0.5,
-                                   's without a valid command before the wheels are stopped')
-        ensure(self.cmd_timeout > 0.0, 'cmd_timeout', 'must be positive')
+        self.cmd_timeout = declare(
+            self, 'cmd_timeout', 0.5,
+            's without a valid command before the wheels are stopped (live)', check=positive,
+            apply=lambda v: setattr(self, 'cmd_timeout', v), low=0.0)
+        cmd_vel_stamped = declare(self, 'cmd_vel_stamped', False,
+                                  'cmd_vel is geometry_msgs/TwistStamped (else Twist)')
         max_input_bytes = declare(
             self, 'max_input_bytes', MAX_INPUT_BYTES,
             'largest serialized /wheel_cmd or /initialpose taken, bytes; larger ones are '
             'refused unconverted')
         ensure(max_input_bytes > 0, 'max_input_bytes', 'must be positive')
-        self._initial_pose = declare(self, 'initial_pose', [0.0, 0.0, 0.0],
-                                     'reset pose [x (m), y (m), phi (rad)]')
-        ensure(len(self._initial_pose) == 3, 'initial_pose', 'must be [x, y, phi]')
+        self._initial_pose = declare(
+            self, 'initial_pose', [0.0, 0.0, 0.0],
+            'reset pose [x (m), y (m), phi (rad)], taken at the next reset (live)',
+            check=lambda v: None if len(v) == 3 else 'must be [x, y, phi]',
+            apply=lambda v: setattr(self, '_initial_pose', v))
         self.odom_frame = declare(self, 'odom_frame', 'odom', 'world frame id')
         self.base_frame = declare(self, 'base_frame', 'base_link', 'robot frame id')
         self.wheel_joints = declare(self, 'wheel_joints',
                                     ['wheel_1_joint', 'wheel_2_joint', 'wheel_3_joint'],
                                     'joint names of wheels 1, 2, 3')
         ensure(len(self.wheel_joints) == 3, 'wheel_joints', 'must name three joints')
+        def six_variances(cov: list[float]) -> str | None:
+            return None if len(cov) == 6 and min(cov) >= 0.0 else 'must be 6 values >= 0'
+
         self.pose_cov = declare(self, 'pose_covariance_diagonal', [1e-6] * 6,
-                                'x, y, z, roll, pitch, yaw variances of the pose')
+                                'x, y, z, roll, pitch, yaw variances of the pose (live)',
+                                check=six_variances,
+                                apply=lambda v: self._set_covariances(pose=v))
         self.twist_cov = declare(self, 'twist_covariance_diagonal', [1e-6] * 6,
-                                 'variances of the twist')
-        for name, cov in (('pose_covariance_diagonal', self.pose_cov),
-                          ('twist_covariance_diagonal', self.twist_cov)):
-            ensure(len(cov) == 6 and min(cov) >= 0.0, name, 'must be 6 values >= 0')
+                                 'variances of the twist (live)', check=six_variances,
+                                 apply=lambda v: self._set_covariances(twist=v))
         check_no_unknown_parameters(self)
         try:
             self.params = RobotParams(**robot)
@@ -127,6 +153,10 @@ class SimNode(Node):
         self.odom_published = 0
         self.resets = 0
         self.initialpose = {'accepted': 0, 'non_finite': 0, 'oversize': 0, 'malformed': 0}
+        self.cmd_vel_received = 0
+        self.input_switches = 0
+        self._cmd_source = ''
+        self._wheel_matrix = wheel_matrix(self.params.r, self.params.L)
         self._cmd = np.zeros(3)
         self._last_cmd_steady = None
         self._timed_out = True
@@ -136,7 +166,7 @@ class SimNode(Node):
         self._odom = conv.OdometryWriter(self.odom_frame, self.base_frame, self.pose_cov,
                                          self.twist_cov)
         self._joints = conv.JointStateWriter(self.wheel_joints)
-        self._clock = conv.ClockWriter()
+        self._clock_writer = conv.ClockWriter()
         self.odom_pub = self.create_publisher(Odometry, topics.ODOM, RELIABLE)
         self.joint_pub = self.create_publisher(JointState, topics.JOINT_STATES, RELIABLE)
         self.episode_pub = self.create_publisher(Header, topics.EPISODE_START, LATCHED)
@@ -146,6 +176,11 @@ class SimNode(Node):
                                               topics.DIAGNOSTICS_QOS)
         self.cmd_input = BoundedInput(self, Float64MultiArray, topics.WHEEL_CMD, self._on_cmd,
                                       RELIABLE, max_input_bytes, self._on_cmd_refused)
+        self.cmd_vel_input = None
+        if self.config.drive_mode == 'velocity':
+            self.cmd_vel_input = BoundedInput(
+                self, TwistStamped if cmd_vel_stamped else Twist, topics.CMD_VEL,
+                self._on_cmd_vel, RELIABLE, max_input_bytes, self._on_cmd_refused)
         self.pose_input = BoundedInput(self, PoseWithCovarianceStamped, topics.INITIALPOSE,
                                        self._on_initialpose, RELIABLE, max_input_bytes,
                                        self._on_pose_refused)
@@ -169,7 +204,7 @@ class SimNode(Node):
         # Pre-serialized messages: publishing bytes skips rclpy's conversion (see
         # conv.SerializedTemplate); the bytes equal those of the message objects.
         if self.clock_pub is not None:
-            self.clock_pub.publish(self._clock.serialized(stamp))
+            self.clock_pub.publish(self._clock_writer.serialized(stamp))
         self.odom_pub.publish(self._odom.serialized(stamp, self.sim.state))
         self.odom_published += 1
         self.joint_pub.publish(self._joints.serialized(
@@ -198,18 +233,49 @@ class SimNode(Node):
     # --- callbacks ------------------------------------------------------------------
 
     def _on_cmd(self, msg: Float64MultiArray) -> None:
-        cmd, reason = self.filter.check(conv.wheel_command_array(msg))
+        self._command(conv.wheel_command_array(msg), 'wheel_cmd')
+
+    def _on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
+        """A body velocity: wheel speeds by the inverse kinematics (w = J v), then the same
+        path as a /wheel_cmd."""
+        self.cmd_vel_received += 1
+        self._command(self._wheel_matrix @ conv.twist_array(msg), 'cmd_vel')
+
+    def _command(self, wheels: np.ndarray, source: str) -> None:
+        cmd, reason = self.filter.check(wheels)
         if cmd is None:
             self.get_logger().warn(
-                f'rejected /wheel_cmd ({reason}); {self.filter.rejected_total} so far',
+                f'rejected {source} ({reason}); {self.filter.rejected_total} so far',
                 throttle_duration_sec=1.0)
             return
+        if source != self._cmd_source:
+            now = self._steady.now().nanoseconds
+            if self._cmd_source and self._last_cmd_steady is not None \
+                    and now - self._last_cmd_steady <= self.cmd_timeout * 1e9:
+                self.input_switches += 1
+                self.get_logger().warn(
+                    f'commands on both wheel_cmd and cmd_vel: the newest wins '
+                    f'({self.input_switches} switches)', throttle_duration_sec=5.0)
+            self._cmd_source = source
         if self.lockstep:
             self._advance(cmd)
             self._publish_state()
+            self._last_cmd_steady = self._steady.now().nanoseconds
         else:
             self._cmd = cmd
             self._last_cmd_steady = self._steady.now().nanoseconds
+
+    def _set_wheel_speed_max(self, value: float) -> None:
+        self.config = dataclasses.replace(self.config, wheel_speed_max=value)
+        if self.config.drive_mode == 'velocity':
+            self.filter.bound = value
+
+    def _set_covariances(self, pose: list[float] | None = None,
+                         twist: list[float] | None = None) -> None:
+        self.pose_cov = self.pose_cov if pose is None else pose
+        self.twist_cov = self.twist_cov if twist is None else twist
+        self._odom = conv.OdometryWriter(self.odom_frame, self.base_frame, self.pose_cov,
+                                         self.twist_cov)
 
     def _on_cmd_refused(self, reason: str, size: int) -> None:
         self.filter.refuse(reason)
@@ -247,7 +313,7 @@ class SimNode(Node):
         self._publish_state()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        pose = np.asarray(self.get_parameter('initial_pose').value, dtype=float)
+        pose = np.asarray(self._initial_pose, dtype=float)
         if pose.shape != (3,) or not np.isfinite(pose).all():
             response.success, response.message = False, 'initial_pose must be [x, y, phi]'
             return response
@@ -270,6 +336,7 @@ class SimNode(Node):
         values = {**self.filter.counts(), 'ticks': self.tick, 'episode': self.episode,
                   'timeouts': self.timeouts, 'nonfinite_states': self.nonfinite_states,
                   'wheel_cmd_received': self.cmd_input.received,
+                  'cmd_vel_received': self.cmd_vel_received, 'input_switches': self.input_switches,
                   'initialpose_received': self.pose_input.received,
                   **{f'initialpose_{k}': v for k, v in self.initialpose.items()},
                   'resets': self.resets}
