@@ -4,6 +4,7 @@ one runner."""
 from __future__ import annotations
 
 import ast
+import os
 import signal
 import subprocess
 import sys
@@ -48,9 +49,14 @@ def test_set_up_descriptions():
     assert run[1].parameters == {'drive_mode': 'voltage'}
     assert run[3].parameters == {'policy': 'computed-torque'}
     demo = nodes('run_policy', {'task': 'point', 'lockstep': 'true', 'reset_on_start': True})
-    assert demo[0].parameters == {'lockstep': True} and demo[1].parameters == {'task': 'point'}
+    # in lockstep the simulator publishes /clock: the others follow it, the simulator not
+    assert demo[0].parameters == {'lockstep': True}
+    assert demo[1].parameters == {'task': 'point', 'use_sim_time': True}
     # the shipped general tracker by default
-    assert demo[2].parameters == {'policy': 'general', 'lockstep': True, 'reset_on_start': True}
+    assert demo[2].parameters == {'policy': 'general', 'lockstep': True, 'reset_on_start': True,
+                                  'use_sim_time': True}
+    assert 'use_sim_time' not in nodes('run_policy', {'lockstep': 'true',
+                                                      'use_sim_time': 'false'})[2].parameters
     fig8 = nodes('run_policy', {'task': 'figure8', 'trajectory': '{a: 1.2}'})
     assert fig8[1].parameters == {'task': 'figure8', 'trajectory': '{a: 1.2}'}
     assert nodes('train', {'resume': 'true'})[2].parameters['train_resume'] is True
@@ -141,3 +147,55 @@ def test_ros_train_runs_the_reference_of_its_task(tmp_path):
     assert paths, 'no /reference_path heard while ros_train ran'
     np.testing.assert_allclose(conv.path_poses(paths[-1]),
                                make_trajectory('point').path(100), atol=1e-9)
+
+
+def test_every_set_up_argument_is_described():
+    from omni_ddpg_agent.setups import DESCRIPTIONS
+    for setup, args in ARGUMENTS.items():
+        for name in args:
+            assert len(DESCRIPTIONS.get(name, '')) > 10, (setup, name)
+
+
+def test_params_file_gives_each_node_its_section_and_the_set_up_wins(tmp_path):
+    shipped = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src'
+    own = tmp_path / 'site.yaml'
+    own.write_text('/**:\n  ros__parameters:\n    stale_timeout: 0.4\n'
+                   'sim_node:\n  ros__parameters:\n    cmd_timeout: 0.3\n    lockstep: false\n')
+    files = ','.join([str(shipped / 'omni_sim' / 'config' / 'sim.yaml'), str(own)])
+    with Runner('run_policy', {'params_file': files, 'lockstep': 'true', 'policy': 'pid'}) as r:
+        sim, agent = r.node('sim_node'), r.node('agent_node')
+        assert sim.cmd_timeout == 0.3 and agent.stale_timeout == 0.4
+        assert sim.lockstep  # the set-up's own value on top of the file's
+        assert r.node('reference_node').get_parameter('use_sim_time').value
+    with pytest.raises(ValueError, match='no such file'):
+        with Runner('run_policy', {'params_file': str(tmp_path / 'none.yaml')}):
+            pass
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('sim_node:\n  ros__parameters:\n    cmd_timout: 0.3\n')
+    with pytest.raises(ValueError, match=r"sim_node: .*unknown parameter\(s\) \['cmd_timout'\]"):
+        with Runner('run_policy', {'params_file': str(bad)}):
+            pass
+
+
+def test_agent_node_in_train_mode_exits_when_training_is_done(tmp_path):
+    """What lets ``ros2 launch ... train.launch.py`` end: the agent's process exits 0 when
+    its training is done (the launch's OnProcessExit handler then shuts it down)."""
+    env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    base = [sys.executable, '-m']
+    others = [subprocess.Popen(base + ['omni_sim.sim_node', '--ros-args', '-p', 'lockstep:=true'],
+                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT),
+              subprocess.Popen(base + ['omni_sim.reference_node'], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)]
+    try:
+        agent = subprocess.run(
+            base + ['omni_ddpg_agent.agent_node', '--ros-args', '-p', 'mode:=train',
+                    '-p', 'lockstep:=true', '-p', 'train_args:=--task circle --steps 300',
+                    '-p', f'train_out:={tmp_path / "run"}'],
+            env=env, capture_output=True, text=True, timeout=240)
+    finally:
+        for p in others:
+            p.terminate()
+            p.wait(timeout=30)
+    assert agent.returncode == 0, agent.stderr[-2000:]
+    assert (tmp_path / 'run').is_dir()
+    assert all(p.returncode == 0 for p in others)

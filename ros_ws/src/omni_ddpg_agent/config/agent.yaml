@@ -10,7 +10,7 @@ agent_node:
     lockstep: false         # the simulator runs in lockstep
     stale_timeout: 0.2      # s without an odometry/reference pair before zero commands
     reset_on_start: false   # call reset_service once at start (true in lockstep)
-    reset_service: /sim_node/reset
+    reset_service: sim_node/reset
     wheel_speed_max: 40.0   # command bound, rad/s
     max_input_bytes: 4096   # larger serialized /odom, /reference are refused unconverted
     pid_kp: 4.0             # 1/s

@@ -265,7 +265,8 @@ class AgentNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(AgentNode, args)
+    """Run the agent; in mode train the process exits (status 0) once training is done."""
+    return run_node(AgentNode, args, until=lambda node: node.training_done)
 
 
 if __name__ == '__main__':

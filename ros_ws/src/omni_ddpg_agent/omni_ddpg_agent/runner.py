@@ -18,6 +18,7 @@ from __future__ import annotations
 import importlib
 import time
 from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any
 
 import rclpy
@@ -26,7 +27,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from omni_msgs_util.node_tools import SPIN_TURN_S, StopOnSignals
+from omni_msgs_util.node_tools import SPIN_TURN_S, StopOnSignals, parameter_files
 from omni_msgs_util.recorder_node import RecorderNode
 
 from .setups import NodeSpec, nodes
@@ -77,11 +78,22 @@ def build(spec: NodeSpec, context: Context, **extra: Any) -> Node:
     """
     cls = getattr(importlib.import_module(spec.module), spec.cls)
     values = {**spec.parameters, **extra}
+    for f in spec.params_files:
+        if not Path(f).is_file():
+            raise ValueError(f'{spec.executable}: params_file {f}: no such file')
+    cli = ['--ros-args', *[a for f in spec.params_files for a in ('--params-file', f)]] \
+        if spec.params_files else None
     try:
-        return cls(context=context,
-                   parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
+        with parameter_files(spec.params_files):
+            return cls(context=context, namespace=spec.namespace or None, cli_args=cli,
+                       parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
     except ValueError as err:
         raise ValueError(f'{spec.executable}: {err}') from err
+    except Exception as err:  # rcl refusing a parameter file (not YAML, bad value type)
+        if not spec.params_files:
+            raise
+        raise ValueError(f'{spec.executable}: params_file {", ".join(spec.params_files)}: '
+                         f'{err}') from err
 
 
 def finished(node: Node) -> bool:
@@ -132,7 +144,7 @@ class Runner:
     def _add_specs(self, specs: list[NodeSpec]) -> list[Node]:
         built = []
         for spec in specs:
-            built.append(self.add(build(spec, self.context), spec.executable))
+            built.append(self.add(build(spec, self.context), spec.key))
             self.specs.append(spec)
         return built
 
@@ -157,7 +169,8 @@ class Runner:
         node.destroy_node()
 
     def node(self, name: str) -> Node:
-        """A node by its executable (``'sim_node'``) or node name."""
+        """A node by its executable (``'sim_node'``, ``'robot2/sim_node'`` under a namespace)
+        or node name."""
         try:
             return self._by_name[name]
         except KeyError:

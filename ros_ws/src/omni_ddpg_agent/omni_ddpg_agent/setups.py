@@ -18,7 +18,20 @@ Set-ups and their arguments:
   command).
 * ``replay``: player_node on ``bag`` (with /clock). Arguments: bag, rate.
 
-The recorder, when there is one, is built first, so it hears the first messages.
+Every set-up also takes ``params_file`` (parameter files, e.g. the shipped
+``config/*.yaml``; each node takes its own section and the ``/**`` ones, with the
+set-up's own values on top) and ``use_sim_time`` (``auto``: true for the nodes that read
+the simulated clock wherever the set-up publishes ``/clock``, i.e. in lockstep and in
+replay; the node publishing it never follows it). ``train`` and ``run_policy`` take
+``namespace`` (the robot's, e.g. ``robot1``) and ``run_policy`` ``robots`` (N robots, each
+a simulator, a reference and an agent under ``<namespace>/robot<i>``, sharing the global
+``/clock`` and ``/diagnostics``). `DESCRIPTIONS` says what each argument is.
+
+The recorder, when there is one, is built first, so it hears the first messages. With
+several robots it records every robot's topics in one bag (``omni-bag analyze
+--namespace /robot2`` reads one of them). ``train`` and ``replay`` end when their job is
+done: omni-launch returns, and ``ros2 launch`` shuts down once the agent (or player)
+process has exited.
 """
 
 from __future__ import annotations
@@ -37,14 +50,48 @@ class NodeSpec:
     module: str
     cls: str
     parameters: dict[str, Any]
+    namespace: str = ''
+    params_files: tuple[str, ...] = ()
+    #: the set-up ends when this node's job is done (its process exits)
+    ends_setup: bool = False
+
+    @property
+    def key(self) -> str:
+        """How `omni_ddpg_agent.runner.Runner` names it: ``sim_node``, ``robot2/sim_node``."""
+        return f"{self.namespace.strip('/')}/{self.executable}".lstrip('/')
 
 
+COMMON = {'params_file': '', 'use_sim_time': 'auto'}
 ARGUMENTS: dict[str, dict[str, str]] = {
     'train': {'task': 'circle', 'train_args': '--steps 30000', 'train_out': 'runs/ros-train',
-              'bag': '', 'resume': 'false'},
+              'bag': '', 'resume': 'false', 'namespace': '', **COMMON},
     'run_policy': {'task': 'circle', 'trajectory': '', 'policy': 'general', 'bag': '',
-                   'lockstep': 'false', 'reset_on_start': 'false'},
-    'replay': {'bag': '', 'rate': '1.0'},
+                   'lockstep': 'false', 'reset_on_start': 'false', 'namespace': '',
+                   'robots': '1', **COMMON},
+    'replay': {'bag': '', 'rate': '1.0', **COMMON},
+}
+DESCRIPTIONS: dict[str, str] = {
+    'task': "the reference's trajectory kind (reference_node's task: circle, point, "
+            'figure8, ...)',
+    'trajectory': "the kind's parameters, a YAML mapping, e.g. '{radius: 0.5}'",
+    'train_args': 'omni-train flags for the agent in mode train, e.g. --steps 30000',
+    'train_out': 'the training run folder (checkpoints, logs, the exported actor)',
+    'bag': 'run_policy/train: record the run to this bag (.mcap; empty: no recording); '
+           'replay: the bag to play',
+    'resume': 'true: continue the training run in train_out',
+    'policy': "the agent's policy: general (the shipped tracker), pid, computed-torque or "
+              'an actor file (.pt)',
+    'lockstep': 'true: the simulator advances one control period per command and '
+                'publishes /clock (as fast as the loop runs); false: 50 Hz of wall time',
+    'reset_on_start': 'true: the agent resets the simulator before its first command',
+    'namespace': "the robot's namespace (e.g. robot1); empty: the root namespace",
+    'robots': 'number of robots, each a simulator, a reference and an agent under '
+              '<namespace>/robot<i> (1: no robot<i> level)',
+    'rate': 'playback speed factor',
+    'params_file': 'parameter files (YAML, comma-separated), e.g. the shipped '
+                   "config/sim.yaml; the set-up's own values go on top",
+    'use_sim_time': 'auto, true or false: the nodes that read time follow /clock (auto: '
+                    'where the set-up publishes it: lockstep and replay)',
 }
 
 
@@ -58,6 +105,36 @@ def flag(name: str, value: Any) -> bool:
     return text == 'true'
 
 
+def _namespace(value: Any) -> str:
+    """A namespace argument as ``/robot1`` (or '' for the root), checked by ROS's rules."""
+    text = str(value).strip().strip('/')
+    if not text:
+        return ''
+    for token in text.split('/'):
+        if not token or not (token[0].isalpha() or token[0] == '_') \
+                or not all(c.isalnum() or c == '_' for c in token):
+            raise ValueError(f'namespace {value!r}: each part must start with a letter or _ '
+                             'and hold only letters, digits and _')
+    return '/' + text
+
+
+def _count(name: str, value: Any) -> int:
+    try:
+        n = int(str(value).strip())
+    except ValueError:
+        raise ValueError(f'argument {name} must be a whole number, got {value!r}') from None
+    if not 1 <= n <= 64:
+        raise ValueError(f'argument {name} must be between 1 and 64, got {n}')
+    return n
+
+
+def _sim_time(value: Any, publishes_clock: bool) -> bool:
+    text = str(value).strip().lower()
+    if text == 'auto':
+        return publishes_clock
+    return flag('use_sim_time', text)
+
+
 def nodes(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
     """The nodes of ``setup`` for argument values ``args`` (strings, as launch gives, or
     values), in the order they are built."""
@@ -68,22 +145,50 @@ def nodes(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
         raise ValueError(f'unknown argument(s) {sorted(unknown)} for {setup}; known: '
                          f'{sorted(ARGUMENTS[setup])}')
     a = {**ARGUMENTS[setup], **args}
+    files = tuple(f.strip() for f in str(a['params_file']).split(',') if f.strip())
+    specs = _nodes(setup, a)
+    clock = setup == 'replay' or any(s.parameters.get('lockstep') for s in specs
+                                     if s.executable == 'sim_node')
+    sim_time = _sim_time(a['use_sim_time'], clock)
+    out = []
+    for s in specs:
+        params = dict(s.parameters)
+        if sim_time and s.executable in ('reference_node', 'agent_node'):
+            params['use_sim_time'] = True
+        out.append(NodeSpec(s.package, s.executable, s.module, s.cls, params, s.namespace,
+                            files, s.ends_setup))
+    return out
+
+
+def _nodes(setup: str, a: dict[str, Any]) -> list[NodeSpec]:
+    """`nodes` before the arguments every set-up shares."""
     sim = ('omni_sim', 'sim_node', 'omni_sim.sim_node', 'SimNode')
     ref = ('omni_sim', 'reference_node', 'omni_sim.reference_node', 'ReferenceNode')
     agent = ('omni_ddpg_agent', 'agent_node', 'omni_ddpg_agent.agent_node', 'AgentNode')
     rec = ('omni_msgs_util', 'recorder_node', 'omni_msgs_util.recorder_node', 'RecorderNode')
     play = ('omni_msgs_util', 'player_node', 'omni_msgs_util.player_node', 'PlayerNode')
     out: list[NodeSpec] = []
+    ns = _namespace(a.get('namespace', ''))
+    robots = _count('robots', a.get('robots', 1))
+    spaces = [ns] if robots == 1 else [f'{ns}/robot{i}' for i in range(1, robots + 1)]
+    if robots > 1 and flag('lockstep', a.get('lockstep', 'false')):
+        raise ValueError('robots > 1 needs lockstep:=false: a lockstep simulator publishes its '
+                         'own /clock, and /clock is global')
     if setup != 'replay' and a['bag']:
-        out.append(NodeSpec(*rec, {'output': str(a['bag'])}))
+        rec_params: dict[str, Any] = {'output': str(a['bag'])}
+        if robots > 1:  # one bag for all: every robot's topics, /clock and /diagnostics once
+            from omni_msgs_util.topics import TYPES, absolute
+            rec_params['topics'] = list(dict.fromkeys(
+                absolute(t, space) for space in spaces for t in TYPES))
+        out.append(NodeSpec(*rec, rec_params, ns if robots == 1 else ''))
     if setup == 'train':
         agent_params = {'lockstep': True, 'mode': 'train',
                         'train_args': f"--task {a['task']} {a['train_args']}",
                         'train_out': str(a['train_out'])}
         if flag('resume', a['resume']):
             agent_params['train_resume'] = True
-        out += [NodeSpec(*sim, {'lockstep': True}), NodeSpec(*ref, {'task': a['task']}),
-                NodeSpec(*agent, agent_params)]
+        out += [NodeSpec(*sim, {'lockstep': True}, ns), NodeSpec(*ref, {'task': a['task']}, ns),
+                NodeSpec(*agent, agent_params, ns, ends_setup=True)]
     elif setup == 'run_policy':
         lockstep = flag('lockstep', a['lockstep'])
         sim_params: dict[str, Any] = {'lockstep': True} if lockstep else {}
@@ -97,13 +202,14 @@ def nodes(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
         ref_params = {'task': a['task']}
         if a['trajectory']:
             ref_params['trajectory'] = str(a['trajectory'])
-        out += [NodeSpec(*sim, sim_params), NodeSpec(*ref, ref_params),
-                NodeSpec(*agent, agent_params)]
+        for space in spaces:
+            out += [NodeSpec(*sim, sim_params, space), NodeSpec(*ref, ref_params, space),
+                    NodeSpec(*agent, agent_params, space)]
     else:
         if not a['bag']:
             raise ValueError('replay needs bag:=PATH')
         out = [NodeSpec(*play, {'bag': str(a['bag']), 'rate': float(a['rate']),
-                                'publish_clock': True})]
+                                'publish_clock': True}, ends_setup=True)]
     return out
 
 
@@ -111,17 +217,34 @@ def launch_description(setup: str):
     """The ``LaunchDescription`` of ``setup`` for ``ros2 launch`` (imports launch lazily:
     plain machines have no launch package)."""
     from launch import LaunchDescription
-    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+    from launch.actions import (
+        DeclareLaunchArgument,
+        EmitEvent,
+        OpaqueFunction,
+        RegisterEventHandler,
+    )
+    from launch.event_handlers import OnProcessExit
+    from launch.events import Shutdown
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
     def make_nodes(context):
         args = {k: LaunchConfiguration(k).perform(context) for k in ARGUMENTS[setup]}
-        return [Node(package=s.package, executable=s.executable, parameters=[s.parameters],
-                     output='screen') for s in nodes(setup, args)]
+        actions = []
+        for s in nodes(setup, args):
+            node = Node(package=s.package, executable=s.executable,
+                        namespace=s.namespace or None,
+                        parameters=[*s.params_files, s.parameters], output='screen')
+            actions.append(node)
+            if s.ends_setup:  # its job done, its process exits: so does the launch
+                actions.append(RegisterEventHandler(OnProcessExit(
+                    target_action=node, on_exit=[EmitEvent(event=Shutdown(
+                        reason=f'{s.executable} is done'))])))
+        return actions
 
     return LaunchDescription(
-        [DeclareLaunchArgument(k, default_value=v) for k, v in ARGUMENTS[setup].items()]
+        [DeclareLaunchArgument(k, default_value=v, description=DESCRIPTIONS[k])
+         for k, v in ARGUMENTS[setup].items()]
         + [OpaqueFunction(function=make_nodes)])
 
 

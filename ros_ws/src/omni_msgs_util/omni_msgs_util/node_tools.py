@@ -6,6 +6,7 @@ inputs bounded in size (`BoundedInput`) and their counts on ``/diagnostics``
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
 import os
@@ -198,6 +199,19 @@ def non_negative(value: float) -> str | None:
 
 
 _PROCESS_ARGS: list[str] | None = None
+_NODE_FILES: list[str] = []
+
+
+@contextlib.contextmanager
+def parameter_files(files: Sequence[str]):
+    """While a node is built in-process with ``cli_args=['--ros-args', '--params-file',
+    F]`` (omni-launch), tell `check_no_unknown_parameters` of those files too: rclpy does
+    not keep a node's own arguments."""
+    _NODE_FILES[:] = list(files)
+    try:
+        yield
+    finally:
+        _NODE_FILES.clear()
 
 
 def _shared_keys(args: Sequence[str]) -> set[str]:
@@ -239,7 +253,8 @@ def check_no_unknown_parameters(node: Node, extra_known: Sequence[str] = ()) -> 
     overrides = getattr(node, '_parameter_overrides', {}) or {}
     known = set(node._parameters) | set(extra_known)  # noqa: SLF001 (rclpy keeps them here)
     unknown = sorted(k for k in overrides if k not in known and not k.startswith('qos_overrides.'))
-    shared = _shared_keys(sys.argv if _PROCESS_ARGS is None else _PROCESS_ARGS)
+    shared = _shared_keys([*(sys.argv if _PROCESS_ARGS is None else _PROCESS_ARGS),
+                           '--ros-args', *[a for f in _NODE_FILES for a in ('--params-file', f)]])
     ignored = [k for k in unknown if k in shared]
     if ignored:
         node.get_logger().info(f'parameter(s) {ignored} of a shared (/**) section are not '

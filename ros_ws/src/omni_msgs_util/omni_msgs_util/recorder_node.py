@@ -7,7 +7,9 @@ disk every ``flush_period`` s; a recorder killed with SIGKILL loses at most the 
 the node at start-up with a clear message; a full disk during the run is logged as an
 error and ends the recording (the node shuts down with exit status 1).
 
-Which topics: those of ``topics`` (default: the system's topics), those that discovery
+Which topics: those of ``topics`` (default: the system's topics in the node's namespace,
+``/robot1/odom`` under ``__ns:=/robot1``, with the global ``/clock`` and ``/diagnostics``;
+relative names resolve there too), those that discovery
 reports and ``regex`` matches (a Python regular expression, matched against the whole
 name), less those of ``exclude_topics`` and those ``exclude_regex`` matches; hidden topics
 (a name part starting with ``_``) only when named. The system's topics are subscribed at
@@ -52,7 +54,6 @@ from . import bag, topics
 from .node_tools import ParameterError, check_no_unknown_parameters, declare, ensure, run_node
 
 #: The system's topics (in the root namespace) and their types, from `topics.TYPES`.
-SYSTEM_TOPICS = {topics.absolute(name): type_name for name, type_name in topics.TYPES.items()}
 DISCOVERY_PERIOD = 0.2  # s
 
 
@@ -150,17 +151,21 @@ class RecorderNode(Node):
         self.flush_period = declare(self, 'flush_period', 1.0, 's between flushes to disk')
         ensure(self.flush_period > 0, 'flush_period', 'must be positive')
         check_no_unknown_parameters(self, ('use_sim_time',))
+        ns = self.get_namespace()
+        # the system's topics in this node's namespace (/clock and /diagnostics stay global)
+        self.system_topics = {topics.absolute(name, ns): type_name
+                              for name, type_name in topics.TYPES.items()}
         if not named and self.regex is None:
-            named = list(SYSTEM_TOPICS)
-        self.excluded = {topics.absolute(t) for t in excluded}
-        self.wanted = [t for t in dict.fromkeys(topics.absolute(t) for t in named)
+            named = list(self.system_topics)
+        self.excluded = {topics.absolute(t, ns) for t in excluded}
+        self.wanted = [t for t in dict.fromkeys(topics.absolute(t, ns) for t in named)
                        if not self._is_excluded(t)]
         ensure(bool(self.wanted) or self.regex is not None, 'topics',
                'leaves nothing to record (every named topic is excluded)')
         for topic in self.wanted:  # before any file is made: every known type is recordable
-            if topic in SYSTEM_TOPICS:
+            if topic in self.system_topics:
                 try:
-                    self._check_recordable(topic, SYSTEM_TOPICS[topic])
+                    self._check_recordable(topic, self.system_topics[topic])
                 except RecordError as err:
                     raise ParameterError(f"parameter 'topics': {err}") from None
         out = Path(output)
@@ -179,8 +184,8 @@ class RecorderNode(Node):
         self._types: dict[str, str] = {}
         self._skipped: set[str] = set()
         for topic in self.wanted:
-            if topic in SYSTEM_TOPICS:
-                self._subscribe(topic, SYSTEM_TOPICS[topic])
+            if topic in self.system_topics:
+                self._subscribe(topic, self.system_topics[topic])
         self.create_timer(DISCOVERY_PERIOD, self._discover)
         self.create_timer(self.flush_period, self._flush)
         what = f'{len(self.wanted)} topics' + (f' and those matching {self.regex.pattern!r}'

@@ -34,8 +34,9 @@ DIAGNOSTICS = '/diagnostics'
 #: sim_node's reset service (std_srvs/Trigger), private to the node; its reply is
 #: written and read by `omni_msgs_util.reset_protocol`.
 SIM_RESET = '~/reset'
-#: where agent_node finds it by default (sim_node in the root namespace).
-SIM_RESET_DEFAULT = '/sim_node/reset'
+#: where agent_node finds it by default: sim_node in the agent's own namespace
+#: (``/robot1/sim_node/reset`` for an agent in ``/robot1``).
+SIM_RESET_DEFAULT = 'sim_node/reset'
 #: reference_node's restart service (std_srvs/Trigger).
 REFERENCE_RESTART = '~/restart'
 #: reference_node's input of paths to follow (nav_msgs/Path, `PATH_QOS`), private to the node
