@@ -156,7 +156,7 @@ def test_ros2_param_set_through_the_service_is_refused_with_its_reason(runner):
     assert proc.returncode == 0, out
 
 
-SHARED = textwrap.dedent('''\
+SHARED = textwrap.dedent("""\
     /**:
       ros__parameters:
         use_sim_time: false
@@ -167,7 +167,7 @@ SHARED = textwrap.dedent('''\
       ros__parameters:
         lockstep: true
         cmd_timeout: 0.4
-    ''')
+    """)
 
 
 def _start(args: list[str], seconds: float = 4.0) -> tuple[int | None, str]:
