@@ -36,9 +36,12 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from omni_msgs_util import conversions as conv
 from omni_msgs_util import topics
 from omni_msgs_util.node_tools import (
+    ERROR,
     MAX_INPUT_BYTES,
+    WARN,
     BoundedInput,
     ParameterError,
+    Problems,
     check_no_unknown_parameters,
     declare,
     ensure,
@@ -134,7 +137,9 @@ class AgentNode(Node):
         if not self.lockstep:
             self.create_timer(1.0 / rate_hz, self._watchdog, clock=self._steady)
         self._reset_client = self.create_client(Trigger, reset_service)
-        publish_counts(self, 'agent_node: inputs', self.counts)
+        self.rate_hz = rate_hz
+        self._latency_seen = 0
+        publish_counts(self, 'agent_node: inputs', self.diagnostic_values, self._judge)
         if self.gate.awaiting_reset:
             self._reset_timer = self.create_timer(0.05, self._try_reset, clock=self._steady)
 
@@ -144,6 +149,38 @@ class AgentNode(Node):
             if self.policy == 'pid' and controller is not None:
                 setattr(controller, key, value)
         return apply
+
+    def diagnostic_values(self) -> dict[str, int | float]:
+        """`counts` and the latency (odometry received -> command sent) of the commands of
+        the last period: median and 99th percentile, microseconds."""
+        new = self.latency.samples_ns
+        fresh = min(len(new), self.commands - self._latency_seen)
+        self._latency_seen = self.commands
+        recent = np.array(list(new)[len(new) - fresh:]) if fresh > 0 else np.zeros(0)
+        lat = {'latency_p50_us': round(float(np.percentile(recent, 50)) / 1e3, 1),
+               'latency_p99_us': round(float(np.percentile(recent, 99)) / 1e3, 1)} \
+            if len(recent) else {}
+        return {**self.counts(), **lat}
+
+    def _judge(self, values: dict, grew: dict) -> Problems:
+        """WARN or ERROR for what went wrong in the last period (`publish_counts`)."""
+        problems: Problems = []
+        if grew.get('nonfinite_commands', 0) > 0:
+            problems.append((ERROR, f"{grew['nonfinite_commands']:.0f} non-finite controller "
+                                    'outputs replaced by zero wheel speeds'))
+        if self._stale and not self.lockstep:
+            problems.append((WARN, f'stale inputs: no fresh odometry/reference pair for '
+                                   f'{self.stale_timeout:g} s, wheels commanded to zero'))
+        refused = sum(grew.get(k, 0) for k in (
+            'bad_odometry', 'bad_references', 'odom_oversize', 'odom_malformed',
+            'reference_oversize', 'reference_malformed'))
+        if refused > 0:
+            problems.append((WARN, f'{refused:.0f} inputs refused (non-finite, malformed or '
+                                   'oversize)'))
+        p99 = values.get('latency_p99_us')
+        if p99 is not None and not self.lockstep and p99 > 1e6 / self.rate_hz:
+            problems.append((WARN, f'latency p99 {p99 / 1e3:.1f} ms, over the control period'))
+        return problems
 
     def counts(self) -> dict[str, int]:
         """What ``/diagnostics`` says once a second: each input's counts, odometries and

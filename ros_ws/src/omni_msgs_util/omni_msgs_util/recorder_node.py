@@ -47,11 +47,22 @@ from pathlib import Path
 
 import rclpy
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from . import bag, topics
-from .node_tools import ParameterError, check_no_unknown_parameters, declare, ensure, run_node
+from .node_tools import (
+    ERROR,
+    WARN,
+    ParameterError,
+    Problems,
+    check_no_unknown_parameters,
+    declare,
+    ensure,
+    publish_counts,
+    run_node,
+)
 
 #: The system's topics (in the root namespace) and their types, from `topics.TYPES`.
 DISCOVERY_PERIOD = 0.2  # s
@@ -178,6 +189,7 @@ class RecorderNode(Node):
         except (bag.BagError, OSError) as err:
             raise ParameterError(f"parameter 'output': {err}") from None
         self.received = dict.fromkeys(self.wanted, 0)
+        self.bytes_received = self.lost = 0
         self.failed: str | None = None
         self._subs: dict = {}
         self._requests: dict[str, QoSProfile] = {}
@@ -188,6 +200,7 @@ class RecorderNode(Node):
                 self._subscribe(topic, self.system_topics[topic])
         self.create_timer(DISCOVERY_PERIOD, self._discover)
         self.create_timer(self.flush_period, self._flush)
+        publish_counts(self, 'recorder_node: recording', self.diagnostic_values, self._judge)
         what = f'{len(self.wanted)} topics' + (f' and those matching {self.regex.pattern!r}'
                                                if self.regex else '')
         self.get_logger().info(f'recording {what} to {self.writer.path}')
@@ -232,7 +245,9 @@ class RecorderNode(Node):
             self._on_message(topic, data, info)
 
         self._requests[topic] = request
-        self._subs[topic] = self.create_subscription(cls, topic, callback, request, raw=True)
+        self._subs[topic] = self.create_subscription(
+            cls, topic, callback, request, raw=True,
+            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_lost))
 
     def _discover(self) -> None:
         if self.failed or self.writer.closed:
@@ -254,6 +269,28 @@ class RecorderNode(Node):
                     self._selected(name):
                 self._subscribe(name, types[0])
 
+    def _on_lost(self, info) -> None:
+        """The middleware reports messages that never reached this subscription."""
+        self.lost += int(info.total_count_change)
+
+    def diagnostic_values(self) -> dict[str, int]:
+        """What ``/diagnostics`` says once a second: messages and bytes taken, the bag's
+        size on disk, messages the middleware reports lost, topics recorded."""
+        try:
+            on_disk = self.writer.file_path.stat().st_size
+        except OSError:
+            on_disk = 0
+        return {'messages': sum(self.received.values()), 'bytes_received': self.bytes_received,
+                'file_bytes': on_disk, 'lost': self.lost, 'topics': len(self._subs)}
+
+    def _judge(self, values: dict, grew: dict) -> Problems:
+        problems: Problems = []
+        if self.failed:
+            problems.append((ERROR, f'recording stopped: {self.failed}'))
+        if grew.get('lost', 0) > 0:
+            problems.append((WARN, f"{grew['lost']:.0f} messages lost before the recorder"))
+        return problems
+
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         writer = self.writer
         if self.failed or writer.closed:  # what arrives after close is not recorded
@@ -268,6 +305,7 @@ class RecorderNode(Node):
             self._fail(str(err))
             return
         self.received[topic] += 1
+        self.bytes_received += len(data)
 
     def _offered(self, topic: str) -> list[QoSProfile]:
         """What the topic's publishers offer, from the graph ([] once the context is

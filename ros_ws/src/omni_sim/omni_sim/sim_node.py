@@ -31,7 +31,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseWithCovarianceStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
@@ -44,9 +44,13 @@ from std_srvs.srv import Trigger
 from omni_msgs_util import conversions as conv
 from omni_msgs_util import topics
 from omni_msgs_util.node_tools import (
+    ERROR,
     MAX_INPUT_BYTES,
+    WARN,
     BoundedInput,
+    Growth,
     ParameterError,
+    Problems,
     check_no_unknown_parameters,
     declare,
     ensure,
@@ -54,6 +58,7 @@ from omni_msgs_util.node_tools import (
     positive,
     run_node,
 )
+from omni_msgs_util.node_tools import status as node_status
 from omni_msgs_util.reset_protocol import reset_reply
 from omni_msgs_util.topics import LATCHED, RELIABLE
 
@@ -156,6 +161,7 @@ class SimNode(Node):
         self.cmd_vel_received = 0
         self.input_switches = 0
         self._cmd_source = ''
+        self._growth = Growth()
         self._wheel_matrix = wheel_matrix(self.params.r, self.params.L)
         self._cmd = np.zeros(3)
         self._last_cmd_steady = None
@@ -335,17 +341,41 @@ class SimNode(Node):
     def _publish_diagnostics(self) -> None:
         values = {**self.filter.counts(), 'ticks': self.tick, 'episode': self.episode,
                   'timeouts': self.timeouts, 'nonfinite_states': self.nonfinite_states,
+                  'odom_published': self.odom_published,
                   'wheel_cmd_received': self.cmd_input.received,
-                  'cmd_vel_received': self.cmd_vel_received, 'input_switches': self.input_switches,
+                  'cmd_vel_received': self.cmd_vel_received,
+                  'input_switches': self.input_switches,
                   'initialpose_received': self.pose_input.received,
                   **{f'initialpose_{k}': v for k, v in self.initialpose.items()},
                   'resets': self.resets}
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.OK, name='sim_node: wheel commands',
-            message='lockstep' if self.lockstep else 'fixed rate', hardware_id='omni_sim',
-            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        status = node_status('sim_node: wheel commands', values,
+                             self._judge(values, self._growth.grew(values)),
+                             'lockstep' if self.lockstep else 'fixed rate')
+        status.hardware_id = 'omni_sim'
         self.diag_pub.publish(DiagnosticArray(header=conv.header(self.stamp_ns(), ''),
                                               status=[status]))
+
+    def _judge(self, values: dict, grew: dict) -> Problems:
+        """WARN or ERROR for what happened in the last period."""
+        problems: Problems = []
+        if grew.get('nonfinite_states', 0) > 0:
+            problems.append((ERROR, 'the state turned non-finite: robot reset'))
+        if self._timed_out and not self.lockstep:
+            problems.append((WARN, f'watchdog: no valid command for {self.cmd_timeout:g} s, '
+                                   'wheels commanded to zero'))
+        rejected = sum(grew.get(k, 0) for k in (
+            'rejected_wrong_length', 'rejected_non_finite', 'rejected_oversize',
+            'rejected_malformed'))
+        if rejected > 0:
+            problems.append((WARN, f'{rejected:.0f} commands rejected'))
+        if grew.get('clipped', 0) > 0:
+            problems.append((WARN, f"{grew['clipped']:.0f} commands saturated (clipped to "
+                                   f'+-{self.filter.bound:g})'))
+        ticks, published = grew.get('ticks', 0), grew.get('odom_published', 0)
+        if not self.lockstep and ticks > 0 and published < 0.95 * ticks:
+            problems.append((WARN, f'rate slipped: {published:.0f} odometries for {ticks:.0f} '
+                                   'control periods'))
+        return problems
 
 
 def main(args: list[str] | None = None) -> int:
