@@ -33,7 +33,16 @@ $(VENV)/.deps: requirements.txt requirements-ros.txt requirements-dev.txt requir
 	$(PY) -m pip install -q -r requirements-bench.txt -c constraints.txt
 	touch $@
 
-$(VENV)/.installed: $(VENV)/.deps $(PKG_FILES) tools/ament_index.py
+# tf2_msgs has no wheel: its interfaces are generated and compiled with the rosidl wheels
+# (tools/build_tf2_msgs.sh, about half a minute), so that nodes can publish /tf.
+TF2_MSGS_FILES := tools/build_tf2_msgs.sh $(wildcard tools/tf2_msgs/*.txt tools/tf2_msgs/*.xml \
+	tools/tf2_msgs/msg/* tools/tf2_msgs/srv/* tools/tf2_msgs/action/*)
+
+$(VENV)/.tf2_msgs: $(VENV)/.deps $(TF2_MSGS_FILES)
+	bash tools/build_tf2_msgs.sh $(VENV)
+	touch $@
+
+$(VENV)/.installed: $(VENV)/.deps $(VENV)/.tf2_msgs $(PKG_FILES) tools/ament_index.py
 	$(PY) -m pip install -q --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
 	$(PY) tools/ament_index.py $(VENV) $(PKGS)
 	touch $@
@@ -62,7 +71,7 @@ colcon: $(VENV)/.installed
 	cd ros_ws && ../$(VENV)/bin/colcon build --symlink-install
 
 lock: $(VENV)/.deps
-	$(PY) -m pip freeze --exclude-editable | sed 's/^torch==\(.*\)+cpu/torch==\1/' \
+	$(PY) -m pip freeze --exclude-editable | sed 's/^torch==\(.*\)+cpu/torch==\1/' | grep -v '^tf2_msgs==' \
 	  | { echo "# Exact versions of every package the project installs (pip -c); regenerate with 'make lock'."; cat; } > constraints.txt
 
 clean:
