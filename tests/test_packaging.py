@@ -66,7 +66,8 @@ def test_workspace_builds_with_colcon_and_runs_the_installed_executable(tmp_path
                 / pkg).is_file()
     exe = ws / 'install' / 'omni_sim' / 'lib' / 'omni_sim' / 'sim_node'
     assert os.access(exe, os.X_OK)  # where `ros2 run omni_sim sim_node` looks
-    assert (ws / 'install' / 'omni_sim' / 'share' / 'omni_sim' / 'config' / 'sim.yaml').exists()
+    for item in ('config/sim.yaml', 'urdf/omni_robot.urdf', 'rviz/omni.rviz'):
+        assert (ws / 'install' / 'omni_sim' / 'share' / 'omni_sim' / item).exists(), item
     script = (f'. {ws}/install/setup.bash && '
               f'export AMENT_PREFIX_PATH="$AMENT_PREFIX_PATH:{Path(sys.prefix)}" && '
               f'{exe} --ros-args -p rate_hz:=0.0')
@@ -169,7 +170,8 @@ def test_packages_form_a_stack_and_nothing_imports_upward():
 # --- the ROS-free core ----------------------------------------------------------------------
 
 # The modules that talk to ROS; every other module of the three packages is core.
-ROS_FACING = {'conversions', 'node_tools', 'topics', 'setups', 'runner', 'demo', 'ros_train'}
+ROS_FACING = {'conversions', 'node_tools', 'topics', 'tf_out', 'setups', 'runner', 'demo',
+              'ros_train'}
 
 
 def core_modules() -> list[str]:

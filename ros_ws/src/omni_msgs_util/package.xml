@@ -17,6 +17,8 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- tf_out publishes /tf; imported only when a node publishes TF -->
+  <exec_depend>tf2_msgs</exec_depend>
   <!-- recorder_node records /diagnostics, importing the message class by its name -->
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -111,8 +111,8 @@ class SerializedTemplate:
 
     :param msg: the prototype (its other fields are kept as they are).
     :param fields: paths of the patched fields, e.g. ``'header.stamp.sec'``,
-        ``'position[2]'``; each an ``int32``/``uint32`` (``'i'``/``'I'``) or ``float64``
-        (``'d'``) given by ``kinds``.
+        ``'position[2]'``, ``'transforms[0].header.stamp.sec'``; each an ``int32``/``uint32``
+        (``'i'``/``'I'``) or ``float64`` (``'d'``) given by ``kinds``.
     """
 
     def __init__(self, msg: Any, fields: Sequence[str], kinds: Sequence[str]) -> None:
@@ -159,7 +159,8 @@ _INDEX = re.compile(r'^(\w+)\[(\d+)\]$')
 def _set_path(msg: Any, path: str, value: float) -> None:
     *parents, last = path.split('.')
     for name in parents:
-        msg = getattr(msg, name)
+        m = _INDEX.match(name)  # an element of a sequence of messages, e.g. 'transforms[0]'
+        msg = getattr(msg, m.group(1))[int(m.group(2))] if m else getattr(msg, name)
     m = _INDEX.match(last)
     if m:
         seq = list(getattr(msg, m.group(1)))

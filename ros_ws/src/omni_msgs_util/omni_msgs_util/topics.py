@@ -3,8 +3,9 @@
 Every node of the stack (sim_node, reference_node, agent_node, recorder_node,
 player_node) takes its names and profiles from here. Names without a leading slash are
 relative: they resolve in the node's namespace (``/robot1/odom`` for a node in
-``/robot1``), so several robots can run side by side. ``/clock`` and ``/diagnostics``
-are global, as ROS expects them. Profiles:
+``/robot1``), so several robots can run side by side. ``/clock``, ``/diagnostics`` and
+``/tf`` are global, as ROS expects them (robots sharing ``/tf`` tell their frames apart by
+a frame prefix). Profiles:
 
 * `RELIABLE`: reliable, volatile, keep the last 10: the data streams (odometry, joint
   states, references, wheel commands). A command topic keeps the last few rather than
@@ -12,6 +13,7 @@ are global, as ROS expects them. Profiles:
 * `LATCHED`: reliable, transient local, depth 1: state that a late subscriber must still
   get (`EPISODE_START`, `REFERENCE_PATH`).
 * `CLOCK_QOS`, `DIAGNOSTICS_QOS`: depth 1 and 10, reliable, volatile.
+* `TF_QOS`: depth 100, reliable, volatile (tf2_ros's broadcaster).
 """
 
 from __future__ import annotations
@@ -27,6 +29,13 @@ REFERENCE = 'reference'
 REFERENCE_PATH = 'reference_path'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
+#: tf2's transform topic (tf2_msgs/msg/TFMessage, `TF_QOS`), global like tf2_ros's
+#: TransformBroadcaster's; written by `omni_msgs_util.tf_out`. Not in `TYPES`: tf2_msgs is
+#: optional (its message package may be missing on a machine with the ROS 2 wheels).
+TF = '/tf'
+#: robot_state_publisher's URDF topic (std_msgs/msg/String, reliable, transient local, depth
+#: 1), relative like its publisher's; RViz's RobotModel reads it.
+ROBOT_DESCRIPTION = 'robot_description'
 
 #: sim_node's reset service (std_srvs/Trigger), private to the node; its reply is
 #: written and read by `omni_msgs_util.reset_protocol`.
@@ -84,3 +93,5 @@ DIAGNOSTICS_QOS = reliable(10)
 #: reference_node's ~/path: reliable, keep the last 1. A newer path replaces the one before
 #: anyway, and a queue of large paths is memory held for nothing.
 PATH_QOS = reliable(1)
+#: /tf: tf2_ros's DynamicBroadcasterQoS (reliable, volatile, keep the last 100).
+TF_QOS = reliable(100)
