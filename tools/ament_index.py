@@ -2,9 +2,9 @@
 
 ``pip install -e`` puts the packages on the virtualenv's path but, unlike ``colcon
 build``, installs none of their data files. This does what colcon's symlink install
-does for them: the ament index marker, ``share/<pkg>/`` links to package.xml, config and
-launch, and ``lib/<pkg>/<executable>`` links to the console scripts, so that
-``get_package_share_directory`` and ``ros2 run``-style look-ups work.
+does for them: the ament index marker, ``share/<pkg>/`` links to package.xml, config,
+launch, policies, urdf and rviz, and ``lib/<pkg>/<executable>`` links to the console
+scripts, so that ``get_package_share_directory`` and ``ros2 run``-style look-ups work.
 
     python tools/ament_index.py PREFIX ros_ws/src/PKG...
 """
@@ -37,7 +37,7 @@ def register(prefix: Path, pkg_dir: Path) -> None:
     (index / pkg).touch()
     share = prefix / 'share' / pkg
     share.mkdir(parents=True, exist_ok=True)
-    for item in ('package.xml', 'config', 'launch', 'policies'):
+    for item in ('package.xml', 'config', 'launch', 'policies', 'urdf', 'rviz'):
         if (pkg_dir / item).exists():
             link((pkg_dir / item).resolve(), share / item)
     lib = prefix / 'lib' / pkg
