@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from omni_ddpg_agent.runner import Runner
@@ -160,3 +161,38 @@ def test_four_robots_in_separate_processes_track_without_crosstalk(tmp_path):
     assert all(p.returncode == 0 for p in procs), [p.returncode for p in procs]
     names = topic_names(bag)
     assert '/robot1/odom' in names and not any(n.startswith('/robot2') for n in names)
+
+
+def test_each_robot_has_its_own_tf_frames_and_robot_state_publisher():
+    specs = nodes('run_policy', {'robots': '2'})
+    sims = [s for s in specs if s.executable == 'sim_node']
+    assert [s.parameters['frame_prefix'] for s in sims] == ['robot1/', 'robot2/']
+    assert 'frame_prefix' not in nodes('run_policy', {})[0].parameters
+    from omni_ddpg_agent.setups import launch_only
+    extra = launch_only('run_policy', {'robots': '2', 'rviz': 'true', 'urdf': '<robot/>',
+                                       'rviz_config': 'omni.rviz'})
+    rsp = [s for s in extra if s.executable == 'robot_state_publisher']
+    assert [(s.namespace, s.parameters['frame_prefix']) for s in rsp] == [
+        ('/robot1', 'robot1/'), ('/robot2', 'robot2/')]
+    assert all(s.parameters['robot_description'] == '<robot/>' for s in rsp)
+    assert [s.executable for s in extra][-1] == 'rviz2'
+    assert launch_only('replay', {'bag': 'x'}) == []
+
+
+def test_sim_node_publishes_prefixed_tf_under_a_namespace(runner):
+    from tf2_msgs.msg import TFMessage
+
+    from omni_sim.sim_node import SimNode
+    got: list = []
+    sim = runner.add(SimNode(context=runner.context, namespace='/robot3',
+                             parameter_overrides=[Parameter('frame_prefix', value='robot3/')]))
+    listener = runner.add(Node('tf_listener', context=runner.context))
+    listener.create_subscription(TFMessage, '/tf', got.append, topics.TF_QOS)
+    odoms: list = []
+    listener.create_subscription(Odometry, '/robot3/odom', odoms.append, topics.reliable(100))
+    assert runner.spin_until(lambda: len(got) >= 5 and odoms, 5.0)
+    t = got[-1].transforms[0]
+    assert (t.header.frame_id, t.child_frame_id) == ('robot3/odom', 'robot3/base_link')
+    assert (odoms[-1].header.frame_id, odoms[-1].child_frame_id) == ('robot3/odom',
+                                                                     'robot3/base_link')
+    assert sim.tf_pub.published >= 5

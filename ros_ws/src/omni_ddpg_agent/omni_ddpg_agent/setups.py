@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 
@@ -64,10 +65,10 @@ class NodeSpec:
 COMMON = {'params_file': '', 'use_sim_time': 'auto'}
 ARGUMENTS: dict[str, dict[str, str]] = {
     'train': {'task': 'circle', 'train_args': '--steps 30000', 'train_out': 'runs/ros-train',
-              'bag': '', 'resume': 'false', 'namespace': '', **COMMON},
+              'bag': '', 'resume': 'false', 'namespace': '', 'rviz': 'false', **COMMON},
     'run_policy': {'task': 'circle', 'trajectory': '', 'policy': 'general', 'bag': '',
                    'lockstep': 'false', 'reset_on_start': 'false', 'namespace': '',
-                   'robots': '1', **COMMON},
+                   'robots': '1', 'rviz': 'false', **COMMON},
     'replay': {'bag': '', 'rate': '1.0', **COMMON},
 }
 DESCRIPTIONS: dict[str, str] = {
@@ -88,6 +89,8 @@ DESCRIPTIONS: dict[str, str] = {
     'robots': 'number of robots, each a simulator, a reference and an agent under '
               '<namespace>/robot<i> (1: no robot<i> level)',
     'rate': 'playback speed factor',
+    'rviz': 'ros2 launch only: true starts rviz2 with the shipped view (omni_sim rviz/omni.rviz); '
+            'robot_state_publisher always runs there, with the URDF (omni_sim urdf/)',
     'params_file': 'parameter files (YAML, comma-separated), e.g. the shipped '
                    "config/sim.yaml; the set-up's own values go on top",
     'use_sim_time': 'auto, true or false: the nodes that read time follow /clock (auto: '
@@ -155,8 +158,37 @@ def nodes(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
         params = dict(s.parameters)
         if sim_time and s.executable in ('reference_node', 'agent_node'):
             params['use_sim_time'] = True
+        if s.executable == 'sim_node' and s.namespace:  # each robot its own TF frames
+            params['frame_prefix'] = frame_prefix(s.namespace)
         out.append(NodeSpec(s.package, s.executable, s.module, s.cls, params, s.namespace,
                             files, s.ends_setup))
+    return out
+
+
+def frame_prefix(namespace: str) -> str:
+    """The TF frame prefix of a robot in ``namespace``: ``/fleet/robot1`` -> ``fleet/robot1/``
+    (tf2 frame ids carry no leading slash)."""
+    ns = namespace.strip('/')
+    return f'{ns}/' if ns else ''
+
+
+def launch_only(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
+    """The nodes ``ros2 launch`` adds beside the set-up's own (omni-launch has no such
+    executables): per robot, robot_state_publisher with the URDF (``urdf`` is its
+    text) and the robot's frame prefix; with ``rviz:=true``, rviz2 with the shipped view.
+    Their ``module`` is empty: they are not Python nodes of this project."""
+    a = {**ARGUMENTS[setup], **args}
+    if setup == 'replay':
+        return []
+    ns = _namespace(a.get('namespace', ''))
+    robots = _count('robots', a.get('robots', 1))
+    spaces = [ns] if robots == 1 else [f'{ns}/robot{i}' for i in range(1, robots + 1)]
+    out = [NodeSpec('robot_state_publisher', 'robot_state_publisher', '', '',
+                    {'robot_description': str(a.get('urdf', '')),
+                     'frame_prefix': frame_prefix(space)}, space) for space in spaces]
+    if flag('rviz', a.get('rviz', 'false')):
+        out.append(NodeSpec('rviz2', 'rviz2', '', '',
+                            {'rviz_config': str(a.get('rviz_config', ''))}, spaces[0]))
     return out
 
 
@@ -240,6 +272,20 @@ def launch_description(setup: str):
                 actions.append(RegisterEventHandler(OnProcessExit(
                     target_action=node, on_exit=[EmitEvent(event=Shutdown(
                         reason=f'{s.executable} is done'))])))
+        from ament_index_python.packages import get_package_share_directory
+        share = Path(get_package_share_directory('omni_sim'))
+        extra = {'urdf': (share / 'urdf' / 'omni_robot.urdf').read_text(),
+                 'rviz_config': str(share / 'rviz' / 'omni.rviz')}
+        for s in launch_only(setup, {**args, **extra}):
+            if s.executable == 'rviz2':
+                actions.append(Node(package='rviz2', executable='rviz2',
+                                    namespace=s.namespace or None, output='screen',
+                                    arguments=['-d', s.parameters['rviz_config'], '-f',
+                                               frame_prefix(s.namespace) + 'odom']))
+            else:
+                actions.append(Node(package=s.package, executable=s.executable,
+                                    namespace=s.namespace or None, output='screen',
+                                    parameters=[s.parameters]))
         return actions
 
     return LaunchDescription(

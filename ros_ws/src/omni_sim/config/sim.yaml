@@ -27,8 +27,10 @@ sim_node:
     max_input_bytes: 4096  # larger serialized /wheel_cmd, /initialpose are refused unconverted
     initial_pose: [0.0, 0.0, 0.0]  # reset pose x (m), y (m), phi (rad) (live)
     # Frames and covariances
+    frame_prefix: ""    # put before odom_frame and base_frame (e.g. robot1/), on /odom and /tf
     odom_frame: odom
     base_frame: base_link
+    publish_tf: true    # odom -> base_link on /tf
     wheel_joints: [wheel_1_joint, wheel_2_joint, wheel_3_joint]
     pose_covariance_diagonal: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]
     twist_covariance_diagonal: [1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6, 1.0e-6]

@@ -4,7 +4,9 @@ Subscribes ``wheel_cmd`` (std_msgs/Float64MultiArray, 3 wheel speeds, rad/s), ``
 (geometry_msgs/Twist, or TwistStamped with ``cmd_vel_stamped``: the body velocity, turned
 into wheel speeds by the inverse kinematics; velocity drive only) and ``initialpose``
 (geometry_msgs/PoseWithCovarianceStamped: reset at that pose); publishes
-``odom``, ``joint_states``, ``episode_start``, ``/diagnostics`` and, in lockstep or with
+``odom``, ``joint_states``, ``episode_start``, ``/diagnostics``, ``odom -> base_link`` on
+``/tf`` (``publish_tf``; frames prefixed by ``frame_prefix``, as robot_state_publisher's,
+e.g. ``robot1/``) and, in lockstep or with
 ``publish_clock``, ``/clock`` (names and profiles in `omni_msgs_util.topics`). Service
 ``~/reset`` (std_srvs/Trigger) puts the robot at rest at the ``initial_pose`` parameter
 and replies with the new episode's start (`omni_msgs_util.reset_protocol`). Parameters:
@@ -42,7 +44,7 @@ from std_msgs.msg import Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
 from omni_msgs_util import conversions as conv
-from omni_msgs_util import topics
+from omni_msgs_util import tf_out, topics
 from omni_msgs_util.node_tools import (
     ERROR,
     MAX_INPUT_BYTES,
@@ -120,8 +122,14 @@ class SimNode(Node):
             'reset pose [x (m), y (m), phi (rad)], taken at the next reset (live)',
             check=lambda v: None if len(v) == 3 else 'must be [x, y, phi]',
             apply=lambda v: setattr(self, '_initial_pose', v))
-        self.odom_frame = declare(self, 'odom_frame', 'odom', 'world frame id')
-        self.base_frame = declare(self, 'base_frame', 'base_link', 'robot frame id')
+        frame_prefix = declare(self, 'frame_prefix', '',
+                               "put before the frame ids of /odom and /tf (e.g. 'robot1/'), "
+                               "as robot_state_publisher's frame_prefix")
+        self.odom_frame = frame_prefix + declare(self, 'odom_frame', 'odom', 'world frame id')
+        self.base_frame = frame_prefix + declare(self, 'base_frame', 'base_link',
+                                                 'robot frame id')
+        publish_tf = declare(self, 'publish_tf', True,
+                             'publish odom_frame -> base_frame on /tf (needs tf2_msgs)')
         self.wheel_joints = declare(self, 'wheel_joints',
                                     ['wheel_1_joint', 'wheel_2_joint', 'wheel_3_joint'],
                                     'joint names of wheels 1, 2, 3')
@@ -178,6 +186,12 @@ class SimNode(Node):
         self.episode_pub = self.create_publisher(Header, topics.EPISODE_START, LATCHED)
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, topics.CLOCK_QOS) \
             if (self.lockstep or publish_clock) else None
+        try:
+            self.tf_pub = tf_out.create_odom_tf_publisher(
+                self, self.odom_frame, self.base_frame) if publish_tf else None
+        except ValueError as err:
+            raise ParameterError(f"parameter 'frame_prefix'/'odom_frame'/'base_frame': {err}") \
+                from None
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                               topics.DIAGNOSTICS_QOS)
         self.cmd_input = BoundedInput(self, Float64MultiArray, topics.WHEEL_CMD, self._on_cmd,
@@ -211,8 +225,11 @@ class SimNode(Node):
         # conv.SerializedTemplate); the bytes equal those of the message objects.
         if self.clock_pub is not None:
             self.clock_pub.publish(self._clock_writer.serialized(stamp))
-        self.odom_pub.publish(self._odom.serialized(stamp, self.sim.state))
+        state = self.sim.state
+        self.odom_pub.publish(self._odom.serialized(stamp, state))
         self.odom_published += 1
+        if self.tf_pub is not None:
+            self.tf_pub.publish(stamp, state)
         self.joint_pub.publish(self._joints.serialized(
             stamp, self.sim.wheel_angles, self.sim.wheel_speeds,
             self.params.k * self.sim.last_input))
