@@ -24,6 +24,7 @@ converted (`omni_msgs_util.node_tools.BoundedInput`; counts in ``odom_input``,
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -63,7 +64,11 @@ from .shipped import GENERAL_NAME, resolve
 class AgentNode(Node):
     """The agent node; see the module docstring."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, *, learner: Any = None, **kwargs) -> None:
+        """:param learner: in mode train, a learner shared with other agent nodes of this
+            process (`online.OnlineLearner.slot`: one trainer, many simulators); by default
+            the node builds its own from ``train_args``.
+        Other keyword arguments go to `rclpy.node.Node`."""
         super().__init__('agent_node', **kwargs)
         self.policy = policy = declare(self, 'policy', GENERAL_NAME,
                          f"'{GENERAL_NAME}' (the shipped general tracker), one of "
@@ -98,12 +103,16 @@ class AgentNode(Node):
         self.trainer, self.learner = None, None
         if self.mode == 'train':
             ensure(self.lockstep, 'mode', 'train needs lockstep:=true (and the simulator too)')
-            from .online import OnlineLearner, trainer_from_args  # imports torch
-            try:
-                self.trainer = trainer_from_args(train_args, Path(train_out), train_resume)
-            except ValueError as err:
-                raise ParameterError(f"parameter 'train_args'/'train_out': {err}") from None
-            self.core = self.learner = OnlineLearner(self.trainer, self.get_logger())
+            if learner is None:
+                from .online import OnlineLearner, trainer_from_args  # imports torch
+                try:
+                    trainer = trainer_from_args(train_args, Path(train_out), train_resume)
+                except ValueError as err:
+                    raise ParameterError(f"parameter 'train_args'/'train_out': {err}") \
+                        from None
+                learner = OnlineLearner(trainer, self.get_logger())
+            self.trainer = learner.trainer
+            self.core = self.learner = learner
         elif policy in CLASSICAL:
             ctrl = make_classical(policy, **(gains if policy == 'pid' else {}))
             self.core = Tracker(ctrl, 'error', ctrl.command_bound)

@@ -9,6 +9,10 @@ task's rules (out of bounds, or ``episode_length``): the learner then asks for a
 simulator reset and acts again after `reset`. Before the first step and at the end it
 evaluates the policy on the ROS-free simulator; ``ros_train.json`` in the run folder
 holds both evaluations, the steps done and why training stopped.
+
+Several robots can feed one learner (`OnlineLearner.slot`: one `RobotSlot` per robot,
+each with its own episode), so one trainer learns from many simulators at once, each in
+a process of its own and reached over DDS (`omni_ddpg_agent.ros_train` ``--robots``).
 """
 
 from __future__ import annotations
@@ -70,53 +74,29 @@ class OnlineLearner:
         self.action_scale = float(trainer.env.action_scale)
         self.task = trainer.env.task
         self.max_episode_steps = trainer.env.max_steps
-        self.prev_action = np.zeros(3)
         self.stopped = False
         self.record: dict[str, Any] | None = None
-        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._episode_steps = 0
-        self._episode_return = 0.0
+        self.slots = 0
+        self._main = self.slot()
         trainer.open_logs()
         self.before = trainer.evaluate()
         self.logger.info(
             f'training {trainer.s.algo} on {trainer.s.task} into {trainer.out}; '
             f'evaluation RMSE before: {100 * self.before["rmse_m"]:.2f} cm')
 
+    def slot(self) -> RobotSlot:
+        """Another robot feeding this learner: its own episode, the same trainer."""
+        self.slots += 1
+        return RobotSlot(self)
+
     def reset(self) -> None:
         """A new episode starts (after the reset `step` asked for)."""
-        self._prev, self._episode_steps, self._episode_return = None, 0, 0.0
-        self.prev_action = np.zeros(3)
+        self._main.reset()
 
     def step(self, state: np.ndarray, ref: RefSample) -> Step:
         """Learn from arriving at ``state`` (with reference ``ref``) and choose the next
         action; the command is the action times `action_scale`."""
-        if self.stopped:
-            return Step(None, stopped=True)
-        t = self.trainer
-        obs = observe(self.observation, state[None], batched(ref), self.prev_action[None])[0]
-        if self._prev is not None:
-            prev_obs, action, before_action = self._prev
-            reward, term, _ = step_reward(self.task, state[None], batched(ref), action[None],
-                                          before_action[None])
-            self._episode_steps += 1
-            self._episode_return += float(reward[0])
-            done = bool(term[0]) or self._episode_steps >= self.max_episode_steps
-            t.record(prev_obs[None], action[None], reward, obs[None], term,
-                     np.array([done]), [self._episode_return] if done else [])
-            try:
-                t.learn()
-            except TrainingDiverged as err:
-                self.logger.error(str(err))
-                return self.stop('diverged')
-            if t.periodic() or t.global_step >= t.s.steps:
-                return self.stop(t.stop_reason or f'{t.s.steps} steps done')
-            if done:
-                self._prev = None
-                return Step(None, reset=True)
-        action = t.explore(obs[None])[0]
-        self._prev = (obs, action, self.prev_action.copy())
-        self.prev_action = action
-        return Step(action * self.action_scale)
+        return self._main.step(state, ref)
 
     def stop(self, reason: str) -> Step:
         """End training: final checkpoint and exports, the evaluation after, and
@@ -137,3 +117,66 @@ class OnlineLearner:
             f'training stopped ({reason}) at step {t.global_step}: evaluation RMSE '
             f'{100 * self.before["rmse_m"]:.2f} cm before, {100 * after["rmse_m"]:.2f} cm after')
         return Step(None, stopped=True)
+
+
+class RobotSlot:
+    """One robot's side of an `OnlineLearner`: its episode (the previous observation and
+    action, steps and return so far), with `step` and `reset` as the learner's. What it
+    learns goes to the learner's trainer, whose steps count every robot's transitions."""
+
+    def __init__(self, learner: OnlineLearner) -> None:
+        self.learner = learner
+        self.prev_action = np.zeros(3)
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._episode_steps = 0
+        self._episode_return = 0.0
+
+    @property
+    def trainer(self) -> Trainer:
+        return self.learner.trainer
+
+    @property
+    def stopped(self) -> bool:
+        return self.learner.stopped
+
+    @property
+    def record(self) -> dict[str, Any] | None:
+        return self.learner.record
+
+    def reset(self) -> None:
+        """A new episode starts (after the reset `step` asked for)."""
+        self._prev, self._episode_steps, self._episode_return = None, 0, 0.0
+        self.prev_action = np.zeros(3)
+
+    def step(self, state: np.ndarray, ref: RefSample) -> Step:
+        """Learn from arriving at ``state`` (with reference ``ref``) and choose the next
+        action; the command is the action times the learner's ``action_scale``."""
+        learner = self.learner
+        if learner.stopped:
+            return Step(None, stopped=True)
+        t = learner.trainer
+        obs = observe(learner.observation, state[None], batched(ref),
+                      self.prev_action[None])[0]
+        if self._prev is not None:
+            prev_obs, action, before_action = self._prev
+            reward, term, _ = step_reward(learner.task, state[None], batched(ref), action[None],
+                                          before_action[None])
+            self._episode_steps += 1
+            self._episode_return += float(reward[0])
+            done = bool(term[0]) or self._episode_steps >= learner.max_episode_steps
+            t.record(prev_obs[None], action[None], reward, obs[None], term,
+                     np.array([done]), [self._episode_return] if done else [])
+            try:
+                t.learn()
+            except TrainingDiverged as err:
+                learner.logger.error(str(err))
+                return learner.stop('diverged')
+            if t.periodic() or t.global_step >= t.s.steps:
+                return learner.stop(t.stop_reason or f'{t.s.steps} steps done')
+            if done:
+                self._prev = None
+                return Step(None, reset=True)
+        action = t.explore(obs[None])[0]
+        self._prev = (obs, action, self.prev_action.copy())
+        self.prev_action = action
+        return Step(action * learner.action_scale)

@@ -7,7 +7,14 @@ lets the agent learn for ``--steps`` steps, and writes the run folder plus
 after the last.
 
     python -m omni_ddpg_agent.ros_train --out runs/ros-train --steps 30000 [--task point]
-        [--record FILE] [--bag FILE]
+        [--record FILE] [--bag FILE] [--robots N [--sims processes|inprocess]]
+
+With ``--robots N`` one trainer learns from N simulators at once, the path to spreading
+simulators over machines: each ``sim_node`` in lockstep under ``/robot<i>`` in a process
+of its own (``--sims processes``, the default; its ``/clock`` remapped to
+``/robot<i>/clock``, as /clock is global), with, in this process, a reference_node and an
+agent_node per robot whose learners share the trainer (`online.OnlineLearner.slot`).
+DDS carries the experience: odometry in, wheel commands out.
 """
 
 from __future__ import annotations
@@ -15,9 +22,12 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
+
+from rclpy.parameter import Parameter
 
 from .runner import Runner
 from .train import report_on_sigusr1
@@ -50,6 +60,87 @@ def train_over_topics(out: Path, task: str, train_args: str, timeout: float = 36
     return record
 
 
+def sim_process(namespace: str) -> subprocess.Popen:
+    """A lockstep sim_node in a process of its own under ``namespace``, its /clock
+    remapped into the namespace (several lockstep simulators, several clocks)."""
+    return subprocess.Popen(
+        [sys.executable, '-m', 'omni_sim.sim_node', '--ros-args', '-r', f'__ns:={namespace}',
+         '-r', '/clock:=clock', '-p', 'lockstep:=true'],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def train_fleet(out: Path, task: str, train_args: str, robots: int, processes: bool = True,
+                timeout: float = 3600.0) -> dict:
+    """Train ``task`` from ``robots`` simulators at once into ``out`` (see the module
+    docstring); the ``ros_train.json`` record, completed with the wall time (from the
+    nodes built to the end), the start-up (until every robot is stepping), the steps per
+    second after it, and the commands each robot got."""
+    from omni_sim.reference_node import ReferenceNode
+    from omni_sim.sim_node import SimNode
+
+    from .agent_node import AgentNode
+    from .online import OnlineLearner, trainer_from_args
+
+    if robots < 1:
+        raise ValueError(f'robots must be >= 1, got {robots}')
+    spaces = [f'/robot{i}' for i in range(1, robots + 1)]
+    trainer = trainer_from_args(f'--task {task} {train_args}', out)
+    learner = OnlineLearner(trainer)
+    procs = [sim_process(ns) for ns in spaces] if processes else []
+    made: list = []
+
+    def agent(ns: str):
+        def make(context):
+            node = AgentNode(context=context, namespace=ns, learner=learner.slot(),
+                             parameter_overrides=[Parameter('mode', value='train'),
+                                                  Parameter('lockstep', value=True)])
+            made.append(node)
+            return node
+        return make
+
+    extra = []
+    for ns in spaces:
+        if not processes:
+            extra.append(lambda c, ns=ns: SimNode(context=c, namespace=ns, parameter_overrides=[
+                Parameter('lockstep', value=True)]))
+        extra.append(lambda c, ns=ns: ReferenceNode(context=c, namespace=ns, parameter_overrides=[
+            Parameter('task', value=task)]))
+        extra.append(agent(ns))
+    try:
+        with Runner(extra=extra) as r:
+            t0 = time.monotonic()
+            ended = lambda: learner.stopped or any(p.poll() is not None for p in procs)  # noqa: E731
+            with report_on_sigusr1(trainer):
+                # the rate is timed from the moment every robot is stepping
+                r.spin_until(lambda: ended() or all(n.commands >= 20 for n in made), timeout)
+                t_run, step_run = time.monotonic(), trainer.global_step
+                done = r.spin_until(ended, timeout)
+            wall = time.monotonic() - t0
+            rate = (trainer.global_step - step_run) / max(time.monotonic() - t_run, 1e-9)
+            dead = [p for p in procs if p.poll() is not None]
+            if dead:
+                raise RuntimeError('a simulator process ended: '
+                                   + (dead[0].stderr.read() or '')[-500:])
+            if not done:
+                raise TimeoutError(f'training over topics did not finish in {timeout} s')
+            commands = [n.commands for n in made]
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    record = json.loads((out / 'ros_train.json').read_text())
+    record.update(wall_time_s=wall, steps_per_s=rate, start_s=t_run - t0,
+                  train_args=f'--task {task} {train_args}', robots=robots,
+                  simulators='separate processes' if processes else 'this process',
+                  commands_per_robot=commands)
+    (out / 'ros_train.json').write_text(json.dumps(record, indent=2) + '\n')
+    return record
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--out', type=Path, default=Path('runs/ros-train'))
@@ -60,14 +151,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--resume', action='store_true', help='continue the run in --out')
     ap.add_argument('--record', type=Path, default=None, help='copy ros_train.json here')
     ap.add_argument('--bag', type=Path, default=None, help='record the topics to this MCAP')
+    ap.add_argument('--robots', type=int, default=None,
+                    help='train from this many simulators at once (see above)')
+    ap.add_argument('--sims', choices=('processes', 'inprocess'), default='processes',
+                    help='with --robots: each simulator in a process of its own, or all here')
+    ap.add_argument('--train-args', default='',
+                    help='more omni-train flags (e.g. "--batch-size 256 --stop-threshold 0.015")')
+    ap.add_argument('--eval-every', type=int, default=5000)
     args = ap.parse_args(argv)
     if (args.out / 'checkpoint.pt').exists() and not args.resume:
         print(f'error: {args.out} already holds a run; add --resume', file=sys.stderr)
         return 2
     train_args = (f'--seed {args.seed} --steps {args.steps} '
-                  f'--eval-every 5000 --checkpoint-every {args.checkpoint_every}')
-    record = train_over_topics(args.out, args.task, train_args, resume=args.resume,
-                               bag=args.bag)
+                  f'--eval-every {args.eval_every} --checkpoint-every {args.checkpoint_every} '
+                  f'{args.train_args}').strip()
+    if args.robots is not None:
+        if args.resume or args.bag:
+            print('error: --robots does not take --resume or --bag', file=sys.stderr)
+            return 2
+        record = train_fleet(args.out, args.task, train_args, args.robots,
+                             processes=args.sims == 'processes')
+    else:
+        record = train_over_topics(args.out, args.task, train_args, resume=args.resume,
+                                   bag=args.bag)
     if args.record:
         shutil.copyfile(args.out / 'ros_train.json', args.record)
     print(f"{record['steps']} steps over topics in {record['wall_time_s']:.0f} s: evaluation "

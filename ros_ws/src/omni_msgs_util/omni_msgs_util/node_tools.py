@@ -173,6 +173,7 @@ def declare(node: Node, name: str, default: Any, description: str = '', *,
     overrides = getattr(node, '_parameter_overrides', None)
     if overrides and name in overrides:
         widened = _widen(overrides[name].value, default)
+        _coerce(name, widened, default)  # a wrong type named in our words, not rclpy's
         if widened is not overrides[name].value:
             overrides[name] = Parameter(name, value=widened)
     try:
