@@ -30,7 +30,7 @@ def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
     _case('update_flops', ('figures', 'peak_gflop_per_s')),
     _case('denormals', ('figures', 'ratio_on_to_off')),
     _case('memory', ('ratio_to_raw', 'target')),
-    _case('inference_latency', ('actor', 'pid_baseline')),
+    _case('inference_latency', ('actor', 'onnx_actor', 'pid_baseline', 'forward')),
     _case('time_to_track', ('figures', 'target'), '--budget', '1', '--jobs', '3'),
     _case('time_to_track', ('figures', 'target'), slow=True),
     _case('time_to_track', ('figures', 'target'), '--task', 'random', '--budget', '1', '--jobs',

@@ -282,7 +282,8 @@ def test_train_cli_writes_the_run_folder(tmp_path, capsys):
                        '--no-progress', '--out', str(out)])
     assert code == 0
     for name in ('settings.json', 'scalars.csv', 'eval.jsonl', 'checkpoint.pt', 'actor.pt',
-                 'actor_last.pt', 'learning_curve.png', 'summary.json'):
+                 'actor_last.pt', 'actor.onnx', 'actor_last.onnx', 'learning_curve.png',
+                 'summary.json'):
         assert (out / name).is_file(), name
     assert any(p.name.startswith('events.out.tfevents') for p in (out / 'tb').iterdir())
     summary = json.loads((out / 'summary.json').read_text())

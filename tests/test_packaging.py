@@ -86,11 +86,12 @@ ROSDEP_KEYS = {
     'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'torch': 'python3-torch',
     'tensorboard': 'python3-tensorboard-pip', 'gymnasium': 'python3-gymnasium-pip',
     'mcap_ros2': 'mcap-ros2-support', 'zstandard': 'python3-zstandard',
+    'onnxruntime': 'python3-onnxruntime-pip',
 }
 # Imports that pull in another Python package than their first name says.
 SUBMODULE_KEYS = {'torch.utils.tensorboard': 'tensorboard'}
 # Python packages rosdep has no key for: named in a package.xml comment, in requirements.txt.
-NO_ROSDEP_KEY = {'mcap': 'mcap'}
+NO_ROSDEP_KEY = {'mcap': 'mcap', 'onnx': 'onnx'}
 # Run dependencies no import statement names, with the reason.
 LOADED_BY_NAME = {
     'omni_msgs_util': {'diagnostic_msgs'},  # recorder_node imports the /diagnostics class by name

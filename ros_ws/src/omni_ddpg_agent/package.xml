@@ -21,6 +21,9 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-torch</exec_depend>
+  <exec_depend>python3-onnxruntime-pip</exec_depend>
+  <!-- The Python onnx library (import onnx; omni-train and omni-export write .onnx actors
+       with it) has no rosdep key: install it with pip from requirements.txt. -->
   <exec_depend>python3-tensorboard-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 

@@ -13,9 +13,10 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
-        ('share/' + package_name + '/policies', glob('policies/*.pt') + glob('policies/*.json')),
+        ('share/' + package_name + '/policies', glob('policies/*.pt') + glob('policies/*.onnx')
+         + glob('policies/*.json')),
     ],
-    install_requires=['setuptools', 'numpy', 'torch', 'pyyaml'],
+    install_requires=['setuptools', 'numpy', 'torch', 'pyyaml', 'onnx', 'onnxruntime'],
     zip_safe=True,
     maintainer='omni-ddpg maintainers',
     maintainer_email='maintainers@omni-ddpg.org',
@@ -30,6 +31,7 @@ setup(
             'omni-train = omni_ddpg_agent.train:main',
             'omni-eval = omni_ddpg_agent.evaluate:main',
             'omni-launch = omni_ddpg_agent.setups:main',
+            'omni-export = omni_ddpg_agent.onnx_export:main',
         ],
     },
 )

@@ -12,8 +12,9 @@ learns online with the simulator in lockstep (`online.OnlineLearner`: the flags 
 ``omni-train`` in ``train_args``, run folder ``train_out``, ``train_resume``).
 Policies: ``general`` (the default: the shipped general tracker, `shipped.GENERAL`),
 ``pid`` (gains ``pid_*``), ``computed-torque`` (needs ``drive_mode:=voltage`` on the
-simulator; see `controllers.CLASSICAL`) or an actor file exported by ``omni-train``. Only
-an actor or training imports torch.
+simulator; see `controllers.CLASSICAL`) or an actor file exported by ``omni-train``: a
+``.pt`` or its ``.onnx`` (``general.onnx``: the general tracker's). Only a ``.pt`` actor or
+training imports torch; a ``.onnx`` actor runs on onnxruntime (`onnx_policy`).
 
 An ``odom`` or ``reference`` over ``max_input_bytes`` serialized is refused before it is
 converted (`omni_msgs_util.node_tools.BoundedInput`; counts in ``odom_input``,
@@ -52,7 +53,7 @@ from omni_sim.trajectories import RefSample
 
 from .control import ControlRecord, EpisodeGate, LatencyMeter, Tracker, actor_tracker
 from .controllers import CLASSICAL, make_classical
-from .shipped import GENERAL_NAME, resolve
+from .shipped import GENERAL_NAME, GENERAL_ONNX_NAME, resolve
 
 
 class AgentNode(Node):
@@ -62,7 +63,8 @@ class AgentNode(Node):
         super().__init__('agent_node', **kwargs)
         policy = declare(self, 'policy', GENERAL_NAME,
                          f"'{GENERAL_NAME}' (the shipped general tracker), one of "
-                         f'{sorted(CLASSICAL)}, or an exported actor file')
+                         f'{sorted(CLASSICAL)}, or an exported actor file (.pt; .onnx or '
+                         f"'{GENERAL_ONNX_NAME}': run without torch)")
         self.mode = declare(self, 'mode', 'infer', "'infer' or 'train'")
         ensure(self.mode in ('infer', 'train'), 'mode', "must be 'infer' or 'train'")
         train_args = declare(self, 'train_args', '', 'omni-train flags for mode train')

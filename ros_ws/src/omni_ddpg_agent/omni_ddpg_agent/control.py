@@ -1,8 +1,9 @@
 """What agent_node runs on each odometry/reference pair, ROS-free and torch-free.
 
 * `Tracker`: a controller (classical or a learned actor, `actor_tracker`, which alone
-  imports torch) fed states and references: it builds the observation with the last
-  action, as in training, and bounds the command.
+  imports torch, and only for a ``.pt`` actor: a ``.onnx`` one runs on onnxruntime) fed
+  states and references: it builds the observation with the last action, as in
+  training, and bounds the command.
   `omni_ddpg_agent.online.OnlineLearner` has the same ``reset``/``step`` interface for
   training over topics.
 * `Step`: what one such step asks the node to do (publish a command, reset the
@@ -88,15 +89,17 @@ class Tracker:
 
 
 def actor_tracker(path: str) -> Tracker:
-    """A `Tracker` running the actor exported in ``path`` on one torch thread (a small
-    MLP: fastest, and its sums in one fixed order), with its base controller if it is a
-    residual actor (`omni_ddpg_agent.residual`). Imports torch; raises
-    `omni_ddpg_agent.policy.PolicyFileError` for a file it cannot use."""
-    import torch
-
-    from .policy import ActorPolicy
-    torch.set_num_threads(1)
-    actor = ActorPolicy(path)
+    """A `Tracker` running the actor exported in ``path`` on one thread (a small MLP:
+    fastest, and its sums in one fixed order), with its base controller if it is a
+    residual actor (`omni_ddpg_agent.residual`). A ``.pt`` file runs with torch (imported
+    here), a ``.onnx`` file with onnxruntime and no torch
+    (`omni_ddpg_agent.actor_file.load_actor`); raises
+    `omni_ddpg_agent.actor_file.PolicyFileError` for a file it cannot use."""
+    from .actor_file import is_onnx, load_actor
+    if not is_onnx(path):
+        import torch
+        torch.set_num_threads(1)
+    actor = load_actor(path)
     return Tracker(actor.controller(), actor.observation, actor.action_scale)
 
 

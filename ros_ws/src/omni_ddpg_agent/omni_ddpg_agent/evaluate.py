@@ -1,6 +1,7 @@
 """omni-eval: evaluate a learned actor or a classical controller on the tracking task.
 
     omni-eval --policy runs/circle/actor.pt --task circle [--json] [--png traj.png]
+    omni-eval --policy runs/circle/actor.onnx --task circle   (onnxruntime, no torch)
     omni-eval --policy pid --task point
     omni-eval --policy computed-torque --task circle --robust
     omni-eval --suite --policy pid --robust --out runs/suite-pid [--entries circle,figure8]
@@ -40,19 +41,19 @@ from omni_msgs_util.metrics import format_table
 from omni_sim.params import PERTURBED, RobotParams, SimConfig, perturbed_params
 from omni_sim.tracking import TaskConfig
 
+from .actor_file import PolicyFileError, is_onnx, load_actor
 from .controllers import CLASSICAL, make_classical
 from .rollout import Plant, rollout
 from .shipped import resolve
 
 
 def make_controller(policy: str, task: TaskConfig) -> tuple[Any, str, TaskConfig]:
-    """(controller, drive mode, task) for a policy name or an actor file (only an actor
-    imports torch)."""
+    """(controller, drive mode, task) for a policy name or an actor file (only a ``.pt``
+    actor imports torch; a ``.onnx`` one runs on onnxruntime)."""
     if policy in CLASSICAL:
         ctrl = make_classical(policy)
         return ctrl, ctrl.drive_mode, task
-    from .policy import ActorPolicy
-    actor = ActorPolicy(policy)
+    actor = load_actor(policy)
     task = dataclasses.replace(task, observation=actor.observation)
     return actor.controller(), actor.meta.get('drive_mode', 'velocity'), task
 
@@ -62,11 +63,11 @@ def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = 
              seed: int = 0) -> dict[str, Any]:
     """Deterministic rollouts of ``policy`` (nominal, and perturbed plants if ``robust``).
 
-    The actor runs on one torch thread, as in omni-train's evaluations: with more, the
-    matrix products may sum in another order, and a closed loop at millimetre errors
-    carries that into the last digits of the figures, so they would depend on the
-    machine's core count."""
-    if policy in CLASSICAL:  # no torch
+    The actor runs on one torch thread (an ONNX actor on one onnxruntime thread), as in
+    omni-train's evaluations: with more, the matrix products may sum in another order,
+    and a closed loop at millimetre errors carries that into the last digits of the
+    figures, so they would depend on the machine's core count."""
+    if policy in CLASSICAL or is_onnx(policy):  # no torch (onnxruntime runs on one thread)
         return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed)
     import torch
     threads = torch.get_num_threads()
@@ -169,7 +170,6 @@ def main(argv: list[str] | None = None) -> int:
         return _main_suite(args, sys.argv[1:] if argv is None else argv)
     file_errors: tuple[type[Exception], ...] = ()  # a classical controller reads no file
     if args.policy not in CLASSICAL:
-        from .policy import PolicyFileError
         file_errors = (PolicyFileError,)
     try:
         result = evaluate(args.policy, TaskConfig(task=args.task), args.settle, args.robust,
@@ -204,7 +204,6 @@ def _main_suite(args: argparse.Namespace, argv: list[str]) -> int:
         return 2
     file_errors: tuple[type[Exception], ...] = ()
     if args.policy not in CLASSICAL:
-        from .policy import PolicyFileError
         file_errors = (PolicyFileError,)
     try:
         result = suite.run_suite(args.policy, names, args.settle, args.robust, args.perturb,

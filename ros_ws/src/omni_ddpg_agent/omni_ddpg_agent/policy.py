@@ -5,7 +5,9 @@ The file is a ``torch.save`` of tensors and plain values only, read back with
 the format tag, the observation layout it was trained on, the action scale, the
 network sizes and the weights, and for a residual actor its base controller
 (`omni_ddpg_agent.residual`: ``residual``, ``residual_scale``, ``residual_base``; a file
-without them is ``'none'``); `ActorPolicy` checks all of them on loading.
+without them is ``'none'``); `ActorPolicy` checks all of them on loading
+(`omni_ddpg_agent.actor_file.check_record`, the same checks as for the ``.onnx`` export of
+the actor, `omni_ddpg_agent.onnx_policy`).
 """
 
 from __future__ import annotations
@@ -19,14 +21,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from .actor_file import ACTOR_FORMAT, RECORD_KEYS, PolicyFileError, check_record
 from .ddpg import Actor
-from .residual import Residual
 
-ACTOR_FORMAT = 'omni-ddpg-actor/1'
-
-
-class PolicyFileError(ValueError):
-    """A policy or checkpoint file that cannot be used; the message says why and what to do."""
+__all__ = ['ACTOR_FORMAT', 'ActorPolicy', 'PolicyFileError', 'atomic_save', 'export_actor',
+           'safe_load', 'without_subnormals']
 
 
 def atomic_save(obj: Any, path: str | Path) -> None:
@@ -104,23 +103,9 @@ class ActorPolicy:
 
     def __init__(self, path: str | Path, expect_observation: str | None = None) -> None:
         d = safe_load(path)
-        if not isinstance(d, dict) or d.get('format') != ACTOR_FORMAT:
-            raise PolicyFileError(f'{path}: not an exported actor ({ACTOR_FORMAT}); export one '
-                                  'with omni-train (it writes actor.pt in the run folder)')
-        for key in ('obs_size', 'act_size', 'hidden', 'state_dict', 'observation',
-                    'action_scale'):
-            if key not in d:
-                raise PolicyFileError(f'{path}: actor file lacks {key!r}')
-        if expect_observation is not None and d['observation'] != expect_observation:
-            raise PolicyFileError(
-                f"{path}: trained on the '{d['observation']}' observation, but "
-                f"'{expect_observation}' was asked for; use the matching observation setting")
+        #: the base controller the actor's action is added to (``kind`` 'none': none).
+        self.residual = check_record(path, d, expect_observation, RECORD_KEYS + ('state_dict',))
         self.meta = {k: v for k, v in d.items() if k != 'state_dict'}
-        try:
-            #: the base controller the actor's action is added to (``kind`` 'none': none).
-            self.residual = Residual.from_meta(self.meta)
-        except ValueError as err:
-            raise PolicyFileError(f'{path}: inconsistent residual settings: {err}') from None
         self.observation: str = d['observation']
         self.action_scale = float(d['action_scale'])
         self.actor = Actor(int(d['obs_size']), int(d['act_size']), tuple(d['hidden']))
@@ -130,7 +115,7 @@ class ActorPolicy:
             raise PolicyFileError(f'{path}: weights do not fit the stated network '
                                   f'sizes: {str(err).splitlines()[0]}') from None
         self.actor.eval()
-        self.obs_size = int(d['obs_size'])
+        self.obs_size, self.act_size = int(d['obs_size']), int(d['act_size'])
 
     def controller(self) -> Any:
         """This actor as the controller to run (`omni_ddpg_agent.rollout.PolicyController`:

@@ -142,8 +142,8 @@ def _drive_mode(policy: str) -> str:
     from .controllers import CLASSICAL
     if policy in CLASSICAL:
         return CLASSICAL[policy].drive_mode
-    from .policy import ActorPolicy
-    return str(ActorPolicy(policy).meta.get('drive_mode', 'velocity'))
+    from .actor_file import load_actor
+    return str(load_actor(policy).meta.get('drive_mode', 'velocity'))
 
 
 def _task_record(task: TaskConfig) -> dict[str, Any]:

@@ -5,7 +5,9 @@
 writes into the run folder: ``settings.json``, ``scalars.csv`` and TensorBoard events
 (the same scalars), ``eval.jsonl`` (every evaluation), ``checkpoint.pt`` (atomic; all
 that a resume needs), ``actor.pt`` (the best evaluated actor, for deployment),
-``actor_last.pt``, ``learning_curve.png`` and ``summary.json``.
+``actor_last.pt``, each with its ONNX file beside it (``actor.onnx``, ``actor_last.onnx``:
+the same actor, run with onnxruntime and no torch; `omni_ddpg_agent.onnx_export`),
+``learning_curve.png`` and ``summary.json``.
 
 This module holds the loop (`Trainer`) and the command line; the logs are
 `omni_ddpg_agent.run_log`'s, the checkpoint and resume `omni_ddpg_agent.checkpoint`'s.
@@ -33,6 +35,7 @@ from omni_sim.tracking import TaskConfig, TrackingVecEnv
 
 from . import checkpoint as ckpt
 from .ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, ReplayBuffer
+from .onnx_export import convert
 from .policy import PolicyFileError, export_actor
 from .residual import Residual, wrap
 from .rollout import rollout
@@ -184,6 +187,7 @@ class Trainer:
         return row
 
     def export(self, path: Path, evaluation: dict[str, Any]) -> None:
+        """The actor file ``path`` (``.pt``) and its ONNX file beside it (``.onnx``)."""
         export_actor(path, self.agent.actor, {
             'observation': self.s.observation, 'action_scale': self.env.action_scale,
             'drive_mode': self.env.sim.config.drive_mode,
@@ -191,6 +195,7 @@ class Trainer:
             'algo': self.s.algo, 'preset': self.s.preset, 'seed': self.s.seed,
             'step': self.global_step, 'evaluation': json.dumps(evaluation),
             'settings': json.dumps(self.s.to_dict()), **self.residual.meta()})
+        convert(path)
 
     def should_stop(self) -> bool:
         s = self.s

@@ -4,8 +4,9 @@
 #   (from the repository root, after `make demo` or `make test` created .venv; default:
 #   every policy below)
 # For each NAME it runs the omni-train command below into runs/policies/NAME, copies the
-# best evaluated actor to NAME.pt, and writes NAME.train.json (the command, the settings and
-# the training summary: steps and wall time to each RMSE threshold) and NAME.eval.json
+# best evaluated actor to NAME.pt and its ONNX file to NAME.onnx, and writes NAME.train.json
+# (the command, the settings and the training summary: steps and wall time to each RMSE
+# threshold) and NAME.eval.json
 # (omni-eval --robust --json: nominal and perturbed plants). --eval-only re-evaluates the
 # shipped NAME.pt without training.
 #   bash ros_ws/src/omni_ddpg_agent/policies/reproduce.sh --suite
@@ -51,6 +52,7 @@ for name in "${names[@]+"${names[@]}"}"; do
     # shellcheck disable=SC2086
     "$bin/omni-train" $args --out "$out" --no-progress
     cp "$out/actor.pt" "$here/$name.pt"
+    cp "$out/actor.onnx" "$here/$name.onnx"
     "$bin/python" - "$name" "$args" "$out" "$here" <<'PY'
 import json, sys
 name, args, out, here = sys.argv[1:]
