@@ -1,9 +1,11 @@
 """Inference latency of the exported actor in agent_node: time from odometry received to
 command published (p50, p99, max), with sim_node at a fixed 50 Hz and reference_node, all
-in one process; the PID policy in the same run is the baseline (what the node costs with
-a trivial policy).
+in one process, for the actor's .pt (torch) and its .onnx (onnxruntime); the PID policy in
+the same run is the baseline (what the node costs with a trivial policy). Then the actor
+alone: one forward pass on one observation (p50, p99) with torch and with onnxruntime,
+each on one thread as agent_node runs them, alternating blocks of calls in one process.
 
-    python bench/inference_latency.py [--quick] [--seconds 20]
+    python bench/inference_latency.py [--quick] [--seconds 20] [--calls 20000]
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import argparse
 import os
 import random
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -21,10 +24,13 @@ from _common import versions, write  # noqa: E402
 
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randrange(100, 200)))
 
+from omni_ddpg_agent.onnx_policy import OnnxPolicy  # noqa: E402
+from omni_ddpg_agent.policy import ActorPolicy  # noqa: E402
 from omni_ddpg_agent.runner import Runner  # noqa: E402
 
 ACTOR = (Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
          / 'circle_ddpg.pt')
+ONNX = ACTOR.with_suffix('.onnx')
 
 
 def measure(policy: str, seconds: float) -> dict:
@@ -38,19 +44,53 @@ def measure(policy: str, seconds: float) -> dict:
             'p99_us': float(np.percentile(lat, 99)), 'max_us': float(lat.max())}
 
 
+def forward_latency(calls: int, block: int = 500) -> dict:
+    """One observation at a time through the torch actor and the ONNX actor (the same
+    observations, alternating blocks of ``block`` calls), us per call."""
+    import torch
+    torch.set_num_threads(1)  # as agent_node runs an actor (control.actor_tracker)
+    actors = {'torch': ActorPolicy(ACTOR), 'onnxruntime': OnnxPolicy(ONNX)}
+    obs = np.random.default_rng(0).normal(size=(block, 14)).astype(np.float32)
+    samples: dict[str, list[int]] = {name: [] for name in actors}
+    for actor in actors.values():  # warm up
+        for o in obs[:100]:
+            actor(o)
+    for _ in range(max(1, calls // block)):
+        for name, actor in actors.items():
+            out = samples[name]
+            for o in obs:
+                t0 = time.perf_counter_ns()
+                actor(o)
+                out.append(time.perf_counter_ns() - t0)
+    figures = {name: {'calls': len(v), 'p50_us': float(np.percentile(v, 50)) / 1e3,
+                      'p99_us': float(np.percentile(v, 99)) / 1e3}
+               for name, v in samples.items()}
+    figures['torch_to_onnxruntime_p50'] = (figures['torch']['p50_us']
+                                           / figures['onnxruntime']['p50_us'])
+    return figures
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--quick', action='store_true')
     ap.add_argument('--seconds', type=float, default=20.0)
+    ap.add_argument('--calls', type=int, default=20_000,
+                    help='forward passes per library (one observation each)')
     args = ap.parse_args()
     seconds = 2.0 if args.quick else args.seconds
+    calls = 2_000 if args.quick else args.calls
     actor = measure(str(ACTOR), seconds)
+    onnx_actor = measure(str(ONNX), seconds)
     pid = measure('pid', seconds)
     write('inference_latency', {
-        'description': 'agent_node: odometry received -> command published, at 50 Hz',
-        'versions': versions('torch', 'ros-jazzy-rclpy'), 'seconds': seconds,
-        'policy_file': ACTOR.name, 'actor': actor, 'pid_baseline': pid,
+        'description': 'agent_node: odometry received -> command published, at 50 Hz; '
+                       'forward: the actor alone, one observation per call',
+        'versions': versions('torch', 'onnxruntime', 'ros-jazzy-rclpy'), 'seconds': seconds,
+        'policy_file': ACTOR.name, 'onnx_file': ONNX.name, 'actor': actor,
+        'onnx_actor': onnx_actor, 'pid_baseline': pid,
         'actor_minus_pid_p50_us': actor['p50_us'] - pid['p50_us'],
+        'onnx_minus_pid_p50_us': onnx_actor['p50_us'] - pid['p50_us'],
+        'forward': forward_latency(calls),
     }, args.quick)
 
 

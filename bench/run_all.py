@@ -113,6 +113,18 @@ def table() -> str:
         rows.append(f"| agent_node at 50 Hz, odometry in -> command out | p50 / p99 latency | "
                     f"{a['p50_us']:.0f} / {a['p99_us']:.0f} us (actor) | {p['p50_us']:.0f} / "
                     f"{p['p99_us']:.0f} us (PID) | | |")
+        if 'onnx_actor' in il:
+            o = il['onnx_actor']
+            rows.append(f"| agent_node at 50 Hz, ONNX actor (onnxruntime, no torch) | p50 / "
+                        f"p99 latency | {o['p50_us']:.0f} / {o['p99_us']:.0f} us | "
+                        f"{a['p50_us']:.0f} / {a['p99_us']:.0f} us (torch actor) | | |")
+        if 'forward' in il:
+            f, t = il['forward']['onnxruntime'], il['forward']['torch']
+            rows.append(f"| actor forward pass, one observation | p50 / p99 | "
+                        f"{f['p50_us']:.1f} / {f['p99_us']:.1f} us (onnxruntime) | "
+                        f"{t['p50_us']:.1f} / {t['p99_us']:.1f} us (torch) | "
+                        f"{il['forward']['torch_to_onnxruntime_p50']:.1f}x "
+                        '(torch / onnxruntime) | |')
     variants = sorted(p.stem for p in (HERE / 'results').glob('time_to_track.*.json')
                       if not p.stem.endswith('.quick'))
     for tt in filter(None, map(load, ['time_to_track', *variants])):
