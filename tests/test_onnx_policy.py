@@ -32,7 +32,8 @@ from omni_msgs_util import topics
 from omni_msgs_util.node_tools import ParameterError
 from omni_sim.reference_node import ReferenceNode
 from omni_sim.sim_node import SimNode
-from omni_sim.tracking import TaskConfig
+from omni_sim.tracking import TaskConfig, TrackingVecEnv
+from omni_sim.trajectories import RefSample
 
 POLICIES = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
 SHIPPED = sorted(p.stem for p in POLICIES.glob('*.pt'))
@@ -79,16 +80,32 @@ def test_a_shipped_onnx_actor_acts_as_its_torch_actor(stem):
 
 
 @pytest.mark.parametrize('stem', ['circle_ddpg', 'general_ddpg'])  # plain, residual ('pd')
-def test_an_onnx_actor_tracks_as_its_torch_actor_in_closed_loop(stem):
-    """The deployed controllers (a residual actor with its base added) on the same
-    episode: the same commands and the same tracking error."""
+def test_an_onnx_actor_commands_as_its_torch_actor_along_an_episode(stem):
+    """The deployed controllers (`actor_tracker`: a residual actor with its base added)
+    fed the same states and references, those of an episode the torch actor drives: the
+    same wheel speeds, each step, to 1e-3 rad/s of 40 (7e-5 and 2e-5 measured)."""
+    trackers = [actor_tracker(str(POLICIES / f'{stem}{suffix}')) for suffix in ('.pt', '.onnx')]
+    assert [t.controller.base is not None for t in trackers] == [stem == 'general_ddpg'] * 2
+    env = TrackingVecEnv(1, TaskConfig(task='circle', episode_length=6.0))
+    env.reset()
+    diffs = []
+    for _ in range(300):
+        state, ref = env.sim.state[0].copy(), env.reference()
+        ref = RefSample(*(a[0] for a in ref))
+        cmd_torch, cmd_onnx = (t.step(state, ref).command for t in trackers)
+        diffs.append(np.abs(cmd_torch - cmd_onnx).max())
+        env.step((cmd_torch / env.action_scale)[None])
+    assert max(diffs) <= 1e-3
+
+
+def test_the_residual_general_tracker_tracks_the_same_through_onnx():
+    """The whole closed loop on the paper's circle (4 s): the same tracking error (the
+    two differed by 4e-10 m here)."""
     task = TaskConfig(task='circle', episode_length=4.0)
-    results = [evaluate(str(POLICIES / f'{stem}{suffix}'), task, settle=1.0)['nominal']
-               for suffix in ('.pt', '.onnx')]
-    assert results[0]['rmse_m'] == pytest.approx(results[1]['rmse_m'], abs=1e-6)
-    for name in ('onnx', 'pt'):
-        tracker = actor_tracker(str(POLICIES / f'{stem}.{name}'))
-        assert (tracker.controller.base is not None) == (stem == 'general_ddpg')
+    pt, onnx = (evaluate(resolve(name), task, settle=1.0)['nominal']
+                for name in ('general', GENERAL_ONNX_NAME))
+    assert onnx['rmse_m'] == pytest.approx(pt['rmse_m'], rel=1e-3)
+    assert onnx['final_error_m'] == pytest.approx(pt['final_error_m'], rel=1e-2, abs=1e-5)
 
 
 def test_omni_export_writes_the_shipped_file_and_refuses_what_it_cannot(tmp_path, capsys):
