@@ -288,3 +288,54 @@ def test_a_missing_shipped_policy_names_where_it_looked():
     assert Path(sys.prefix) / 'share' / 'omni_ddpg_agent' / 'policies' in policy_dirs()
     with pytest.raises(FileNotFoundError, match='no_such_actor.pt.*policies'):
         shipped_policy('no_such_actor')
+
+
+def test_the_first_state_of_a_new_episode_that_beats_the_reset_reply_is_acted_on(
+        ros_context, executor):
+    """Found by training from simulators in other processes: the reset's reply and the new
+    episode's first odometry travel separately, and the odometry can come first. Dropped,
+    it stalled a lockstep robot for good (nothing else comes until the next command)."""
+    from rclpy.task import Future
+    from std_srvs.srv import Trigger
+
+    from omni_msgs_util.reset_protocol import reset_reply
+    agent = AgentNode(context=ros_context, parameter_overrides=params(
+        policy='pid', lockstep=True, reset_on_start=True))
+    executor.add_node(agent)
+    start = 40_000_000
+    agent._request_reset()  # what reset_on_start does once the service is up
+    agent._on_odom(conv.odometry(start, np.zeros(6)))
+    agent._on_reference(conv.reference(start, 0, [0.1, 0, 0], [0, 0, 0], [0, 0, 0]))
+    assert agent.commands == 0  # not yet: the reply has not named the episode
+    reply = agent._reset_future  # the request in flight gets its reply
+    reply.set_result(Trigger.Response(success=True, message=reset_reply(start)))
+    agent._on_reset_done(reply)
+    assert agent.commands == 1  # acted on as soon as the reply came
+    # a pair of the episode before the reset is still never acted on
+    agent._request_reset()
+    agent._on_odom(conv.odometry(start + 20_000_000, np.zeros(6)))
+    agent._on_reference(conv.reference(start + 20_000_000, 20_000_000, [0.1, 0, 0], [0, 0, 0],
+                                       [0, 0, 0]))
+    stale = Future()  # a reply to a request asked again since does not count
+    stale.set_result(Trigger.Response(success=True, message=reset_reply(start + 20_000_000)))
+    agent._on_reset_done(stale)
+    assert agent.gate.awaiting_reset
+    reply = agent._reset_future
+    reply.set_result(Trigger.Response(success=True, message=reset_reply(start + 40_000_000)))
+    agent._on_reset_done(reply)
+    assert agent.commands == 1
+
+
+def test_a_reset_without_reply_is_asked_again(ros_context, executor):
+    from omni_ddpg_agent.agent_node import RESET_RETRY_S
+    agent = AgentNode(context=ros_context, parameter_overrides=params(
+        policy='pid', lockstep=True, reset_service='no_such_sim/reset'))
+    executor.add_node(agent)
+    agent._request_reset()
+    first = agent._reset_future
+    agent._retry_reset()
+    assert agent.reset_retries == 0  # not yet late
+    agent._reset_sent_ns -= int((RESET_RETRY_S + 0.1) * 1e9)
+    agent._retry_reset()
+    assert agent.reset_retries == 1 and agent._reset_future is not first
+    assert agent.gate.awaiting_reset

@@ -61,6 +61,9 @@ from .control import ControlRecord, EpisodeGate, LatencyMeter, Tracker, actor_tr
 from .controllers import CLASSICAL, make_classical
 from .shipped import GENERAL_NAME, GENERAL_ONNX_NAME, resolve
 
+#: s without a reply to a reset before the agent asks again (`AgentNode._retry_reset`).
+RESET_RETRY_S = 2.0
+
 
 class AgentNode(Node):
     """The agent node; see the module docstring."""
@@ -135,6 +138,7 @@ class AgentNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_pair_steady = self._steady.now().nanoseconds
         self._stale = False
+        self._held = None  # a pair that came while a reset was awaited (`_maybe_act`)
 
         self.cmd_pub = self.create_publisher(Float64MultiArray, topics.WHEEL_CMD,
                                              topics.RELIABLE)
@@ -153,6 +157,9 @@ class AgentNode(Node):
         publish_counts(self, 'agent_node: inputs', self.diagnostic_values, self._judge)
         if self.gate.awaiting_reset:
             self._reset_timer = self.create_timer(0.05, self._try_reset, clock=self._steady)
+        self.reset_retries = 0
+        self._reset_future = None
+        self.create_timer(RESET_RETRY_S / 2, self._retry_reset, clock=self._steady)
 
     def _gain_setter(self, key: str):
         def apply(value: float) -> None:
@@ -228,9 +235,28 @@ class AgentNode(Node):
         """Call the simulator's reset; act again only from the episode it starts, so no
         stray command is ever in flight."""
         self.gate.reset_requested()
-        self._reset_client.call_async(Trigger.Request()).add_done_callback(self._on_reset_done)
+        self._held = None
+        self._reset_sent_ns = self._steady.now().nanoseconds
+        future = self._reset_future = self._reset_client.call_async(Trigger.Request())
+        future.add_done_callback(self._on_reset_done)
+
+    def _retry_reset(self) -> None:
+        """A reset whose reply has not come in `RESET_RETRY_S` s is asked again: a request
+        sent while the simulator was still being discovered can be lost, and in lockstep
+        nothing else would ever come."""
+        future = self._reset_future
+        if future is None or future.done() or not self.gate.awaiting_reset:
+            return
+        if (self._steady.now().nanoseconds - self._reset_sent_ns) * 1e-9 < RESET_RETRY_S:
+            return
+        self.reset_retries += 1
+        self.get_logger().warn(f'no reply to the simulator reset for {RESET_RETRY_S:g} s: '
+                               f'asking again ({self.reset_retries} so far)')
+        self._request_reset()
 
     def _on_reset_done(self, future) -> None:
+        if future is not self._reset_future:
+            return  # the reply to a request asked again since: the newer one counts
         result = future.result()
         try:
             if result is None:
@@ -240,6 +266,9 @@ class AgentNode(Node):
             self.get_logger().error(f'simulator reset failed: {err}')
             return
         self.core.reset()
+        held, self._held = self._held, None
+        if held is not None and self.gate.acts_on(held[0]):
+            self._maybe_act(held)
 
     # --- callbacks --------------------------------------------------------------------
 
@@ -277,7 +306,14 @@ class AgentNode(Node):
                                    throttle_duration_sec=1.0)
 
     def _maybe_act(self, pair) -> None:
-        if pair is None or not self.gate.acts_on(pair[0]):
+        if pair is None:
+            return
+        if not self.gate.acts_on(pair[0]):
+            if self.gate.awaiting_reset:
+                # the new episode's first state can come before the reset's reply (two
+                # ways through DDS): held, and acted on if the reply names its episode.
+                # In lockstep nothing else would come: dropping it stalled the robot.
+                self._held = pair
             return
         stamp, state, ref = pair
         step = self.core.step(state, RefSample(ref.pose, ref.velocity, ref.acceleration))
