@@ -85,12 +85,12 @@ ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'numba': 'python3-numba',
     'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'torch': 'python3-torch',
     'tensorboard': 'python3-tensorboard-pip', 'gymnasium': 'python3-gymnasium-pip',
-    'mcap_ros2': 'mcap-ros2-support', 'zstandard': 'python3-zstandard',
+    'mcap_ros2': 'mcap-ros2-support',
 }
 # Imports that pull in another Python package than their first name says.
 SUBMODULE_KEYS = {'torch.utils.tensorboard': 'tensorboard'}
 # Python packages rosdep has no key for: named in a package.xml comment, in requirements.txt.
-NO_ROSDEP_KEY = {'mcap': 'mcap'}
+NO_ROSDEP_KEY = {'mcap': 'mcap', 'zstandard': 'zstandard'}
 # Run dependencies no import statement names, with the reason.
 LOADED_BY_NAME = {
     'omni_msgs_util': {'diagnostic_msgs'},  # recorder_node imports the /diagnostics class by name
@@ -156,6 +156,79 @@ def test_package_xml_declares_exactly_what_the_package_imports(pkg):
     assert not missing, f'{pkg}/package.xml lacks <exec_depend> for {missing}'
     unused = keys - set(needed) - LOADED_BY_NAME.get(pkg, set())
     assert not unused, f'{pkg}/package.xml declares {sorted(unused)}, which nothing imports'
+
+
+# --- rosdep: every key of the package.xml files is one that rosdistro defines --------------
+
+# What each key resolves to for Jazzy on Ubuntu 24.04 (noble): ros/rosdistro at commit
+# 8468e88ccd523427f9131e39d2af0938f1c298b2 (2026-08-22), files rosdep/base.yaml,
+# rosdep/python.yaml (installer, packages) and jazzy/distribution.yaml (package -> released
+# repository), as tools/rosdep_snapshot.py prints them; rerun it on a rosdistro checkout when a
+# package.xml gains a key. `rosdep install --from-paths src --ignore-src --simulate
+# --os=ubuntu:noble` (rosdep 0.27.0, on that checkout) resolved the same keys.
+ROSDEP_NOBLE = {
+    'mcap-ros2-support': ('pip', ('mcap-ros2-support',)),
+    'python3-gymnasium-pip': ('pip', ('gymnasium',)),
+    'python3-matplotlib': ('apt', ('python3-matplotlib',)),
+    'python3-numba': ('apt', ('python3-numba',)),
+    'python3-numpy': ('apt', ('python3-numpy',)),
+    'python3-pytest': ('apt', ('python3-pytest',)),
+    'python3-tensorboard-pip': ('pip', ('tensorboard',)),
+    'python3-torch': ('apt', ('python3-torch',)),
+    'python3-tqdm': ('apt', ('python3-tqdm',)),
+    'python3-yaml': ('apt', ('python3-yaml',)),
+}
+JAZZY_RELEASED = {
+    'builtin_interfaces': 'rcl_interfaces',
+    'diagnostic_msgs': 'common_interfaces',
+    'geometry_msgs': 'common_interfaces',
+    'launch': 'launch',
+    'launch_ros': 'launch_ros',
+    'nav_msgs': 'common_interfaces',
+    'rcl_interfaces': 'rcl_interfaces',
+    'rclpy': 'rclpy',
+    'rosgraph_msgs': 'rcl_interfaces',
+    'sensor_msgs': 'common_interfaces',
+    'std_msgs': 'common_interfaces',
+    'std_srvs': 'common_interfaces',
+    'trajectory_msgs': 'common_interfaces',
+}
+DEPEND_TAGS = ('depend', 'build_depend', 'buildtool_depend', 'build_export_depend',
+               'exec_depend', 'test_depend', 'doc_depend')
+
+
+def rosdep_keys(pkg: str) -> set[str]:
+    """Every dependency key of a package.xml, all dependency kinds, the workspace's own
+    packages left out (`rosdep install --ignore-src` resolves those from the workspace)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(SRC / pkg / 'package.xml').getroot()
+    return {e.text.strip() for tag in DEPEND_TAGS for e in root.iter(tag)} - set(STACK)
+
+
+@pytest.mark.parametrize('pkg', STACK)
+def test_every_package_xml_key_is_defined_in_rosdistro(pkg):
+    unknown = rosdep_keys(pkg) - set(ROSDEP_NOBLE) - set(JAZZY_RELEASED)
+    assert not unknown, (
+        f'{pkg}/package.xml: {sorted(unknown)} not in the rosdistro snapshot of this file: look '
+        'the key up (tools/rosdep_snapshot.py); a Python package with no key is named in a '
+        'package.xml comment and pinned in requirements.txt instead')
+
+
+def test_the_rosdistro_snapshot_holds_only_keys_in_use():
+    used = set().union(*(rosdep_keys(pkg) for pkg in STACK))
+    assert set(ROSDEP_NOBLE) | set(JAZZY_RELEASED) == used
+    assert set(ROSDEP_KEYS.values()) <= set(ROSDEP_NOBLE)
+
+
+def test_every_pip_key_names_a_package_that_requirements_txt_pins():
+    """rosdep installs a pip key with `pip install -U` (the newest release) unless pip already
+    lists the package: requirements.txt, installed first, holds the tested version."""
+    pinned = {re.sub(r'[-_.]+', '-', m).lower() for m in re.findall(
+        r'^([A-Za-z0-9][A-Za-z0-9._-]*)==', (ROOT / 'requirements.txt').read_text(), re.M)}
+    for key, (installer, packages) in ROSDEP_NOBLE.items():
+        if installer == 'pip':
+            assert set(packages) <= pinned, key
 
 
 def test_packages_form_a_stack_and_nothing_imports_upward():

@@ -21,11 +21,10 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>mcap-ros2-support</exec_depend>
-  <!-- The Python mcap library (import mcap) has no rosdep key: install it with pip from
-       requirements.txt. -->
+  <!-- The Python mcap library (import mcap) and zstandard (reading zstd-compressed bag
+       files) have no rosdep key: install them with pip from requirements.txt. -->
 
   <test_depend>python3-pytest</test_depend>
 
