@@ -12,13 +12,16 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all demo test test-slow bench soak lint colcon lock clean help
+.PHONY: all demo test test-slow test-numpy1 bench soak lint colcon lock clean help
 all: test
 
 help:
 	@echo 'make demo       run the closed loop (simulator, reference, controller) and print a table'
 	@echo 'make test       the test suite (about 9 minutes on 2 cores; short fault, bench and soak runs)'
 	@echo 'make test-slow  the long runs left out of make test (five-kill fault loops, whole bench smokes)'
+	@echo 'make test-numpy1  a second virtualenv with the pins of the Docker image (numpy 1.26.4,'
+	@echo '                docker/constraints-jazzy.txt) and the core, node, bag and colcon tests in it'
+	@echo '                (about 4 minutes, plus a few to create .venv-np126 the first time)'
 	@echo 'make bench      every benchmark; results in bench/results/'
 	@echo 'make soak       the full system for 10 minutes, then sim, reference, agent and recorder'
 	@echo '                nodes each under a 10-minute hostile flood (about 55 minutes;'
@@ -37,6 +40,34 @@ $(VENV)/.installed: $(VENV)/.deps $(PKG_FILES) tools/ament_index.py
 	$(PY) -m pip install -q --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
 	$(PY) tools/ament_index.py $(VENV) $(PKGS)
 	touch $@
+
+# The real-ROS path's pins (docker/constraints-jazzy.txt: the distribution's numpy 1.26) over
+# the same requirements and constraints, in a virtualenv of their own; the tests that cover
+# physics, the environment, the agents' updates, nodes, bags and the colcon build run in it.
+NP1 := .venv-np126
+NP1_TESTS := tests/test_physics.py tests/test_env.py tests/test_ddpg.py tests/test_agent.py \
+	tests/test_nodes.py tests/test_reference_node.py tests/test_conversions.py tests/test_bags.py \
+	tests/test_bag_conformance.py tests/test_recorder_player.py tests/test_train.py \
+	tests/test_trajectories.py tests/test_packaging.py tests/test_docker.py
+
+$(NP1)/.installed: requirements.txt requirements-ros.txt requirements-dev.txt constraints.txt \
+		docker/constraints-jazzy.txt docker/drop_pins.py $(PKG_FILES) tools/ament_index.py
+	test -x $(NP1)/bin/python || $(PYTHON) -m venv $(NP1)
+	$(NP1)/bin/python -m pip install -q --upgrade pip==26.3 setuptools==79.0.1 wheel
+	$(NP1)/bin/python docker/drop_pins.py docker/constraints-jazzy.txt requirements-dev.txt \
+		> $(NP1)/requirements.txt
+	$(NP1)/bin/python docker/drop_pins.py docker/constraints-jazzy.txt constraints.txt \
+		> $(NP1)/constraints.txt
+	$(NP1)/bin/python -m pip install -q -r $(NP1)/requirements.txt -c $(NP1)/constraints.txt \
+		-c docker/constraints-jazzy.txt
+	$(NP1)/bin/python -m pip install -q --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
+	$(NP1)/bin/python tools/ament_index.py $(NP1) $(PKGS)
+	touch $@
+
+test-numpy1: $(NP1)/.installed
+	$(NP1)/bin/python -c 'import numpy, sys; pins = open("docker/constraints-jazzy.txt").read(); \
+		sys.exit(None if f"\nnumpy=={numpy.__version__}\n" in pins else f"numpy {numpy.__version__}")'
+	AMENT_PREFIX_PATH=$(abspath $(NP1)) $(NP1)/bin/python -m pytest -q -m 'not slow' $(NP1_TESTS)
 
 demo: $(VENV)/.installed
 	$(VENV)/bin/omni-demo $(DEMO_ARGS)
@@ -66,4 +97,4 @@ lock: $(VENV)/.deps
 	  | { echo "# Exact versions of every package the project installs (pip -c); regenerate with 'make lock'."; cat; } > constraints.txt
 
 clean:
-	rm -rf $(VENV) ros_ws/build ros_ws/install ros_ws/log .pytest_cache .hypothesis
+	rm -rf $(VENV) $(NP1) ros_ws/build ros_ws/install ros_ws/log .pytest_cache .hypothesis

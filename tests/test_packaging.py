@@ -7,6 +7,7 @@ import ast
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -14,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
-from helpers import params
+from helpers import Probe, params, plain_shell_env
 
 from omni_ddpg_agent.agent_node import AgentNode
 from omni_sim.reference_node import ReferenceNode
@@ -54,25 +55,108 @@ def test_config_files_hold_every_parameter_with_the_node_defaults(ros_context, n
     node.destroy_node()
 
 
-def test_workspace_builds_with_colcon_and_runs_the_installed_executable(tmp_path):
+@pytest.fixture(scope='module', params=[['--symlink-install'], []],
+                ids=['symlink-install', 'install'])
+def colcon_ws(request, tmp_path_factory) -> Path:
+    """ros_ws/src copied clean and built as `make colcon` and the Docker image build it
+    (`colcon build --symlink-install`, which runs `setup.py develop`) and without
+    --symlink-install (`setup.py install`), by the virtualenv's colcon, run by this
+    interpreter."""
     colcon = Path(sys.executable).with_name('colcon')
-    ws = tmp_path / 'ws'
+    ws = tmp_path_factory.mktemp('colcon') / 'ws'
     shutil.copytree(ROOT / 'ros_ws' / 'src', ws / 'src',
                     ignore=shutil.ignore_patterns('__pycache__', '*.egg-info'))
-    subprocess.run([str(colcon), 'build', '--symlink-install'], cwd=ws, check=True,
+    subprocess.run([str(colcon), 'build', *request.param], cwd=ws, check=True,
                    capture_output=True, timeout=300)
+    return ws
+
+
+def console_scripts() -> set[tuple[str, str]]:
+    """(package, executable) for every console script the three setup.py files declare."""
+    return {(pkg, name) for pkg in PACKAGES for name in re.findall(
+        r"^\s*'([\w-]+) = [\w.]+:\w+'", (SRC / pkg / 'setup.py').read_text(), re.M)}
+
+
+def shebang(path: Path) -> list[str]:
+    """The #! line of a script: the interpreter and its arguments."""
+    first = path.read_text().splitlines()[0]
+    assert first.startswith('#!'), f'{path} has no #! line'
+    return first[2:].split()
+
+
+def clean_env() -> list[str]:
+    """`env -i` arguments: PATH=/usr/bin:/bin, HOME, DDS on loopback, this session's domain."""
+    return [f'{k}={v}' for k, v in plain_shell_env().items()]
+
+
+def in_clean_env(ws: Path, command: str) -> list[str]:
+    """`command` run by bash with nothing of this process's environment but what a user's
+    shell holds (PATH=/usr/bin:/bin, HOME, ROS_*), after sourcing the workspace's setup.bash,
+    the virtualenv's prefix appended to AMENT_PREFIX_PATH (where a real install sources
+    /opt/ros/jazzy/setup.bash first)."""
+    return ['env', '-i', *clean_env(), 'bash', '-c',
+            f'. {ws}/install/setup.bash && '
+            f'export AMENT_PREFIX_PATH="$AMENT_PREFIX_PATH:{Path(sys.prefix)}" && {command}']
+
+
+def test_workspace_builds_with_colcon_and_runs_the_installed_executable(colcon_ws):
+    ws = colcon_ws
     for pkg in PACKAGES:
         assert (ws / 'install' / pkg / 'share' / 'ament_index' / 'resource_index' / 'packages'
                 / pkg).is_file()
     exe = ws / 'install' / 'omni_sim' / 'lib' / 'omni_sim' / 'sim_node'
     assert os.access(exe, os.X_OK)  # where `ros2 run omni_sim sim_node` looks
     assert (ws / 'install' / 'omni_sim' / 'share' / 'omni_sim' / 'config' / 'sim.yaml').exists()
-    script = (f'. {ws}/install/setup.bash && '
-              f'export AMENT_PREFIX_PATH="$AMENT_PREFIX_PATH:{Path(sys.prefix)}" && '
-              f'{exe} --ros-args -p rate_hz:=0.0')
-    proc = subprocess.run(['bash', '-c', script], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(in_clean_env(ws, f'{exe} --ros-args -p rate_hz:=0.0'),
+                          capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert "parameter 'rate_hz'" in proc.stderr
+
+
+def test_installed_executables_name_an_interpreter_that_imports_torch_and_numba(colcon_ws):
+    """Each executable's #! line names the interpreter that ran colcon (setuptools writes
+    sys.executable there): this virtualenv's, with torch and numba, found with no PATH,
+    PYTHONPATH or VIRTUAL_ENV to help. /usr/bin/colcon would have written /usr/bin/python3."""
+    exes = {(p.parent.name, p.name): p for p in (colcon_ws / 'install').glob('*/lib/*/*')
+            if p.is_file() and os.access(p, os.X_OK)}
+    assert set(exes) == console_scripts()
+    interpreters = {tuple(shebang(p)) for p in exes.values()}
+    assert len(interpreters) == 1, interpreters
+    (interpreter, *args), = interpreters
+    assert not args and Path(interpreter).is_absolute(), interpreter  # no `env python3`
+    assert Path(interpreter).parent == Path(sys.executable).parent
+    code = ('import numba, numpy, torch; '
+            'print(numpy.__version__, numba.__version__, torch.__version__)')
+    proc = subprocess.run(['env', '-i', *clean_env(), interpreter, '-c', code],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    import numba
+    import numpy
+    import torch
+    assert proc.stdout.split() == [numpy.__version__, numba.__version__, torch.__version__]
+
+
+def test_installed_sim_node_publishes_odometry_from_a_clean_environment(colcon_ws, runner):
+    """sim_node started as `ros2 run` starts it (the file, by its #! line), from a shell that
+    only sourced the workspace: it runs on the #! interpreter, publishes /odom, and ends
+    cleanly on Ctrl-C."""
+    exe = colcon_ws / 'install' / 'omni_sim' / 'lib' / 'omni_sim' / 'sim_node'
+    probe = runner.add(Probe(runner.context))
+    proc = subprocess.Popen(in_clean_env(colcon_ws, f'exec {exe}'), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert runner.spin_until(lambda: len(probe.odom) >= 5 or proc.poll() is not None,
+                                 120.0)
+        assert proc.poll() is None, proc.communicate()[1]
+        # bash exec'd the script; the kernel ran its #! interpreter with the script's path
+        cmdline = Path(f'/proc/{proc.pid}/cmdline').read_bytes().decode().split('\0')
+        assert cmdline[:2] == [*shebang(exe), str(exe)]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err, err
+    assert probe.odom[-1].header.frame_id == 'odom'
 
 
 # --- what each package imports, against its package.xml -------------------------------------
