@@ -7,6 +7,7 @@ import ast
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -14,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
-from helpers import params
+from helpers import Probe, params, plain_shell_env
 
 from omni_ddpg_agent.agent_node import AgentNode
 from omni_sim.reference_node import ReferenceNode
@@ -54,13 +55,52 @@ def test_config_files_hold_every_parameter_with_the_node_defaults(ros_context, n
     node.destroy_node()
 
 
-def test_workspace_builds_with_colcon_and_runs_the_installed_executable(tmp_path):
+@pytest.fixture(scope='module', params=[['--symlink-install'], []],
+                ids=['symlink-install', 'install'])
+def colcon_ws(request, tmp_path_factory) -> Path:
+    """ros_ws/src copied clean and built as `make colcon` and the Docker image build it
+    (`colcon build --symlink-install`, which runs `setup.py develop`) and without
+    --symlink-install (`setup.py install`), by the virtualenv's colcon, run by this
+    interpreter."""
     colcon = Path(sys.executable).with_name('colcon')
-    ws = tmp_path / 'ws'
+    ws = tmp_path_factory.mktemp('colcon') / 'ws'
     shutil.copytree(ROOT / 'ros_ws' / 'src', ws / 'src',
                     ignore=shutil.ignore_patterns('__pycache__', '*.egg-info'))
-    subprocess.run([str(colcon), 'build', '--symlink-install'], cwd=ws, check=True,
+    subprocess.run([str(colcon), 'build', *request.param], cwd=ws, check=True,
                    capture_output=True, timeout=300)
+    return ws
+
+
+def console_scripts() -> set[tuple[str, str]]:
+    """(package, executable) for every console script the three setup.py files declare."""
+    return {(pkg, name) for pkg in PACKAGES for name in re.findall(
+        r"^\s*'([\w-]+) = [\w.]+:\w+'", (SRC / pkg / 'setup.py').read_text(), re.M)}
+
+
+def shebang(path: Path) -> list[str]:
+    """The #! line of a script: the interpreter and its arguments."""
+    first = path.read_text().splitlines()[0]
+    assert first.startswith('#!'), f'{path} has no #! line'
+    return first[2:].split()
+
+
+def clean_env() -> list[str]:
+    """`env -i` arguments: PATH=/usr/bin:/bin, HOME, DDS on loopback, this session's domain."""
+    return [f'{k}={v}' for k, v in plain_shell_env().items()]
+
+
+def in_clean_env(ws: Path, command: str) -> list[str]:
+    """`command` run by bash with nothing of this process's environment but what a user's
+    shell holds (PATH=/usr/bin:/bin, HOME, ROS_*), after sourcing the workspace's setup.bash,
+    the virtualenv's prefix appended to AMENT_PREFIX_PATH (where a real install sources
+    /opt/ros/jazzy/setup.bash first)."""
+    return ['env', '-i', *clean_env(), 'bash', '-c',
+            f'. {ws}/install/setup.bash && '
+            f'export AMENT_PREFIX_PATH="$AMENT_PREFIX_PATH:{Path(sys.prefix)}" && {command}']
+
+
+def test_workspace_builds_with_colcon_and_runs_the_installed_executable(colcon_ws):
+    ws = colcon_ws
     for pkg in PACKAGES:
         assert (ws / 'install' / pkg / 'share' / 'ament_index' / 'resource_index' / 'packages'
                 / pkg).is_file()
@@ -68,12 +108,56 @@ def test_workspace_builds_with_colcon_and_runs_the_installed_executable(tmp_path
     assert os.access(exe, os.X_OK)  # where `ros2 run omni_sim sim_node` looks
     for item in ('config/sim.yaml', 'urdf/omni_robot.urdf', 'rviz/omni.rviz'):
         assert (ws / 'install' / 'omni_sim' / 'share' / 'omni_sim' / item).exists(), item
-    script = (f'. {ws}/install/setup.bash && '
-              f'export AMENT_PREFIX_PATH="$AMENT_PREFIX_PATH:{Path(sys.prefix)}" && '
-              f'{exe} --ros-args -p rate_hz:=0.0')
-    proc = subprocess.run(['bash', '-c', script], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(in_clean_env(ws, f'{exe} --ros-args -p rate_hz:=0.0'),
+                          capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert "parameter 'rate_hz'" in proc.stderr
+
+
+def test_installed_executables_name_an_interpreter_that_imports_torch_and_numba(colcon_ws):
+    """Each executable's #! line names the interpreter that ran colcon (setuptools writes
+    sys.executable there): this virtualenv's, with torch and numba, found with no PATH,
+    PYTHONPATH or VIRTUAL_ENV to help. /usr/bin/colcon would have written /usr/bin/python3."""
+    exes = {(p.parent.name, p.name): p for p in (colcon_ws / 'install').glob('*/lib/*/*')
+            if p.is_file() and os.access(p, os.X_OK)}
+    assert set(exes) == console_scripts()
+    interpreters = {tuple(shebang(p)) for p in exes.values()}
+    assert len(interpreters) == 1, interpreters
+    (interpreter, *args), = interpreters
+    assert not args and Path(interpreter).is_absolute(), interpreter  # no `env python3`
+    assert Path(interpreter).parent == Path(sys.executable).parent
+    code = ('import numba, numpy, torch; '
+            'print(numpy.__version__, numba.__version__, torch.__version__)')
+    proc = subprocess.run(['env', '-i', *clean_env(), interpreter, '-c', code],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    import numba
+    import numpy
+    import torch
+    assert proc.stdout.split() == [numpy.__version__, numba.__version__, torch.__version__]
+
+
+def test_installed_sim_node_publishes_odometry_from_a_clean_environment(colcon_ws, runner):
+    """sim_node started as `ros2 run` starts it (the file, by its #! line), from a shell that
+    only sourced the workspace: it runs on the #! interpreter, publishes /odom, and ends
+    cleanly on Ctrl-C."""
+    exe = colcon_ws / 'install' / 'omni_sim' / 'lib' / 'omni_sim' / 'sim_node'
+    probe = runner.add(Probe(runner.context))
+    proc = subprocess.Popen(in_clean_env(colcon_ws, f'exec {exe}'), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert runner.spin_until(lambda: len(probe.odom) >= 5 or proc.poll() is not None,
+                                 120.0)
+        assert proc.poll() is None, proc.communicate()[1]
+        # bash exec'd the script; the kernel ran its #! interpreter with the script's path
+        cmdline = Path(f'/proc/{proc.pid}/cmdline').read_bytes().decode().split('\0')
+        assert cmdline[:2] == [*shebang(exe), str(exe)]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err, err
+    assert probe.odom[-1].header.frame_id == 'odom'
 
 
 # --- what each package imports, against its package.xml -------------------------------------
@@ -86,13 +170,13 @@ ROSDEP_KEYS = {
     'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'numba': 'python3-numba',
     'matplotlib': 'python3-matplotlib', 'tqdm': 'python3-tqdm', 'torch': 'python3-torch',
     'tensorboard': 'python3-tensorboard-pip', 'gymnasium': 'python3-gymnasium-pip',
-    'mcap_ros2': 'mcap-ros2-support', 'zstandard': 'python3-zstandard',
+    'mcap_ros2': 'mcap-ros2-support',
     'onnxruntime': 'python3-onnxruntime-pip',
 }
 # Imports that pull in another Python package than their first name says.
 SUBMODULE_KEYS = {'torch.utils.tensorboard': 'tensorboard'}
 # Python packages rosdep has no key for: named in a package.xml comment, in requirements.txt.
-NO_ROSDEP_KEY = {'mcap': 'mcap', 'onnx': 'onnx'}
+NO_ROSDEP_KEY = {'mcap': 'mcap', 'zstandard': 'zstandard', 'onnx': 'onnx'}
 # Run dependencies no import statement names, with the reason.
 LOADED_BY_NAME = {
     'omni_msgs_util': {'diagnostic_msgs'},  # recorder_node imports the /diagnostics class by name
@@ -158,6 +242,79 @@ def test_package_xml_declares_exactly_what_the_package_imports(pkg):
     assert not missing, f'{pkg}/package.xml lacks <exec_depend> for {missing}'
     unused = keys - set(needed) - LOADED_BY_NAME.get(pkg, set())
     assert not unused, f'{pkg}/package.xml declares {sorted(unused)}, which nothing imports'
+
+
+# --- rosdep: every key of the package.xml files is one that rosdistro defines --------------
+
+# What each key resolves to for Jazzy on Ubuntu 24.04 (noble): ros/rosdistro at commit
+# 8468e88ccd523427f9131e39d2af0938f1c298b2 (2026-08-22), files rosdep/base.yaml,
+# rosdep/python.yaml (installer, packages) and jazzy/distribution.yaml (package -> released
+# repository), as tools/rosdep_snapshot.py prints them; rerun it on a rosdistro checkout when a
+# package.xml gains a key. `rosdep install --from-paths src --ignore-src --simulate
+# --os=ubuntu:noble` (rosdep 0.27.0, on that checkout) resolved the same keys.
+ROSDEP_NOBLE = {
+    'mcap-ros2-support': ('pip', ('mcap-ros2-support',)),
+    'python3-gymnasium-pip': ('pip', ('gymnasium',)),
+    'python3-matplotlib': ('apt', ('python3-matplotlib',)),
+    'python3-numba': ('apt', ('python3-numba',)),
+    'python3-numpy': ('apt', ('python3-numpy',)),
+    'python3-pytest': ('apt', ('python3-pytest',)),
+    'python3-tensorboard-pip': ('pip', ('tensorboard',)),
+    'python3-torch': ('apt', ('python3-torch',)),
+    'python3-tqdm': ('apt', ('python3-tqdm',)),
+    'python3-yaml': ('apt', ('python3-yaml',)),
+}
+JAZZY_RELEASED = {
+    'builtin_interfaces': 'rcl_interfaces',
+    'diagnostic_msgs': 'common_interfaces',
+    'geometry_msgs': 'common_interfaces',
+    'launch': 'launch',
+    'launch_ros': 'launch_ros',
+    'nav_msgs': 'common_interfaces',
+    'rcl_interfaces': 'rcl_interfaces',
+    'rclpy': 'rclpy',
+    'rosgraph_msgs': 'rcl_interfaces',
+    'sensor_msgs': 'common_interfaces',
+    'std_msgs': 'common_interfaces',
+    'std_srvs': 'common_interfaces',
+    'trajectory_msgs': 'common_interfaces',
+}
+DEPEND_TAGS = ('depend', 'build_depend', 'buildtool_depend', 'build_export_depend',
+               'exec_depend', 'test_depend', 'doc_depend')
+
+
+def rosdep_keys(pkg: str) -> set[str]:
+    """Every dependency key of a package.xml, all dependency kinds, the workspace's own
+    packages left out (`rosdep install --ignore-src` resolves those from the workspace)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(SRC / pkg / 'package.xml').getroot()
+    return {e.text.strip() for tag in DEPEND_TAGS for e in root.iter(tag)} - set(STACK)
+
+
+@pytest.mark.parametrize('pkg', STACK)
+def test_every_package_xml_key_is_defined_in_rosdistro(pkg):
+    unknown = rosdep_keys(pkg) - set(ROSDEP_NOBLE) - set(JAZZY_RELEASED)
+    assert not unknown, (
+        f'{pkg}/package.xml: {sorted(unknown)} not in the rosdistro snapshot of this file: look '
+        'the key up (tools/rosdep_snapshot.py); a Python package with no key is named in a '
+        'package.xml comment and pinned in requirements.txt instead')
+
+
+def test_the_rosdistro_snapshot_holds_only_keys_in_use():
+    used = set().union(*(rosdep_keys(pkg) for pkg in STACK))
+    assert set(ROSDEP_NOBLE) | set(JAZZY_RELEASED) == used
+    assert set(ROSDEP_KEYS.values()) <= set(ROSDEP_NOBLE)
+
+
+def test_every_pip_key_names_a_package_that_requirements_txt_pins():
+    """rosdep installs a pip key with `pip install -U` (the newest release) unless pip already
+    lists the package: requirements.txt, installed first, holds the tested version."""
+    pinned = {re.sub(r'[-_.]+', '-', m).lower() for m in re.findall(
+        r'^([A-Za-z0-9][A-Za-z0-9._-]*)==', (ROOT / 'requirements.txt').read_text(), re.M)}
+    for key, (installer, packages) in ROSDEP_NOBLE.items():
+        if installer == 'pip':
+            assert set(packages) <= pinned, key
 
 
 def test_packages_form_a_stack_and_nothing_imports_upward():
