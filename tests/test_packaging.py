@@ -180,6 +180,8 @@ NO_ROSDEP_KEY = {'mcap': 'mcap', 'zstandard': 'zstandard', 'onnx': 'onnx'}
 # Run dependencies no import statement names, with the reason.
 LOADED_BY_NAME = {
     'omni_msgs_util': {'diagnostic_msgs'},  # recorder_node imports the /diagnostics class by name
+    # the launch files start them (setups.launch_description): executables, not imports
+    'omni_ddpg_agent': {'robot_state_publisher', 'rviz2'},
 }
 
 
@@ -258,6 +260,7 @@ ROSDEP_NOBLE = {
     'python3-matplotlib': ('apt', ('python3-matplotlib',)),
     'python3-numba': ('apt', ('python3-numba',)),
     'python3-numpy': ('apt', ('python3-numpy',)),
+    'python3-onnxruntime-pip': ('pip', ('onnxruntime',)),
     'python3-pytest': ('apt', ('python3-pytest',)),
     'python3-tensorboard-pip': ('pip', ('tensorboard',)),
     'python3-torch': ('apt', ('python3-torch',)),
@@ -265,6 +268,7 @@ ROSDEP_NOBLE = {
     'python3-yaml': ('apt', ('python3-yaml',)),
 }
 JAZZY_RELEASED = {
+    'ament_index_python': 'ament_index',
     'builtin_interfaces': 'rcl_interfaces',
     'diagnostic_msgs': 'common_interfaces',
     'geometry_msgs': 'common_interfaces',
@@ -273,10 +277,13 @@ JAZZY_RELEASED = {
     'nav_msgs': 'common_interfaces',
     'rcl_interfaces': 'rcl_interfaces',
     'rclpy': 'rclpy',
+    'robot_state_publisher': 'robot_state_publisher',
     'rosgraph_msgs': 'rcl_interfaces',
+    'rviz2': 'rviz',
     'sensor_msgs': 'common_interfaces',
     'std_msgs': 'common_interfaces',
     'std_srvs': 'common_interfaces',
+    'tf2_msgs': 'geometry2',
     'trajectory_msgs': 'common_interfaces',
 }
 DEPEND_TAGS = ('depend', 'build_depend', 'buildtool_depend', 'build_export_depend',
