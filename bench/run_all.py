@@ -17,7 +17,7 @@ HERE = Path(__file__).resolve().parent
 README = HERE.parent / 'README.md'
 BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate', 'recorder_rate', 'update_throughput',
               'update_flops', 'denormals', 'memory', 'inference_latency', 'time_to_track',
-              'defaults_sweep')
+              'defaults_sweep', 'ros_fleet')
 BEGIN, END = '<!-- bench:begin -->', '<!-- bench:end -->'
 
 
@@ -107,6 +107,14 @@ def table() -> str:
                     f"transition | {me['resident_bytes_per_transition']:.1f} | "
                     f"{me['raw_float32_bytes_per_transition']} (raw float32) | "
                     f"{me['ratio_to_raw']:.2f}x | <= 1.2x |")
+    fl = load('ros_fleet')
+    if fl:
+        base = fl['figures']['random_actions'][0]
+        for f in fl['figures']['random_actions'][1:]:
+            rows.append(f"| one trainer, {f['robots']} lockstep simulators in separate processes "
+                        f"(random actions) | steps/s | {fmt(f['steps_per_s'])} | "
+                        f"{fmt(base['steps_per_s'])} (1 simulator) | "
+                        f"{f['steps_per_s'] / base['steps_per_s']:.2f}x | |")
     il = load('inference_latency')
     if il:
         a, p = il['actor'], il['pid_baseline']
