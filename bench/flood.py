@@ -71,6 +71,14 @@ raise SystemExit(m.main())
 """
 
 
+
+def number(text: str) -> int | float:
+    """A /diagnostics value: counts are integers, latencies decimals (microseconds)."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
 def vm_rss_mb(pid: int) -> float | None:
     try:
         with open(f'/proc/{pid}/status') as f:
@@ -188,7 +196,7 @@ def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
     def on_diag(msg: DiagnosticArray) -> None:
         for s in msg.status:
             if spec['diag'] and s.name.startswith(spec['diag']):
-                diags.append((time.monotonic(), {kv.key: int(kv.value) for kv in s.values}))
+                diags.append((time.monotonic(), {kv.key: number(kv.value) for kv in s.values}))
 
     if out_topic is not None:
         types = {'/odom': 'nav_msgs.msg:Odometry', '/reference':
