@@ -32,6 +32,7 @@ setup(
             'omni-eval = omni_ddpg_agent.evaluate:main',
             'omni-launch = omni_ddpg_agent.setups:main',
             'omni-export = omni_ddpg_agent.onnx_export:main',
+            'omni-sweep = omni_ddpg_agent.sweep:main',
         ],
     },
 )

@@ -23,7 +23,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -125,6 +125,10 @@ class Trainer:
         self.stop_reason = ''
         self.last_losses: dict[str, float] = {}
         self._log: RunLog | None = None  # opened by open_logs
+        self.on_evaluation: Callable[[dict[str, Any]], None] | None = None
+        """called with each evaluation row of `periodic` (after it is logged and the stop
+        criterion checked, before the checkpoint): how a sweep reports to its scheduler
+        (`omni_ddpg_agent.sweep`) without this module knowing of it."""
         self._begin_session()
 
     def _begin_session(self) -> None:
@@ -289,9 +293,13 @@ class Trainer:
                 ret = np.mean(self.recent_returns) if self.recent_returns else math.nan
                 self._log.status(f'return {ret:.1f}  eval rmse {100 * row["rmse_m"]:.2f} cm  '
                                  f'{sps:.0f} steps/s')
-            if self.should_stop():
+            stop = self.should_stop()
+            if stop:
                 self.stop_reason = (f'stop criterion: windowed {s.stop_metric} passed '
                                     f'{s.stop_threshold}')
+            if self.on_evaluation is not None:
+                self.on_evaluation(row)
+            if stop:
                 return True
         if self.global_step >= self._next_ckpt:
             self._next_ckpt += s.checkpoint_every
