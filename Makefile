@@ -30,10 +30,10 @@ help:
 	@echo 'make lint       ruff'
 
 $(VENV)/.deps: requirements.txt requirements-ros.txt requirements-dev.txt requirements-bench.txt \
-		constraints.txt
+		requirements-scale.txt constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip==26.3 setuptools==79.0.1 wheel
-	$(PY) -m pip install -q -r requirements-bench.txt -c constraints.txt
+	$(PY) -m pip install -q -r requirements-bench.txt -r requirements-scale.txt -c constraints.txt
 	touch $@
 
 # tf2_msgs has no wheel: its interfaces are generated and compiled with the rosidl wheels

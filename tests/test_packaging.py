@@ -177,6 +177,10 @@ ROSDEP_KEYS = {
 SUBMODULE_KEYS = {'torch.utils.tensorboard': 'tensorboard'}
 # Python packages rosdep has no key for: named in a package.xml comment, in requirements.txt.
 NO_ROSDEP_KEY = {'mcap': 'mcap', 'zstandard': 'zstandard', 'onnx': 'onnx'}
+# Optional Python packages (the system runs without them): no rosdep key, named in a
+# package.xml comment, pinned in their own requirements file, imported only inside the
+# functions of the modules listed.
+OPTIONAL = {'ray': ('requirements-scale.txt', {'sweep.py'})}
 # Run dependencies no import statement names, with the reason.
 LOADED_BY_NAME = {
     'omni_msgs_util': {'diagnostic_msgs'},  # recorder_node imports the /diagnostics class by name
@@ -238,6 +242,12 @@ def test_package_xml_declares_exactly_what_the_package_imports(pkg):
         if name in NO_ROSDEP_KEY:
             assert name in comments, f'{pkg}: say in package.xml that {name} has no rosdep key'
             assert re.search(rf'^{NO_ROSDEP_KEY[name]}==', requirements, re.M), name
+            continue
+        if name in OPTIONAL:
+            reqs, modules = OPTIONAL[name]
+            assert name in comments, f'{pkg}: say in package.xml that {name} has no rosdep key'
+            assert re.search(rf'^{name}(\[[\w,]+\])?==', (ROOT / reqs).read_text(), re.M), name
+            assert files <= modules, f'{name} is optional: only {sorted(modules)} import it'
             continue
         needed[ROSDEP_KEYS.get(name, name)] = files
     missing = {k: sorted(f) for k, f in needed.items() if k not in keys}
@@ -353,6 +363,49 @@ def test_the_core_module_list_is_discovered():
                  'omni_ddpg_agent.ddpg', 'omni_ddpg_agent.train'):
         assert name in core
     assert not any(m.endswith(('_node', '.conversions', '.setups')) for m in core)
+
+
+def test_optional_packages_are_imported_only_inside_functions():
+    """Importing a module that uses an optional package does not import it: no import of
+    it at a module's top level (not under if or try either)."""
+    for name, (_reqs, modules) in OPTIONAL.items():
+        for pkg in STACK:
+            for path in package_files(pkg):
+                if path.name not in modules:
+                    continue
+                tree = ast.parse(path.read_text(), str(path))
+                top = [n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))
+                       and not any(isinstance(p, (ast.FunctionDef, ast.AsyncFunctionDef))
+                                   for p in _parents(tree, n))]
+                names = set()
+                for n in top:
+                    names.update([a.name for a in n.names] if isinstance(n, ast.Import)
+                                 else [n.module or ''])
+                assert not {m for m in names if m.split('.')[0] == name}, (path, name)
+
+
+def _parents(tree: ast.AST, node: ast.AST) -> list[ast.AST]:
+    """The nodes of ``tree`` that enclose ``node``."""
+    chain: list[ast.AST] = []
+
+    def visit(n: ast.AST, above: list[ast.AST]) -> bool:
+        if n is node:
+            chain.extend(above)
+            return True
+        return any(visit(c, [*above, n]) for c in ast.iter_child_nodes(n))
+
+    visit(tree, [])
+    return chain
+
+
+def test_core_modules_import_no_optional_package():
+    """All core modules imported together leave the optional packages unimported."""
+    code = (f'import sys, {", ".join(core_modules())}\n'
+            f'print(*sorted(m for m in {sorted(OPTIONAL)!r} if m in sys.modules))\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == []
 
 
 @pytest.mark.parametrize('module', core_modules())

@@ -28,6 +28,8 @@
   <exec_depend>python3-onnxruntime-pip</exec_depend>
   <!-- The Python onnx library (import onnx; omni-train and omni-export write .onnx actors
        with it) has no rosdep key: install it with pip from requirements.txt. -->
+  <!-- Ray Tune (import ray; omni-sweep alone imports it, inside its functions) is optional,
+       for sweeps, and has no rosdep key: install it with pip from requirements-scale.txt. -->
   <exec_depend>python3-tensorboard-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 

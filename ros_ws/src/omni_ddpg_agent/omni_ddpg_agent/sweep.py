@@ -117,9 +117,11 @@ def check_sweep(raw: dict[str, Any]) -> dict[str, Any]:
     if both:
         raise SweepError(f'{sorted(both)} are both fixed (settings) and varied (space)')
     for field, dist in sweep['space'].items():
-        if not (isinstance(dist, dict) and len(dist) == 1 and next(iter(dist)) in DISTRIBUTIONS):
+        if not (isinstance(dist, dict) and len(dist) == 1
+                and next(iter(dist)) in DISTRIBUTIONS):
             raise SweepError(f'space.{field}: one of {{grid: [...]}}, {{choice: [...]}}, '
-                             f'{{uniform: [low, high]}}, {{loguniform: [low, high]}}; got {dist!r}')
+                             f'{{uniform: [low, high]}}, {{loguniform: [low, high]}}; '
+                             f'got {dist!r}')
         (kind, values), = dist.items()
         if not isinstance(values, list) or not values:
             raise SweepError(f'space.{field}.{kind}: a non-empty list, got {values!r}')
@@ -215,7 +217,9 @@ def read_evals(run: Path) -> list[dict[str, Any]]:
 
 
 def _scalars(row: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in row.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    """The numbers of an evaluation row (what Tune gets)."""
+    return {k: v for k, v in row.items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool)}
 
 
 def suite_median(actor: Path) -> float:
@@ -478,6 +482,8 @@ def run_sweep(sweep: dict[str, Any], out: Path, address: str | None = None,
             statuses[trial_id] = 'ERROR' if result.error else 'TERMINATED'
     finally:
         ray.shutdown()
+        if not address:  # the local Ray's sessions and logs (Tune's are in OUT/tune)
+            shutil.rmtree(ray_temp_dir(out), ignore_errors=True)
     rows = trial_rows(out, sweep, statuses)
     best = write_results(out, sweep, rows)
     return {'rows': rows, 'best': best}
@@ -509,7 +515,8 @@ def main(argv: list[str] | None = None) -> int:
                       'done': sum(r['status'] == 'done' for r in rows),
                       'stopped': sum(r['status'] == 'stopped' for r in rows),
                       'failed': sum(r['status'] == 'failed' for r in rows),
-                      'best': best and {'trial': best['trial'], metric_name(sweep): best['metric']},
+                      'best': best and {'trial': best['trial'],
+                                        metric_name(sweep): best['metric']},
                       'out': str(out)}))
     return 0 if best else 1
 
