@@ -421,6 +421,12 @@ def start_ray(out: Path, address: str | None, cpus: int | None) -> Any:
     """Ray, usage statistics off: connected to ``address``, or a local one on loopback
     with ``cpus`` CPUs, no dashboard, its temp folder `ray_temp_dir`."""
     os.environ['RAY_USAGE_STATS_ENABLED'] = '0'
+    if not address:
+        # A single-node Ray: its node address, and so every server's, is the loopback one
+        # (Ray otherwise turns 127.0.0.1 into the machine's outward address and its servers
+        # listen there); the switch is read when ray is imported.
+        os.environ['RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER'] = '0'
+        os.environ.pop('RAY_ADDRESS', None)
     os.environ.setdefault('TUNE_GLOBAL_CHECKPOINT_S', '1')  # experiment state every second
     os.environ.setdefault('RAY_AIR_NEW_OUTPUT', '0')
     try:
@@ -430,7 +436,6 @@ def start_ray(out: Path, address: str | None, cpus: int | None) -> Any:
     if address:
         ray.init(address=address, log_to_driver=False)
     else:
-        os.environ.pop('RAY_ADDRESS', None)
         ray.init(num_cpus=cpus or os.cpu_count(), include_dashboard=False,
                  _node_ip_address='127.0.0.1', _temp_dir=str(ray_temp_dir(out)),
                  object_store_memory=100 * 1024 * 1024, log_to_driver=False,

@@ -1,0 +1,260 @@
+"""omni-sweep: sweeps of omni-train runs on a local 2-CPU Ray (Ray Tune), run as the console
+command a user runs; its results, a failing trial, SIGKILL and rerun, and no Ray process
+left behind."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from omni_ddpg_agent.settings import TrainSettings
+from omni_ddpg_agent.sweep import SweepError, check_sweep, param_space, trial_settings
+
+needs_ray = pytest.mark.skipif(importlib.util.find_spec('ray') is None,
+                               reason='ray is not installed (requirements-scale.txt)')
+SWEEP = Path(sys.executable).with_name('omni-sweep')
+
+# omni-train runs of a second or two (tests/train_helpers.tiny's settings)
+TINY = dict(task='circle', envs=4, learning_starts=400, batch_size=32, hidden=[16, 16],
+            eval_every=800, checkpoint_every=800, episode_length=1.0, updates_per_step=0.5,
+            buffer_size=10_000)
+
+
+def write_sweep(path: Path, **kw) -> Path:
+    sweep = {'name': 'test', 'settings': dict(TINY), 'seeds': [0, 1],
+             'budget': {'steps': 2400}, **kw}
+    path.write_text(yaml.safe_dump(sweep))
+    return path
+
+
+def session_processes(sid: int) -> list[int]:
+    """The processes of session ``sid`` still alive (zombies left out)."""
+    pids = []
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            text = stat.read_text()
+        except OSError:
+            continue
+        fields = text[text.rindex(')') + 2:].split()
+        if int(fields[3]) == sid and fields[0] != 'Z':
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+def kill_session(sid: int) -> None:
+    """SIGKILL every process of session ``sid`` (the sweep, Ray's servers and workers)."""
+    for pid in session_processes(sid):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def start(sweep_file: Path, out: Path) -> subprocess.Popen:
+    """omni-sweep in a session of its own, on a local Ray of 2 CPUs."""
+    return subprocess.Popen([str(SWEEP), str(sweep_file), '--out', str(out), '--cpus', '2'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def finish(proc: subprocess.Popen, timeout: float = 240) -> tuple[str, str]:
+    """Wait for omni-sweep; no process of its session (Ray's) may outlive it."""
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        kill_session(proc.pid)
+        raise
+    deadline = time.monotonic() + 20
+    while session_processes(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    left = session_processes(proc.pid)
+    kill_session(proc.pid)
+    assert not left, f'Ray processes left running: {left}'
+    return out, err
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+# --- the sweep file (no Ray) ----------------------------------------------------------------
+
+@pytest.mark.parametrize('raw, message', [
+    ({'spaces': {}}, 'unknown sweep keys'),
+    ({'space': {'actor_rate': {'grid': [1]}}}, 'not TrainSettings fields'),
+    ({'space': {'seed': {'grid': [1, 2]}}}, 'set by the sweep'),
+    ({'space': {'tau': {'normal': [0, 1]}}}, 'one of {grid'),
+    ({'space': {'tau': {'uniform': [0.1, 0.01]}}}, 'low < high'),
+    ({'space': {'tau': {'loguniform': [0, 0.01]}}}, 'low must be > 0'),
+    ({'space': {'tau': {'grid': []}}}, 'non-empty list'),
+    ({'settings': {'tau': 0.1}, 'space': {'tau': {'grid': [0.1]}}}, 'both fixed'),
+    ({'seeds': []}, 'seeds'),
+    ({'metric': 'return'}, 'metric'),
+    ({'budget': {'episodes': 3}}, 'budget'),
+    ({'asha': {'grace_period': 0}}, 'asha'),
+])
+def test_a_bad_sweep_file_is_refused_naming_the_problem(raw, message):
+    with pytest.raises(SweepError, match=message.replace('{', r'\{')):
+        check_sweep(raw)
+
+
+def test_trial_settings_are_the_preset_the_settings_the_budget_and_the_drawn_values(tmp_path):
+    sweep = check_sweep({'settings': {'preset': 'paper', 'hidden': [32, 32]},
+                         'space': {'actor_lr': {'loguniform': [1e-4, 1e-3]}},
+                         'budget': {'steps': 3000, 'minutes': 0.5}})
+    s = trial_settings(sweep, {'actor_lr': 2e-4, 'seed': 3}, tmp_path / 'run')
+    assert isinstance(s, TrainSettings)
+    assert (s.hidden, s.actor_lr, s.seed, s.steps, s.max_minutes) == \
+        ((32, 32), 2e-4, 3, 3000, 0.5)
+    assert s.noise == 'ou' and s.envs == 1  # the paper preset's
+    assert (s.threads, s.progress, s.out) == (1, False, str(tmp_path / 'run'))
+    with pytest.raises(ValueError, match='batch_size'):
+        trial_settings(sweep, {'batch_size': -1, 'seed': 0}, tmp_path / 'bad').validate()
+
+
+@needs_ray
+def test_the_search_space_draws_integers_for_integer_fields():
+    sweep = check_sweep({'space': {'batch_size': {'loguniform': [16, 256]},
+                                   'tau': {'uniform': [0.001, 0.01]},
+                                   'noise': {'choice': ['ou', 'gaussian']}}, 'seeds': [4, 5]})
+    space = param_space(sweep)
+    for _ in range(20):
+        b = space['batch_size'].sample()
+        assert isinstance(b, int) and 16 <= b <= 256
+        assert 0.001 <= space['tau'].sample() <= 0.01
+        assert space['noise'].sample() in ('ou', 'gaussian')
+    assert space['seed'] == {'grid_search': [4, 5]}
+
+
+def test_without_ray_omni_sweep_names_requirements_scale(tmp_path):
+    """ray made unimportable: a clear error that names the file to install, no traceback."""
+    code = ('import sys; sys.modules["ray"] = None\n'
+            'from omni_ddpg_agent.sweep import main\n'
+            f'sys.exit(main([{str(write_sweep(tmp_path / "s.yaml"))!r}, "--out", '
+            f'{str(tmp_path / "out")!r}]))\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode != 0
+    assert 'requirements-scale.txt' in proc.stderr and 'Traceback' not in proc.stderr
+
+
+# --- sweeps on a local Ray ------------------------------------------------------------------
+
+@needs_ray
+def test_a_four_trial_sweep_writes_its_table_figure_and_best_actor(tmp_path):
+    sweep_file = write_sweep(tmp_path / 'four.yaml', space={'actor_lr': {'grid': [1e-3, 3e-4]}})
+    out = tmp_path / 'sweep'
+    proc = start(sweep_file, out)
+    stdout, stderr = finish(proc)
+    assert proc.returncode == 0, stderr[-3000:]
+    rows = read_csv(out / 'results.csv')
+    assert len(rows) == 4
+    assert {r['status'] for r in rows} == {'done'}
+    assert sorted((float(r['actor_lr']), int(r['seed'])) for r in rows) == \
+        [(3e-4, 0), (3e-4, 1), (1e-3, 0), (1e-3, 1)]
+    for r in rows:  # each trial an ordinary omni-train run folder
+        run = out / 'runs' / r['trial']
+        evals = [json.loads(line) for line in (run / 'eval.jsonl').read_text().splitlines()]
+        assert [e['step'] for e in evals] == [800, 1600, 2400]
+        assert float(r['best_rmse_m']) == min(e['rmse_m'] for e in evals)
+        assert int(r['steps']) == 2400
+        settings = json.loads((run / 'settings.json').read_text())
+        assert settings['actor_lr'] == float(r['actor_lr']) and settings['seed'] == int(r['seed'])
+        assert settings['threads'] == 1 and settings['out'] == str(run)
+        for f in ('checkpoint.pt', 'actor.pt', 'actor.onnx', 'scalars.csv', 'summary.json'):
+            assert (run / f).is_file(), f
+        assert list((run / 'tb').iterdir())
+    table = (out / 'results.md').read_text()
+    assert table.count('| done |') == 4
+    assert (out / 'curves.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    best = min(rows, key=lambda r: float(r['best_rmse_m']))
+    info = json.loads((out / 'best' / 'trial.json').read_text())
+    assert info['trial_id'] == best['trial'] and info['value'] == float(best['best_rmse_m'])
+    run = out / 'runs' / best['trial']
+    for f in ('actor.pt', 'actor.onnx', 'settings.json', 'summary.json'):
+        assert (out / 'best' / f).read_bytes() == (run / f).read_bytes(), f
+    from omni_ddpg_agent.actor_file import load_actor
+    for f in ('actor.pt', 'actor.onnx'):
+        actor = load_actor(out / 'best' / f)
+        assert int(actor.meta['seed']) == int(best['seed'])
+        assert actor(np.zeros((2, actor.obs_size), np.float32)).shape == (2, 3)
+    assert json.loads(stdout.splitlines()[-1])['best']['trial'] == best['trial']
+
+
+@needs_ray
+def test_a_trial_with_a_bad_setting_or_a_nan_stop_fails_and_the_others_finish(tmp_path):
+    settings = {k: v for k, v in TINY.items() if k != 'batch_size'}
+    sweep_file = write_sweep(tmp_path / 'bad.yaml', seeds=[0], settings=settings,
+                             space={'critic_lr': {'grid': [1e-3, 1e30]},
+                                    'batch_size': {'grid': [32, -1]}})
+    out = tmp_path / 'sweep'
+    proc = start(sweep_file, out)
+    stdout, stderr = finish(proc)
+    assert proc.returncode == 0, stderr[-3000:]
+    rows = {(float(r['critic_lr']), int(r['batch_size'])): r
+            for r in read_csv(out / 'results.csv')}
+    assert len(rows) == 4
+    good = rows[1e-3, 32]
+    assert good['status'] == 'done' and float(good['best_rmse_m']) > 0 and not good['error']
+    for lr in (1e-3, 1e30):  # an invalid setting
+        assert rows[lr, -1]['status'] == 'failed'
+        assert rows[lr, -1]['error'] == 'ValueError: batch_size must be positive'
+        assert rows[lr, -1]['best_rmse_m'] == ''
+    nan = rows[1e30, 32]  # a NaN stop
+    assert nan['status'] == 'failed' and nan['error'].startswith('TrainingDiverged: loss')
+    assert json.loads((out / 'best' / 'trial.json').read_text())['trial_id'] == good['trial']
+    assert '3 failed' in (out / 'results.md').read_text()
+    assert json.loads(stdout.splitlines()[-1])['failed'] == 3
+
+
+@needs_ray
+def test_a_sigkilled_sweep_continues_when_rerun_and_keeps_its_finished_trials(tmp_path):
+    sweep_file = write_sweep(tmp_path / 'kill.yaml', settings={**TINY, 'eval_every': 1200,
+                                                              'checkpoint_every': 1200},
+                             space={'actor_lr': {'grid': [1e-3, 3e-4]}},
+                             budget={'steps': 4800})
+    out = tmp_path / 'sweep'
+    proc = start(sweep_file, out)
+    try:
+        deadline = time.monotonic() + 180
+        while not list(out.glob('runs/*/summary.json')):
+            assert proc.poll() is None, proc.communicate()[1][-3000:]
+            assert time.monotonic() < deadline, 'no trial finished'
+            time.sleep(0.2)
+        time.sleep(1.5)  # Tune's experiment state is saved every second
+        finished = {p.parent.name: (p.stat().st_mtime_ns,
+                                    (p.parent / 'eval.jsonl').read_bytes())
+                    for p in out.glob('runs/*/summary.json')}
+    finally:
+        kill_session(proc.pid)
+    proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL
+    assert len(list(out.glob('runs/*/summary.json'))) < 4, 'the sweep had finished already'
+
+    again = start(sweep_file, out)
+    stdout, stderr = finish(again)
+    assert again.returncode == 0, stderr[-3000:]
+    assert 'continuing the sweep' in stderr
+    rows = read_csv(out / 'results.csv')
+    assert len(rows) == 4 and {r['status'] for r in rows} == {'done'}
+    assert {r['trial'] for r in rows} >= set(finished)
+    for trial, (mtime, evals) in finished.items():  # not trained again
+        run = out / 'runs' / trial
+        assert (run / 'summary.json').stat().st_mtime_ns == mtime
+        assert (run / 'eval.jsonl').read_bytes() == evals
+    for r in rows:  # the interrupted ones resumed or started: every evaluation once
+        evals = [json.loads(line)['step'] for line in
+                 (out / 'runs' / r['trial'] / 'eval.jsonl').read_text().splitlines()]
+        assert evals == [1200, 2400, 3600, 4800], r['trial']
