@@ -17,7 +17,7 @@ HERE = Path(__file__).resolve().parent
 README = HERE.parent / 'README.md'
 BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate', 'recorder_rate', 'update_throughput',
               'update_flops', 'denormals', 'memory', 'inference_latency', 'time_to_track',
-              'defaults_sweep')
+              'defaults_sweep', 'sweep_overhead')
 BEGIN, END = '<!-- bench:begin -->', '<!-- bench:end -->'
 
 
@@ -151,6 +151,15 @@ def table() -> str:
                             f"median training wall time | {wall_cell(base, ds['budget_s'])} | "
                             f"{wall_cell(other, ds['budget_s'])} | "
                             f"{other['median_wall_s'] / base['median_wall_s']:.1f}x | |")
+    so = load('sweep_overhead')
+    if so:
+        f = so['figures']
+        train = sum(f['training_s_sequential']) / len(f['training_s_sequential'])
+        rows.append(f"| omni-sweep, {so['trials']} trials of {train:.0f} s training, local Ray "
+                    f"of {so['cpus']} CPUs | wall time | {f['sweep_s']:.0f} s "
+                    f"(Ray: {f['overhead_per_trial_s']:.1f} CPU-s per trial) | "
+                    f"{f['sequential_s']:.0f} s (omni-train one after another) | "
+                    f"{f['speedup']:.2f}x | |")
     return '\n'.join(rows)
 
 

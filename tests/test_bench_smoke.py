@@ -36,6 +36,7 @@ def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
     _case('time_to_track', ('figures', 'target'), '--task', 'random', '--budget', '1', '--jobs',
           '3', slow=True),
     _case('defaults_sweep', ('figures', 'variants')),
+    _case('sweep_overhead', ('figures', 'trials')),
     _case('soak', ('missed_ticks', 'bag_complete'), '--minutes', '0.1'),
     _case('soak', ('missed_ticks', 'bag_complete'), slow=True),
 ])

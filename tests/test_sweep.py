@@ -61,17 +61,49 @@ def kill_session(sid: int) -> None:
             pass
 
 
-def start(sweep_file: Path, out: Path) -> subprocess.Popen:
-    """omni-sweep in a session of its own, on a local Ray of 2 CPUs."""
-    return subprocess.Popen([str(SWEEP), str(sweep_file), '--out', str(out), '--cpus', '2'],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+def listening(sid: int) -> set[str]:
+    """The local addresses (hex, as /proc/net/tcp* writes them) of the TCP sockets that the
+    processes of session ``sid`` listen on."""
+    inodes = set()
+    for pid in session_processes(sid):
+        try:
+            for fd in Path(f'/proc/{pid}/fd').iterdir():
+                link = os.readlink(fd)
+                if link.startswith('socket:['):
+                    inodes.add(link[8:-1])
+        except OSError:
+            continue
+    addresses = set()
+    for table in ('/proc/net/tcp', '/proc/net/tcp6'):
+        for line in Path(table).read_text().splitlines()[1:]:
+            f = line.split()
+            if f[3] == '0A' and f[9] in inodes:  # LISTEN
+                addresses.add(f[1].rsplit(':', 1)[0])
+    return addresses
+
+
+# 127.0.0.1, ::1, ::ffff:127.0.0.1
+LOOPBACK = {'0100007F', '00000000000000000000000001000000', '0000000000000000FFFF00000100007F'}
+
+
+def start(sweep_file: Path, out: Path, cpus: int = 2) -> subprocess.Popen:
+    """omni-sweep in a session of its own, on a local Ray of ``cpus`` CPUs; its output in
+    files beside ``out`` (read by `finish`)."""
+    logs = [open(out.parent / f'{out.name}.{s}.txt', 'a') for s in ('stdout', 'stderr')]
+    proc = subprocess.Popen([str(SWEEP), str(sweep_file), '--out', str(out), '--cpus',
+                             str(cpus)], stdout=logs[0], stderr=logs[1], text=True,
                             start_new_session=True)
+    for f in logs:
+        f.close()
+    proc.logs = [Path(f.name) for f in logs]  # type: ignore[attr-defined]
+    return proc
 
 
 def finish(proc: subprocess.Popen, timeout: float = 240) -> tuple[str, str]:
-    """Wait for omni-sweep; no process of its session (Ray's) may outlive it."""
+    """Wait for omni-sweep, its stdout and stderr; no process of its session (Ray's) may
+    outlive it."""
     try:
-        out, err = proc.communicate(timeout=timeout)
+        proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
         kill_session(proc.pid)
         raise
@@ -81,7 +113,10 @@ def finish(proc: subprocess.Popen, timeout: float = 240) -> tuple[str, str]:
     left = session_processes(proc.pid)
     kill_session(proc.pid)
     assert not left, f'Ray processes left running: {left}'
-    return out, err
+    stdout, stderr = (p.read_text() for p in proc.logs)  # type: ignore[attr-defined]
+    for p in proc.logs:  # type: ignore[attr-defined]
+        p.unlink()
+    return stdout, stderr
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:
@@ -157,8 +192,14 @@ def test_a_four_trial_sweep_writes_its_table_figure_and_best_actor(tmp_path):
     sweep_file = write_sweep(tmp_path / 'four.yaml', space={'actor_lr': {'grid': [1e-3, 3e-4]}})
     out = tmp_path / 'sweep'
     proc = start(sweep_file, out)
+    seen: set[str] = set()
+    deadline = time.monotonic() + 240
+    while proc.poll() is None and time.monotonic() < deadline:
+        seen |= listening(proc.pid)  # the local Ray's servers: on loopback only
+        time.sleep(0.5)
     stdout, stderr = finish(proc)
     assert proc.returncode == 0, stderr[-3000:]
+    assert seen and seen <= LOOPBACK, seen
     rows = read_csv(out / 'results.csv')
     assert len(rows) == 4
     assert {r['status'] for r in rows} == {'done'}
@@ -230,7 +271,7 @@ def test_a_sigkilled_sweep_continues_when_rerun_and_keeps_its_finished_trials(tm
     try:
         deadline = time.monotonic() + 180
         while not list(out.glob('runs/*/summary.json')):
-            assert proc.poll() is None, proc.communicate()[1][-3000:]
+            assert proc.poll() is None, proc.logs[1].read_text()[-3000:]
             assert time.monotonic() < deadline, 'no trial finished'
             time.sleep(0.2)
         time.sleep(1.5)  # Tune's experiment state is saved every second
@@ -258,3 +299,36 @@ def test_a_sigkilled_sweep_continues_when_rerun_and_keeps_its_finished_trials(tm
         evals = [json.loads(line)['step'] for line in
                  (out / 'runs' / r['trial'] / 'eval.jsonl').read_text().splitlines()]
         assert evals == [1200, 2400, 3600, 4800], r['trial']
+
+
+@needs_ray
+@pytest.mark.slow
+def test_asha_stops_trials_early_and_the_suite_metric_ranks_the_finished_ones(tmp_path):
+    """One CPU: the trials run in turn, so ASHA's decisions are the same every run; the
+    stopped trials keep their run folders (evaluations so far, checkpoint) and have no
+    suite figure; the finished ones are ranked by the suite median of their best actor."""
+    sweep_file = write_sweep(tmp_path / 'asha.yaml', seeds=[0], metric='suite',
+                             space={'actor_lr': {'grid': [1e-3, 3e-4, 1e-4, 3e-5]}},
+                             budget={'steps': 4000},
+                             asha={'grace_period': 1, 'reduction_factor': 2})
+    out = tmp_path / 'sweep'
+    proc = start(sweep_file, out, cpus=1)
+    stdout, stderr = finish(proc)
+    assert proc.returncode == 0, stderr[-3000:]
+    rows = read_csv(out / 'results.csv')
+    assert len(rows) == 4 and {r['status'] for r in rows} <= {'done', 'stopped'}
+    done = [r for r in rows if r['status'] == 'done']
+    stopped = [r for r in rows if r['status'] == 'stopped']
+    assert done and stopped
+    for r in done:
+        assert int(r['steps']) == 4000 and float(r['suite_median_rmse_m']) > 0
+        run = out / 'runs' / r['trial']
+        assert json.loads((run / 'suite_median.json').read_text())['suite_median_rmse_m'] == \
+            float(r['suite_median_rmse_m'])
+    for r in stopped:
+        run = out / 'runs' / r['trial']
+        assert r['suite_median_rmse_m'] == '' and not (run / 'summary.json').exists()
+        assert 0 < int(r['steps']) < 4000 and float(r['best_rmse_m']) > 0
+    best = min(done, key=lambda r: float(r['suite_median_rmse_m']))
+    info = json.loads((out / 'best' / 'trial.json').read_text())
+    assert (info['trial_id'], info['metric']) == (best['trial'], 'suite_median_rmse_m')

@@ -332,7 +332,9 @@ def metric_name(sweep: dict[str, Any]) -> str:
 def write_results(out: Path, sweep: dict[str, Any], rows: list[dict[str, Any]]) -> dict | None:
     """``results.csv``, ``results.md``, ``curves.png`` and ``best/``; the best row."""
     name = metric_name(sweep)
-    cols = ['trial', 'status', *sweep['space'], 'seed', name, 'steps', 'time_s', 'error']
+    extra = [] if name == 'best_rmse_m' else ['best_rmse_m']  # the evaluations' best too
+    cols = ['trial', 'status', *sweep['space'], 'seed', name, *extra, 'steps', 'time_s',
+            'error']
     table = [{**{c: r.get(c) for c in cols if c in r}, name: r['metric']} for r in rows]
     with open(out / 'results.csv', 'w', newline='') as f:
         w = csv.DictWriter(f, fieldnames=cols)
@@ -343,7 +345,7 @@ def write_results(out: Path, sweep: dict[str, Any], rows: list[dict[str, Any]]) 
     def cell(c: str, v: Any) -> str:
         if v is None or v == '':
             return '-'
-        if c == name:
+        if c in (name, 'best_rmse_m'):
             return f'{100 * v:.2f}'
         if c == 'time_s':
             return f'{v:.1f}'
@@ -351,8 +353,8 @@ def write_results(out: Path, sweep: dict[str, Any], rows: list[dict[str, Any]]) 
             return f'{v:.4g}'
         return str(v).replace('|', '/')
 
-    heads = [f'{name[:-2]} [cm]' if c == name else ('time [s]' if c == 'time_s' else c)
-             for c in cols]
+    heads = [f'{c[:-2]} [cm]' if c in (name, 'best_rmse_m') else
+             ('time [s]' if c == 'time_s' else c) for c in cols]
     ok = [r for r in rows if r['metric'] is not None and math.isfinite(r['metric'])]
     best = min(ok, key=lambda r: r['metric']) if ok else None
     failed = sum(r['status'] == 'failed' for r in rows)
