@@ -332,3 +332,13 @@ def test_asha_stops_trials_early_and_the_suite_metric_ranks_the_finished_ones(tm
     best = min(done, key=lambda r: float(r['suite_median_rmse_m']))
     info = json.loads((out / 'best' / 'trial.json').read_text())
     assert (info['trial_id'], info['metric']) == (best['trial'], 'suite_median_rmse_m')
+
+
+def test_the_example_sweep_file_is_a_valid_sweep():
+    from omni_ddpg_agent.sweep import load_sweep
+    path = Path(__file__).resolve().parents[1] / 'ros_ws/src/omni_ddpg_agent/sweeps/circle.yaml'
+    sweep = load_sweep(path)
+    assert sweep['name'] == 'circle-lr' and sweep['asha'] and len(sweep['seeds']) == 3
+    for seed in sweep['seeds']:
+        trial_settings(sweep, {'actor_lr': 1e-3, 'critic_lr': 1e-3, 'batch_size': 64,
+                               'seed': seed}, Path('unused')).validate()
