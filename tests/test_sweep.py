@@ -342,3 +342,47 @@ def test_the_example_sweep_file_is_a_valid_sweep():
     for seed in sweep['seeds']:
         trial_settings(sweep, {'actor_lr': 1e-3, 'critic_lr': 1e-3, 'batch_size': 64,
                                'seed': seed}, Path('unused')).validate()
+
+
+def free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+@needs_ray
+def test_address_runs_the_trials_on_an_existing_ray_cluster(tmp_path):
+    """A Ray head started with `ray start` on this machine's loopback stands for the cluster;
+    omni-sweep --address runs the trials there and leaves the cluster running."""
+    port = free_port()
+    env = {**os.environ, 'RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER': '0',
+           'RAY_USAGE_STATS_ENABLED': '0'}
+    env.pop('RAY_ADDRESS', None)
+    log = open(tmp_path / 'head.txt', 'w')
+    head = subprocess.Popen([str(SWEEP.with_name('ray')), 'start', '--head', '--block',
+                             '--num-cpus', '2', '--include-dashboard', 'false', '--port',
+                             str(port), '--temp-dir', f'/tmp/omni-sweep-head-{port}',
+                             '--disable-usage-stats'], stdout=log, stderr=log, env=env,
+                            start_new_session=True)
+    log.close()
+    try:
+        deadline = time.monotonic() + 120
+        while 'Ray runtime started' not in (tmp_path / 'head.txt').read_text():
+            assert head.poll() is None and time.monotonic() < deadline, \
+                (tmp_path / 'head.txt').read_text()[-2000:]
+            time.sleep(0.5)
+        sweep_file = write_sweep(tmp_path / 'cluster.yaml', seeds=[0, 1])
+        out = tmp_path / 'sweep'
+        proc = subprocess.run([str(SWEEP), str(sweep_file), '--out', str(out), '--address',
+                               f'127.0.0.1:{port}'], capture_output=True, text=True,
+                              timeout=240)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        rows = read_csv(out / 'results.csv')
+        assert [r['status'] for r in rows] == ['done', 'done']
+        assert head.poll() is None  # the cluster is not omni-sweep's to stop
+    finally:
+        kill_session(head.pid)
+        head.wait(timeout=30)
+        import shutil
+        shutil.rmtree(f'/tmp/omni-sweep-head-{port}', ignore_errors=True)

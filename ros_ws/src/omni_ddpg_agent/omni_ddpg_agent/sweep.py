@@ -419,15 +419,22 @@ def ray_temp_dir(out: Path) -> Path:
     return Path('/tmp') / f'omni-sweep-{digest}'
 
 
+def is_loopback(address: str) -> bool:
+    """Whether a Ray address (HOST:PORT, ray://HOST:PORT) names this machine's loopback."""
+    host = address.split('://')[-1].rsplit(':', 1)[0].strip('[]')
+    return host in ('127.0.0.1', 'localhost', '::1')
+
+
 def start_ray(out: Path, address: str | None, cpus: int | None) -> Any:
     """Ray, usage statistics off: connected to ``address``, or a local one on loopback
     with ``cpus`` CPUs, no dashboard, its temp folder `ray_temp_dir`."""
     os.environ['RAY_USAGE_STATS_ENABLED'] = '0'
-    if not address:
+    if not address or is_loopback(address):
         # A single-node Ray: its node address, and so every server's, is the loopback one
-        # (Ray otherwise turns 127.0.0.1 into the machine's outward address and its servers
-        # listen there); the switch is read when ray is imported.
+        # (Ray otherwise turns 127.0.0.1 into the machine's outward address, listens and
+        # connects there); the switch is read when ray is imported.
         os.environ['RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER'] = '0'
+    if not address:
         os.environ.pop('RAY_ADDRESS', None)
     os.environ.setdefault('TUNE_GLOBAL_CHECKPOINT_S', '1')  # experiment state every second
     os.environ.setdefault('RAY_AIR_NEW_OUTPUT', '0')
