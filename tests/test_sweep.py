@@ -386,3 +386,13 @@ def test_address_runs_the_trials_on_an_existing_ray_cluster(tmp_path):
         head.wait(timeout=30)
         import shutil
         shutil.rmtree(f'/tmp/omni-sweep-head-{port}', ignore_errors=True)
+
+
+def test_a_sweep_folder_of_another_sweep_is_refused_before_ray_starts(tmp_path, capsys):
+    from omni_ddpg_agent.sweep import main
+    out = tmp_path / 'sweep'
+    out.mkdir()
+    (out / 'sweep.json').write_text(json.dumps({'name': 'other'}))
+    assert main([str(write_sweep(tmp_path / 's.yaml')), '--out', str(out)]) == 2
+    assert 'holds another sweep' in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ['sweep.json']

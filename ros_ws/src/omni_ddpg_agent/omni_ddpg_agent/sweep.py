@@ -40,6 +40,9 @@ every trial against steps), ``best/`` (the best trial's ``actor.pt``, ``actor.on
 ``settings.json``, ``summary.json`` and ``trial.json``), ``sweep.json`` (the sweep as read,
 compared on a rerun) and ``tune/`` (Tune's experiment).
 
+Exit status: 0 when a trial gave a best actor, 1 when none did (every trial failed or
+was stopped), 2 for a sweep file that cannot be run or a folder that holds another sweep.
+
 Ray is optional (requirements-scale.txt): only this module imports it, and only in
 functions.
 """
