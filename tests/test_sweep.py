@@ -352,6 +352,7 @@ def free_port() -> int:
 
 
 @needs_ray
+@pytest.mark.slow
 def test_address_runs_the_trials_on_an_existing_ray_cluster(tmp_path):
     """A Ray head started with `ray start` on this machine's loopback stands for the cluster;
     omni-sweep --address runs the trials there and leaves the cluster running."""
