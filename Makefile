@@ -17,7 +17,7 @@ all: test
 
 help:
 	@echo 'make demo       run the closed loop (simulator, reference, controller) and print a table'
-	@echo 'make test       the test suite (about 9 minutes on 2 cores; short fault, bench and soak runs)'
+	@echo 'make test       the test suite (about 11 minutes on 2 cores; short fault, bench and soak runs)'
 	@echo 'make test-slow  the long runs left out of make test (five-kill fault loops, whole bench smokes)'
 	@echo 'make test-numpy1  a second virtualenv with the pins of the Docker image (numpy 1.26.4,'
 	@echo '                docker/constraints-jazzy.txt) and the core, node, bag and colcon tests in it'
@@ -30,10 +30,10 @@ help:
 	@echo 'make lint       ruff'
 
 $(VENV)/.deps: requirements.txt requirements-ros.txt requirements-dev.txt requirements-bench.txt \
-		constraints.txt
+		requirements-scale.txt constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip==26.3 setuptools==79.0.1 wheel
-	$(PY) -m pip install -q -r requirements-bench.txt -c constraints.txt
+	$(PY) -m pip install -q -r requirements-bench.txt -r requirements-scale.txt -c constraints.txt
 	touch $@
 
 # tf2_msgs has no wheel: its interfaces are generated and compiled with the rosidl wheels
