@@ -2,6 +2,7 @@
 agent_node:
   ros__parameters:
     policy: general         # general (the shipped general tracker), pid, computed-torque, or an actor file
+    drive: ''               # velocity or voltage (the simulator's drive_mode); '': the policy's own
     mode: infer             # infer or train (training over topics, lockstep)
     train_args: ''          # omni-train flags for mode train
     train_out: runs/ros-train  # run folder for mode train

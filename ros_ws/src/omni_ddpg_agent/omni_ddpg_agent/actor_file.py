@@ -15,6 +15,8 @@ the loader by the file's suffix, so a ``.onnx`` policy never imports torch.
 from __future__ import annotations
 
 import math
+import pickle
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -90,3 +92,69 @@ def load_actor(path: str | Path, expect_observation: str | None = None) -> Any:
         return OnnxPolicy(path, expect_observation)
     from .policy import ActorPolicy
     return ActorPolicy(path, expect_observation)
+
+
+class _Stub:
+    """Anything a torch file's pickle names (tensors, storages): built as nothing."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        pass
+
+    def __setstate__(self, state: Any) -> None:
+        pass
+
+
+class _Dict(dict):
+    """An OrderedDict of the pickle (a dict that takes attributes, as a state_dict has)."""
+
+
+class _RecordUnpickler(pickle.Unpickler):
+    """Reads a ``torch.save`` file's ``data.pkl`` without torch: every global it names is a
+    `_Stub` (nothing is imported or run), tensors are None; plain values stay as they are."""
+
+    def find_class(self, module: str, name: str) -> Any:
+        if (module, name) == ('collections', 'OrderedDict'):
+            return _Dict
+        return _Stub
+
+    def persistent_load(self, pid: Any) -> None:
+        return None
+
+
+def read_record(path: str | Path) -> dict[str, Any]:
+    """The record of the actor file ``path`` (everything but its weights), read without torch
+    (for a ``.onnx`` file with `omni_ddpg_agent.onnx_policy`'s reader, for a ``.pt`` file
+    from its pickle with every object but plain values left out). Not checked beyond
+    being an actor's (`check_record` does that on loading); `PolicyFileError` for a file
+    that is not readable as one."""
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyFileError(f'{path}: no such file')
+    if is_onnx(path):
+        import json
+
+        from .onnx_policy import RECORD_KEY, read_model
+        try:
+            text = read_model(path.read_bytes()).metadata.get(RECORD_KEY)
+            record = json.loads(text) if text is not None else None
+        except (ValueError, IndexError, KeyError) as err:
+            raise PolicyFileError(f'{path}: not a readable ONNX actor: {err}') from None
+    else:
+        try:
+            with zipfile.ZipFile(path) as z:
+                name = next(n for n in z.namelist() if n.endswith('/data.pkl'))
+                with z.open(name) as f:
+                    record = _RecordUnpickler(f).load()
+        except (OSError, StopIteration, zipfile.BadZipFile, pickle.UnpicklingError, EOFError,
+                ValueError, TypeError, AttributeError) as err:
+            raise PolicyFileError(f'{path}: not a readable torch actor file: {err}') from None
+    if not isinstance(record, Mapping) or record.get('format') != ACTOR_FORMAT:
+        raise PolicyFileError(f'{path}: not an exported actor ({ACTOR_FORMAT})')
+    return {k: v for k, v in record.items() if k != 'state_dict'}
+
+
+def recorded_drive(path: str | Path) -> str:
+    """The simulator drive (``'velocity'`` or ``'voltage'``) the actor in ``path`` was
+    trained for (its record's ``drive_mode``; 'velocity' for a file without one), read
+    without torch (`read_record`)."""
+    return str(read_record(path).get('drive_mode', 'velocity'))

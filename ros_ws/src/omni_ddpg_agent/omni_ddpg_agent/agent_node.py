@@ -14,7 +14,9 @@ Policies: ``general`` (the default: the shipped general tracker, `shipped.GENERA
 ``pid`` (gains ``pid_*``), ``computed-torque`` (needs ``drive_mode:=voltage`` on the
 simulator; see `controllers.CLASSICAL`) or an actor file exported by ``omni-train``: a
 ``.pt`` or its ``.onnx`` (``general.onnx``: the general tracker's). Only a ``.pt`` actor or
-training imports torch; a ``.onnx`` actor runs on onnxruntime (`onnx_policy`).
+training imports torch; a ``.onnx`` actor runs on onnxruntime (`onnx_policy`). ``drive``
+(``velocity`` or ``voltage``; '' takes the policy's own) refuses a policy trained for the
+other drive of the simulator.
 
 An ``odom`` or ``reference`` over ``max_input_bytes`` serialized is refused before it is
 converted (`omni_msgs_util.node_tools.BoundedInput`; counts in ``odom_input``,
@@ -79,6 +81,12 @@ class AgentNode(Node):
                          f'{sorted(CLASSICAL)}, or an exported actor file (.pt; .onnx or '
                          f"'{GENERAL_ONNX_NAME}': run without torch)")
         self.mode = declare(self, 'mode', 'infer', "'infer' or 'train'")
+        self.drive = declare(self, 'drive', '',
+                             "the simulator's drive_mode the commands are for: 'velocity' "
+                             "(wheel speeds), 'voltage' (u) or '' (the policy's own); a "
+                             'policy for the other drive is refused')
+        ensure(self.drive in ('', 'velocity', 'voltage'), 'drive',
+               "must be 'velocity', 'voltage' or ''")
         ensure(self.mode in ('infer', 'train'), 'mode', "must be 'infer' or 'train'")
         train_args = declare(self, 'train_args', '', 'omni-train flags for mode train')
         train_out = declare(self, 'train_out', 'runs/ros-train', 'run folder for mode train')
@@ -117,13 +125,18 @@ class AgentNode(Node):
                         from None
                 learner = OnlineLearner(trainer, self.get_logger())
             self.trainer = learner.trainer
+            own = self.trainer.s.drive
+            ensure(self.drive in ('', own), 'drive',
+                   f"is '{self.drive}', but train_args train for the '{own}' drive")
             self.core = self.learner = learner
         elif policy in CLASSICAL:
             ctrl = make_classical(policy, **(gains if policy == 'pid' else {}))
+            ensure(self.drive in ('', ctrl.drive_mode), 'drive',
+                   f"is '{self.drive}', but {policy} commands the '{ctrl.drive_mode}' drive")
             self.core = Tracker(ctrl, 'error', ctrl.command_bound)
         else:
             try:
-                self.core = actor_tracker(resolve(policy))
+                self.core = actor_tracker(resolve(policy), self.drive)
             except (ValueError, FileNotFoundError) as err:  # PolicyFileError
                 raise ParameterError(f"parameter 'policy': {err}") from None
 

@@ -88,18 +88,25 @@ class Tracker:
         return Step(cmd)
 
 
-def actor_tracker(path: str) -> Tracker:
+def actor_tracker(path: str, drive: str = '') -> Tracker:
     """A `Tracker` running the actor exported in ``path`` on one thread (a small MLP:
     fastest, and its sums in one fixed order), with its base controller if it is a
     residual actor (`omni_ddpg_agent.residual`). A ``.pt`` file runs with torch (imported
     here), a ``.onnx`` file with onnxruntime and no torch
     (`omni_ddpg_agent.actor_file.load_actor`); raises
-    `omni_ddpg_agent.actor_file.PolicyFileError` for a file it cannot use."""
-    from .actor_file import is_onnx, load_actor
+    `omni_ddpg_agent.actor_file.PolicyFileError` for a file it cannot use, or trained for
+    another drive than ``drive`` ('velocity' or 'voltage', the simulator's drive_mode;
+    '': any)."""
+    from .actor_file import PolicyFileError, is_onnx, load_actor
     if not is_onnx(path):
         import torch
         torch.set_num_threads(1)
     actor = load_actor(path)
+    own = actor.meta.get('drive_mode', 'velocity')
+    if drive and drive != own:
+        raise PolicyFileError(f"{path}: trained for the '{own}' drive, but drive '{drive}' "
+                              f"was asked for; run it with drive:={own} (and the simulator's "
+                              f'drive_mode:={own}), or train one with omni-train --drive {drive}')
     return Tracker(actor.controller(), actor.observation, actor.action_scale)
 
 

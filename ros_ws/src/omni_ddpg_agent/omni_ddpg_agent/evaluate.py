@@ -4,6 +4,7 @@
     omni-eval --policy runs/circle/actor.onnx --task circle   (onnxruntime, no torch)
     omni-eval --policy pid --task point
     omni-eval --policy computed-torque --task circle --robust
+    omni-eval --policy circle_ddpg_voltage.pt --drive voltage   (refused for another drive)
     omni-eval --suite --policy pid --robust --out runs/suite-pid [--entries circle,figure8]
 
 Metrics (after ``--settle`` s): position RMSE, maximum and final error, heading RMSE,
@@ -38,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from omni_msgs_util.metrics import format_table
-from omni_sim.params import PERTURBED, RobotParams, SimConfig, perturbed_params
+from omni_sim.params import DRIVE_MODES, PERTURBED, RobotParams, SimConfig, perturbed_params
 from omni_sim.tracking import TaskConfig
 
 from .actor_file import PolicyFileError, is_onnx, load_actor
@@ -56,6 +57,26 @@ def make_controller(policy: str, task: TaskConfig) -> tuple[Any, str, TaskConfig
     actor = load_actor(policy)
     task = dataclasses.replace(task, observation=actor.observation)
     return actor.controller(), actor.meta.get('drive_mode', 'velocity'), task
+
+
+def recorded_drive(policy: str) -> str:
+    """The drive ``policy`` commands: a classical controller's own, an actor file's record
+    (``drive_mode``; 'velocity' for a file from before the record had it)."""
+    if policy in CLASSICAL:
+        return CLASSICAL[policy].drive_mode
+    return str(load_actor(policy).meta.get('drive_mode', 'velocity'))
+
+
+def check_drive(policy: str, drive: str | None) -> str:
+    """The drive to evaluate ``policy`` on: its own (`recorded_drive`); `PolicyFileError`
+    when ``drive`` (None: any) asks for the other one."""
+    own = recorded_drive(policy)
+    if drive is not None and drive != own:
+        raise PolicyFileError(
+            f"{policy} commands the '{own}' drive (the simulator's drive_mode), but --drive "
+            f"{drive} was asked for; evaluate it with --drive {own} (or without --drive), or "
+            f'train an actor for the {drive} drive (omni-train --drive {drive})')
+    return own
 
 
 def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = False,
@@ -141,6 +162,10 @@ def main(argv: list[str] | None = None) -> int:
                          "'pid' or 'computed-torque'")
     ap.add_argument('--task', choices=('circle', 'point'), default='circle')
     ap.add_argument('--settle', type=float, default=5.0, help='s left out of the RMSE')
+    ap.add_argument('--drive', choices=DRIVE_MODES, default=None,
+                    help="the simulator's drive: 'velocity' (wheel speeds) or 'voltage' "
+                         "(u); default: the policy's own; an actor trained for the other "
+                         'drive is refused')
     ap.add_argument('--json', action='store_true', help='print a JSON object')
     ap.add_argument('--out', type=Path, default=None,
                     help='also write the JSON here (with --suite: the output folder, '
@@ -164,6 +189,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.policy = resolve(args.policy)
     except FileNotFoundError as err:
+        print(f'omni-eval: error: {err}', file=sys.stderr)
+        return 2
+    try:
+        check_drive(args.policy, args.drive)
+    except PolicyFileError as err:
         print(f'omni-eval: error: {err}', file=sys.stderr)
         return 2
     if args.suite:

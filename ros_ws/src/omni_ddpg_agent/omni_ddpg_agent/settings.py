@@ -29,6 +29,8 @@ import dataclasses
 from dataclasses import dataclass, fields
 from typing import Any
 
+from omni_sim.params import DRIVE_MODES
+
 from .ddpg import AgentConfig
 from .residual import RESIDUALS
 
@@ -58,6 +60,11 @@ class TrainSettings(AgentConfig):
     """'default' or 'paper' (see the module docstring)."""
     seed: int = 0
     """seeds networks, exploration, replay sampling and start poses."""
+    drive: str = 'velocity'
+    """the simulator's drive the actor commands: 'velocity' (the action is wheel-speed
+    setpoints, a fraction of 40 rad/s, through the drive's feedforward and PI loop) or
+    'voltage' (the action is the model's input u itself, a fraction of u_max: the learner
+    faces the dynamics, as in the paper). The actor file records it (``drive_mode``)."""
     steps: int = 400_000
     """environment steps in all (over all parallel robots)."""
     envs: int = 8
@@ -81,7 +88,10 @@ class TrainSettings(AgentConfig):
     noise_ts: float = 1.0
     """OU sample time (MATLAB's Ts)."""
     observation: str = 'error'
-    """'error' (robot-frame tracking errors) or 'paper' (the paper's observation)."""
+    """'error' (robot-frame tracking errors) or 'paper' (the paper's observation). 'error'
+    holds what a dynamic controller needs, so it serves the 'voltage' drive too: the
+    robot-frame pose errors, the reference's velocity and acceleration in the robot frame,
+    the body velocities vx, vy, omega and the previous action (u / u_max with 'voltage')."""
     reward: str = 'tracking'
     """'tracking', 'r1' or 'r2'."""
     residual: str = 'none'
@@ -155,6 +165,9 @@ class TrainSettings(AgentConfig):
             (self.threads > 0, 'threads must be positive'),
             (self.residual in RESIDUALS, f'residual must be one of {RESIDUALS}'),
             (self.residual_scale > 0, 'residual_scale must be positive'),
+            (self.drive in DRIVE_MODES, f'drive must be one of {DRIVE_MODES}, got {self.drive!r}'),
+            (self.residual == 'none' or self.drive == 'velocity',
+             "residual needs drive 'velocity' (its base controllers command wheel speeds)"),
         ]
         for ok, message in checks:
             if not ok:
@@ -184,9 +197,9 @@ class TrainSettings(AgentConfig):
 
     def to_dict(self) -> dict[str, Any]:
         """All fields; ``trajectory`` only when given, the residual's and the CAPS terms'
-        settings only when they are on, ``resample`` only with task 'random' and
-        ``domain_randomization`` only when on, so that the settings of a run without them
-        read as they did before those fields existed."""
+        settings only when they are on, ``resample`` only with task 'random',
+        ``domain_randomization`` only when on and ``drive`` only when 'voltage', so that
+        the settings of a run without them read as they did before those fields existed."""
         d = dataclasses.asdict(self)
         if not d['trajectory']:
             del d['trajectory']
@@ -198,6 +211,8 @@ class TrainSettings(AgentConfig):
             del d['resample']
         if not self.domain_randomization:
             del d['domain_randomization']
+        if self.drive == 'velocity':
+            del d['drive']
         return d
 
     @classmethod

@@ -9,13 +9,14 @@ ways to start it:
 
 Set-ups and their arguments:
 
-* ``train``: sim_node in lockstep, reference_node, agent_node ``mode:=train``, recorder
+* ``train``: sim_node in lockstep (with ``drive_mode:=voltage`` when train_args hold
+  ``--drive voltage``), reference_node, agent_node ``mode:=train``, recorder
   (optional). Arguments: task, train_args, train_out, bag, resume.
 * ``run_policy``: sim_node at 50 Hz (or in lockstep), reference_node, agent_node running
   ``policy`` (default ``general``: the shipped general tracker), recorder (optional).
   Arguments: task, trajectory (the kind's parameters, YAML, reference_node's parameter),
-  policy, bag, lockstep, reset_on_start (the agent resets the simulator before its first
-  command).
+  policy, drive (the simulator's drive_mode; empty: the policy's own), bag, lockstep,
+  reset_on_start (the agent resets the simulator before its first command).
 * ``replay``: player_node on ``bag`` (with /clock). Arguments: bag, rate.
 
 Every set-up also takes ``params_file`` (parameter files, e.g. the shipped
@@ -67,7 +68,8 @@ ARGUMENTS: dict[str, dict[str, str]] = {
     'train': {'task': 'circle', 'train_args': '--steps 30000', 'train_out': 'runs/ros-train',
               'bag': '', 'resume': 'false', 'namespace': '', 'rviz': 'false', **COMMON},
     'run_policy': {'task': 'circle', 'trajectory': '', 'policy': 'general', 'bag': '',
-                   'lockstep': 'false', 'reset_on_start': 'false', 'namespace': '',
+                   'drive': '', 'lockstep': 'false', 'reset_on_start': 'false',
+                   'namespace': '',
                    'robots': '1', 'rviz': 'false', **COMMON},
     'replay': {'bag': '', 'rate': '1.0', **COMMON},
 }
@@ -82,6 +84,9 @@ DESCRIPTIONS: dict[str, str] = {
     'resume': 'true: continue the training run in train_out',
     'policy': "the agent's policy: general (the shipped tracker), pid, computed-torque or "
               'an actor file (.pt)',
+    'drive': "the simulator's drive_mode, velocity (wheel speeds) or voltage (u); empty: the "
+             "policy's own (an actor file's record, computed-torque: voltage); the agent "
+             'refuses a policy for the other drive',
     'lockstep': 'true: the simulator advances one control period per command and '
                 'publishes /clock (as fast as the loop runs); false: 50 Hz of wall time',
     'reset_on_start': 'true: the agent resets the simulator before its first command',
@@ -192,6 +197,34 @@ def launch_only(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
     return out
 
 
+def policy_drive(policy: str) -> str:
+    """The simulator drive ``policy`` commands, read without torch: a classical controller's
+    own, an actor file's record (`omni_ddpg_agent.actor_file.recorded_drive`); '' for a
+    file that cannot be read (the agent node then says why)."""
+    from .actor_file import PolicyFileError, recorded_drive
+    from .controllers import CLASSICAL
+    from .shipped import resolve
+    if policy in CLASSICAL:
+        return CLASSICAL[policy].drive_mode
+    try:
+        return recorded_drive(resolve(policy))
+    except (PolicyFileError, FileNotFoundError):
+        return ''
+
+
+def train_drive(train_args: str) -> str:
+    """The drive of omni-train flags (``--drive voltage`` or ``--drive=voltage``; else
+    'velocity')."""
+    import shlex
+    words = shlex.split(train_args)
+    for i, w in enumerate(words):
+        if w == '--drive' and i + 1 < len(words):
+            return words[i + 1]
+        if w.startswith('--drive='):
+            return w.split('=', 1)[1]
+    return 'velocity'
+
+
 def _nodes(setup: str, a: dict[str, Any]) -> list[NodeSpec]:
     """`nodes` before the arguments every set-up shares."""
     sim = ('omni_sim', 'sim_node', 'omni_sim.sim_node', 'SimNode')
@@ -219,14 +252,22 @@ def _nodes(setup: str, a: dict[str, Any]) -> list[NodeSpec]:
                         'train_out': str(a['train_out'])}
         if flag('resume', a['resume']):
             agent_params['train_resume'] = True
-        out += [NodeSpec(*sim, {'lockstep': True}, ns), NodeSpec(*ref, {'task': a['task']}, ns),
+        train_sim: dict[str, Any] = {'lockstep': True}
+        if train_drive(str(a['train_args'])) == 'voltage':
+            train_sim['drive_mode'] = 'voltage'
+        out += [NodeSpec(*sim, train_sim, ns), NodeSpec(*ref, {'task': a['task']}, ns),
                 NodeSpec(*agent, agent_params, ns, ends_setup=True)]
     elif setup == 'run_policy':
         lockstep = flag('lockstep', a['lockstep'])
         sim_params: dict[str, Any] = {'lockstep': True} if lockstep else {}
-        if a['policy'] == 'computed-torque':  # it commands the model's inputs u
+        drive = str(a['drive']) or policy_drive(str(a['policy']))
+        if drive not in ('', 'velocity', 'voltage'):
+            raise ValueError(f'drive must be velocity, voltage or empty, got {drive!r}')
+        if drive == 'voltage':  # the policy commands the model's inputs u
             sim_params['drive_mode'] = 'voltage'
         agent_params: dict[str, Any] = {'policy': str(a['policy'])}
+        if a['drive']:
+            agent_params['drive'] = drive
         if lockstep:
             agent_params['lockstep'] = True
         if flag('reset_on_start', a['reset_on_start']):

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from omni_sim.distribution import VALIDATION_SEEDS
+from omni_sim.params import SimConfig
 from omni_sim.tracking import TaskConfig, TrackingVecEnv
 
 from . import checkpoint as ckpt
@@ -38,7 +39,7 @@ from .ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, ReplayBuffer
 from .onnx_export import convert
 from .policy import PolicyFileError, export_actor
 from .residual import Residual, wrap
-from .rollout import rollout
+from .rollout import Plant, rollout
 from .run_log import RunLog, append_eval, plot_learning_curve
 from .settings import TrainSettings, build_parser, settings_from_args
 
@@ -60,6 +61,11 @@ def task_config(s: TrainSettings, evaluation: bool = False) -> TaskConfig:
                       init_pose_noise=0.0 if evaluation or s.resamples() else s.init_pose_noise,
                       resample=s.resamples(),
                       randomize=s.domain_randomization and not evaluation)
+
+
+def sim_config(s: TrainSettings) -> SimConfig:
+    """The simulator's settings of these settings: its drive is ``s.drive``."""
+    return SimConfig(drive_mode=s.drive)
 
 
 def eval_tasks(s: TrainSettings) -> list[TaskConfig]:
@@ -97,7 +103,8 @@ class Trainer:
         out.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(settings.threads)
         torch.set_flush_denormal(settings.flush_denormals)
-        self.env = TrackingVecEnv(settings.envs, task_config(settings), seed=settings.seed)
+        self.env = TrackingVecEnv(settings.envs, task_config(settings),
+                                  sim_config=sim_config(settings), seed=settings.seed)
         # residual learning: the learner's actions are added to a base controller's
         self.residual = Residual.for_robot(settings.residual, settings.residual_scale,
                                            self.env.dt, self.env.action_scale)
@@ -171,7 +178,8 @@ class Trainer:
         the RMSE after ``settle`` s, for a resampling task the median over the validation
         references (each metric is the median; ``rmse_per_reference_m`` lists them)."""
         controller = self.residual.controller(self.agent.act, self.env.action_scale)
-        runs = [rollout(controller, task, settle=self.s.settle)['metrics']
+        plant = Plant(sim_config=sim_config(self.s))
+        runs = [rollout(controller, task, plant, settle=self.s.settle)['metrics']
                 for task in self.eval_tasks]
         m = runs[0]
         if len(runs) > 1:
