@@ -27,7 +27,11 @@ LEARNED = [  # (row label, {task: policy file suffix})
     ('DDPG, default preset', {'circle': 'ddpg_batch128', 'point': 'ddpg'}),
     ('DDPG, default preset, batch 256 (shipped)', {'circle': 'ddpg'}),
     ('DDPG, paper preset', {'circle': 'ddpg_paper', 'point': 'ddpg_paper'}),
-    ('TD3, default preset', {'circle': 'td3', 'point': 'td3'})]
+    ('TD3, default preset', {'circle': 'td3', 'point': 'td3'}),
+    ('DDPG, default preset, voltage drive', {'circle': 'ddpg_voltage', 'point': 'ddpg_voltage'})]
+SETTINGS_BEGIN, SETTINGS_END = '<!-- settings:begin -->', '<!-- settings:end -->'
+#: the paper's setting vs ours: (policy file suffix of both tasks, or circle's and point's)
+SETTINGS = [('ddpg', 'ddpg'), ('ddpg_paper', 'ddpg_paper'), ('ddpg_voltage', 'ddpg_voltage')]
 CLASSICAL = [('PID (world frame, feedforward)', 'pid'),
              ('computed torque (nominal model)', 'computed-torque')]
 MKL_CBWR = 'COMPATIBLE'
@@ -60,6 +64,39 @@ def row(name: str, task: str, r: dict, source: str) -> str:
             f'{source} |')
 
 
+def settings_rows() -> list[str]:
+    """The table of what each training choice (drive, observation, reward, preset) gives:
+    the circle RMSE and the point final error of the shipped actors (their eval.json) and
+    their training times (train.json: to the first evaluation <= 2 cm, and the whole run;
+    for the point task the whole run)."""
+    rows = ['| drive | observation | reward | preset | circle RMSE [cm] | circle training: '
+            'to 2 cm / whole run [s] | point final error [cm] | point training [s] | '
+            'files |', '|---|---|---|---|---|---|---|---|---|']
+    for circle, point in SETTINGS:
+        c, p = POLICIES / f'circle_{circle}', POLICIES / f'point_{point}'
+        if not all(f.with_suffix(x).exists() for f in (c, p) for x in ('.train.json',
+                                                                        '.eval.json')):
+            continue
+        ct, pt = (json.loads(f.with_suffix('.train.json').read_text()) for f in (c, p))
+        ce, pe = (learned(f.with_suffix('.eval.json')) for f in (c, p))
+        s = ct['settings']
+        hit = ct['summary']['first_eval_below_m']['0.02']
+        to2 = '-' if hit is None else f"{hit['wall_time_s']:.0f}"
+        rows.append(
+            f"| {s.get('drive', 'velocity')} | {s['observation']} | {s['reward']} | "
+            f"{s['preset']} | {100 * ce['nominal']['rmse_m']:.2f} | "
+            f"{to2} / "
+            f"{ct['summary']['wall_time_s']:.0f} | {100 * pe['nominal']['final_error_m']:.2f} | "
+            f"{pt['summary']['wall_time_s']:.0f} | `policies/circle_{circle}.*`, "
+            f'`policies/point_{point}.*` |')
+    return rows
+
+
+def replace(text: str, begin: str, end: str, table: str) -> str:
+    return re.sub(re.escape(begin) + '.*?' + re.escape(end), lambda _: f'{begin}\n{table}\n{end}',
+                  text, flags=re.S)
+
+
 def main() -> None:
     rows = ['| controller | task | RMSE [cm] | final [cm] | heading RMSE [deg] | '
             'perturbed RMSE, mean [cm] | perturbed RMSE, worst [cm] | perturbed final, mean '
@@ -73,10 +110,11 @@ def main() -> None:
             rows.append(row(name, task, classical(policy, task),
                             f'`policies/classical/{policy}_{task}.eval.json`'))
     table = '\n'.join(rows)
-    text = README.read_text()
-    README.write_text(re.sub(re.escape(BEGIN) + '.*?' + re.escape(END),
-                             lambda _: f'{BEGIN}\n{table}\n{END}', text, flags=re.S))
+    settings = '\n'.join(settings_rows())
+    text = replace(README.read_text(), BEGIN, END, table)
+    README.write_text(replace(text, SETTINGS_BEGIN, SETTINGS_END, settings))
     print(table)
+    print(settings)
 
 
 if __name__ == '__main__':

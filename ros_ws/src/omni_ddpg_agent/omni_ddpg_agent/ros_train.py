@@ -60,12 +60,13 @@ def train_over_topics(out: Path, task: str, train_args: str, timeout: float = 36
     return record
 
 
-def sim_process(namespace: str) -> subprocess.Popen:
+def sim_process(namespace: str, drive: str = 'velocity') -> subprocess.Popen:
     """A lockstep sim_node in a process of its own under ``namespace``, its /clock
-    remapped into the namespace (several lockstep simulators, several clocks)."""
+    remapped into the namespace (several lockstep simulators, several clocks), on the
+    drive ``drive`` (its drive_mode)."""
     return subprocess.Popen(
         [sys.executable, '-m', 'omni_sim.sim_node', '--ros-args', '-r', f'__ns:={namespace}',
-         '-r', '/clock:=clock', '-p', 'lockstep:=true'],
+         '-r', '/clock:=clock', '-p', 'lockstep:=true', '-p', f'drive_mode:={drive}'],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
@@ -86,7 +87,8 @@ def train_fleet(out: Path, task: str, train_args: str, robots: int, processes: b
     spaces = [f'/robot{i}' for i in range(1, robots + 1)]
     trainer = trainer_from_args(f'--task {task} {train_args}', out)
     learner = OnlineLearner(trainer)
-    procs = [sim_process(ns) for ns in spaces] if processes else []
+    drive = trainer.s.drive  # the simulators run the trainer's drive
+    procs = [sim_process(ns, drive) for ns in spaces] if processes else []
     made: list = []
 
     def agent(ns: str):
@@ -102,7 +104,7 @@ def train_fleet(out: Path, task: str, train_args: str, robots: int, processes: b
     for ns in spaces:
         if not processes:
             extra.append(lambda c, ns=ns: SimNode(context=c, namespace=ns, parameter_overrides=[
-                Parameter('lockstep', value=True)]))
+                Parameter('lockstep', value=True), Parameter('drive_mode', value=drive)]))
         extra.append(lambda c, ns=ns: ReferenceNode(context=c, namespace=ns, parameter_overrides=[
             Parameter('task', value=task)]))
         extra.append(agent(ns))
