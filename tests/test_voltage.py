@@ -141,3 +141,20 @@ def test_the_drive_of_a_pt_actor_is_read_without_torch(voltage_run):
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ['voltage', 'False']
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('task, duration, key', [('circle', 15.0, 'rmse_m'),
+                                                 ('point', 8.0, 'final_error_m')])
+def test_shipped_voltage_actors_track_through_the_nodes_as_in_their_rollout(task, duration,
+                                                                             key):
+    """sim_node (drive_mode voltage, set from the actor's record) + reference_node +
+    agent_node in lockstep: the figure measured from the odometry stream is within 20 %
+    of the rollout's (the actor's eval.json)."""
+    from omni_ddpg_agent.demo import run_loop
+    actor = POLICIES / f'{task}_ddpg_voltage.pt'
+    record = json.loads(actor.with_suffix('.eval.json').read_text())
+    assert record['drive_mode'] == 'voltage'
+    summary = run_loop(task, duration=duration, lockstep=True, policy=str(actor))
+    assert summary['sim_counters']['rejected'] == 0
+    assert summary['metrics'][key] == pytest.approx(record['nominal'][key], rel=0.2)
