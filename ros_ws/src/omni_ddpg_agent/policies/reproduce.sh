@@ -35,6 +35,8 @@ declare -A CMD=(
   [point_ddpg_paper]='--task point --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
   [circle_ddpg_voltage]='--task circle --drive voltage --algo ddpg --seed 0 --steps 2000000 --batch-size 256 --stop-threshold 0.015 --max-minutes 15'
   [point_ddpg_voltage]='--task point --drive voltage --algo ddpg --seed 0 --steps 1000000 --stop-threshold 0.005 --max-minutes 10'
+  [circle_ddpg_voltage_paper]='--task circle --drive voltage --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
+  [point_ddpg_voltage_paper]='--task point --drive voltage --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
   [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --algo ddpg --seed 0 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
 )
 eval_only=0 suite=0
@@ -44,7 +46,8 @@ names=("$@")
 if [ ${#names[@]} -eq 0 ] && [ $suite = 0 ]; then
   suite=1
   names=(circle_ddpg circle_ddpg_batch128 point_ddpg circle_td3 point_td3 circle_ddpg_paper
-         point_ddpg_paper circle_ddpg_voltage point_ddpg_voltage general_ddpg)
+         point_ddpg_paper circle_ddpg_voltage point_ddpg_voltage circle_ddpg_voltage_paper
+         point_ddpg_voltage_paper general_ddpg)
 fi
 for name in "${names[@]+"${names[@]}"}"; do
   args=${CMD[$name]:?unknown policy $name}
