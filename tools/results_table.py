@@ -28,10 +28,13 @@ LEARNED = [  # (row label, {task: policy file suffix})
     ('DDPG, default preset, batch 256 (shipped)', {'circle': 'ddpg'}),
     ('DDPG, paper preset', {'circle': 'ddpg_paper', 'point': 'ddpg_paper'}),
     ('TD3, default preset', {'circle': 'td3', 'point': 'td3'}),
-    ('DDPG, default preset, voltage drive', {'circle': 'ddpg_voltage', 'point': 'ddpg_voltage'})]
+    ('DDPG, default preset, voltage drive', {'circle': 'ddpg_voltage', 'point': 'ddpg_voltage'}),
+    ('DDPG, paper preset, voltage drive', {'circle': 'ddpg_voltage_paper',
+                                           'point': 'ddpg_voltage_paper'})]
 SETTINGS_BEGIN, SETTINGS_END = '<!-- settings:begin -->', '<!-- settings:end -->'
 #: the paper's setting vs ours: (policy file suffix of both tasks, or circle's and point's)
-SETTINGS = [('ddpg', 'ddpg'), ('ddpg_paper', 'ddpg_paper'), ('ddpg_voltage', 'ddpg_voltage')]
+SETTINGS = [('ddpg', 'ddpg'), ('ddpg_paper', 'ddpg_paper'), ('ddpg_voltage', 'ddpg_voltage'),
+            ('ddpg_voltage_paper', 'ddpg_voltage_paper')]
 CLASSICAL = [('PID (world frame, feedforward)', 'pid'),
              ('computed torque (nominal model)', 'computed-torque')]
 MKL_CBWR = 'COMPATIBLE'
