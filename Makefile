@@ -17,7 +17,7 @@ all: test
 
 help:
 	@echo 'make demo       run the closed loop (simulator, reference, controller) and print a table'
-	@echo 'make test       the test suite (about 11 minutes on 2 cores; short fault, bench and soak runs)'
+	@echo 'make test       the test suite (about 13 minutes on 2 cores; short fault, bench and soak runs)'
 	@echo 'make test-slow  the long runs left out of make test (five-kill fault loops, whole bench smokes)'
 	@echo 'make test-numpy1  a second virtualenv with the pins of the Docker image (numpy 1.26.4,'
 	@echo '                docker/constraints-jazzy.txt) and the core, node, bag and colcon tests in it'

@@ -58,8 +58,8 @@ def test_every_shipped_actor_has_its_onnx_file():
 
 @pytest.mark.parametrize('stem', SHIPPED)
 def test_a_shipped_onnx_actor_acts_as_its_torch_actor(stem):
-    """On 10,000 random observations in one batch the actions are equal within 1e-5
-    (0.3e-6 measured; 3e-6 for the 400-300 actors). One observation at a time (as
+    """On 10,000 random observations in one batch the actions are equal within 2e-5
+    (0.3e-6 measured; 3e-6 for the 400-300 actors; 1.05e-5 under MKL_CBWR=COMPATIBLE). One observation at a time (as
     agent_node runs it) each library sums in another order, and both are float32: they
     differ by up to about 2e-5, each as far from the float64 result."""
     torch_actor, onnx_actor = ActorPolicy(POLICIES / f'{stem}.pt'), \
@@ -70,7 +70,10 @@ def test_a_shipped_onnx_actor_acts_as_its_torch_actor(stem):
     obs = np.random.default_rng(7).normal(size=(10_000, torch_actor.obs_size)).astype(np.float32)
     a_onnx, a_torch = onnx_actor(obs), torch_actor(obs)
     assert a_onnx.shape == a_torch.shape == (10_000, 3) and a_onnx.dtype == np.float32
-    assert np.abs(a_onnx - a_torch).max() <= 1e-5
+    # 3e-7 measured with MKL's default kernels (3e-6 for 400-300). With MKL_CBWR=COMPATIBLE
+    # torch's matrix products take another path and circle_ddpg's actions differed by up to
+    # 1.05e-5: both are float32 sums of 128 products, so the bound allows two roundings.
+    assert np.abs(a_onnx - a_torch).max() <= 2e-5
     single = obs[:500]
     one_onnx = np.stack([onnx_actor(o) for o in single])
     one_torch = np.stack([torch_actor(o) for o in single])
