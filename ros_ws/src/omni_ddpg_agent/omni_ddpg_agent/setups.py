@@ -170,6 +170,13 @@ def nodes(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
     return out
 
 
+def _robot_spaces(a: dict[str, Any]) -> tuple[str, int, list[str]]:
+    """The set-up's namespace, its number of robots and each robot's namespace."""
+    ns = _namespace(a.get('namespace', ''))
+    robots = _count('robots', a.get('robots', 1))
+    return ns, robots, [ns] if robots == 1 else [f'{ns}/robot{i}' for i in range(1, robots + 1)]
+
+
 def frame_prefix(namespace: str) -> str:
     """The TF frame prefix of a robot in ``namespace``: ``/fleet/robot1`` -> ``fleet/robot1/``
     (tf2 frame ids carry no leading slash)."""
@@ -185,9 +192,7 @@ def launch_only(setup: str, args: dict[str, Any]) -> list[NodeSpec]:
     a = {**ARGUMENTS[setup], **args}
     if setup == 'replay':
         return []
-    ns = _namespace(a.get('namespace', ''))
-    robots = _count('robots', a.get('robots', 1))
-    spaces = [ns] if robots == 1 else [f'{ns}/robot{i}' for i in range(1, robots + 1)]
+    ns, robots, spaces = _robot_spaces(a)
     out = [NodeSpec('robot_state_publisher', 'robot_state_publisher', '', '',
                     {'robot_description': str(a.get('urdf', '')),
                      'frame_prefix': frame_prefix(space)}, space) for space in spaces]
@@ -233,9 +238,7 @@ def _nodes(setup: str, a: dict[str, Any]) -> list[NodeSpec]:
     rec = ('omni_msgs_util', 'recorder_node', 'omni_msgs_util.recorder_node', 'RecorderNode')
     play = ('omni_msgs_util', 'player_node', 'omni_msgs_util.player_node', 'PlayerNode')
     out: list[NodeSpec] = []
-    ns = _namespace(a.get('namespace', ''))
-    robots = _count('robots', a.get('robots', 1))
-    spaces = [ns] if robots == 1 else [f'{ns}/robot{i}' for i in range(1, robots + 1)]
+    ns, robots, spaces = _robot_spaces(a)
     if robots > 1 and flag('lockstep', a.get('lockstep', 'false')):
         raise ValueError('robots > 1 needs lockstep:=false: a lockstep simulator publishes its '
                          'own /clock, and /clock is global')
