@@ -24,6 +24,10 @@ code) are not counted in the wall time.
     python bench/time_to_track.py [--quick] [--budget 300] [--seeds 0 1 2]
         [--task circle|random] [--set FIELD=VALUE ...]   (the same comparison with other
         settings on both sides)
+
+``--set drive=voltage``: both learners command the model's inputs u (u / u_max) through the
+simulator's voltage drive, and both are evaluated on it (results:
+``time_to_track.drive-voltage.json``).
 """
 
 from __future__ import annotations
@@ -55,10 +59,11 @@ def _suite_tasks() -> tuple:
     return tuple(suite.check_entry(e) for e in suite.SUITE)
 
 
-def suite_median(controller) -> float:
-    """The evaluation suite's median RMSE (nominal plant, after 5 s) of ``controller``."""
+def suite_median(controller, plant=None) -> float:
+    """The evaluation suite's median RMSE (nominal plant, after 5 s, on ``plant``'s
+    drive) of ``controller``."""
     from omni_ddpg_agent.rollout import rollout
-    return statistics.median(rollout(controller, task, settle=5.0)['metrics']['rmse_m']
+    return statistics.median(rollout(controller, task, plant, settle=5.0)['metrics']['rmse_m']
                              for task in _suite_tasks())
 
 
@@ -89,6 +94,8 @@ def run_ours(seed: int, budget: float, overrides: dict | None = None,
 
 
 def _train_until_tracking(t, budget: float) -> dict:
+    from omni_ddpg_agent.rollout import Plant
+    from omni_ddpg_agent.train import sim_config
     s = t.s
     t.open_logs()
     evals, train_wall, t0 = [], 0.0, time.monotonic()
@@ -98,7 +105,8 @@ def _train_until_tracking(t, budget: float) -> dict:
             if t.global_step % s.eval_every < s.envs:
                 train_wall += time.monotonic() - t0
                 if s.task == 'random':
-                    rmse = suite_median(t.residual.controller(t.agent.act, t.env.action_scale))
+                    rmse = suite_median(t.residual.controller(t.agent.act, t.env.action_scale),
+                                        Plant(sim_config=sim_config(s)))
                 else:
                     rmse = t.evaluate()['rmse_m']
                 evals.append({'step': t.global_step, 'updates': t.agent.updates,
@@ -121,9 +129,9 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int | None = None,
     from stable_baselines3.common.noise import NormalActionNoise
 
     import omni_sim.envs  # noqa: F401
-    from omni_ddpg_agent.rollout import PolicyController, rollout
+    from omni_ddpg_agent.rollout import Plant, PolicyController, rollout
     from omni_ddpg_agent.settings import TrainSettings
-    from omni_ddpg_agent.train import task_config
+    from omni_ddpg_agent.train import sim_config, task_config
     from omni_sim.tracking import TaskConfig
     torch.set_num_threads(1)
     eval_every = eval_every or EVAL_EVERY[task]
@@ -131,8 +139,11 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int | None = None,
     assert ours.actor_lr == ours.critic_lr and ours.noise == 'gaussian'
     # the task omni-train builds from the same settings
     cfg = task_config(ours)
-    env = gym.make('OmniTrack-v0', **{f.name: getattr(cfg, f.name)
-                                      for f in dataclasses.fields(cfg)})
+    # and its simulator: the same drive (--set drive=voltage: the action is u / u_max)
+    plant = Plant(sim_config=sim_config(ours))
+    env = gym.make('OmniTrack-v0', sim_config=plant.sim_config,
+                   **{f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)})
+    action_scale = env.unwrapped.core.action_scale
     cls = TD3 if algo == 'td3' else DDPG
     sigma = ours.noise_sigma * np.ones(3)
     model = cls('MlpPolicy', env, policy_kwargs={'net_arch': list(ours.hidden)},
@@ -151,9 +162,10 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int | None = None,
             if self.num_timesteps % eval_every:
                 return True
             self.train_wall += time.monotonic() - self.t0
-            policy = PolicyController(lambda o: model.predict(o, deterministic=True)[0], 40.0)
-            rmse = suite_median(policy) if task == 'random' else \
-                rollout(policy, circle)['metrics']['rmse_m']
+            policy = PolicyController(lambda o: model.predict(o, deterministic=True)[0],
+                                      action_scale)
+            rmse = suite_median(policy, plant) if task == 'random' else \
+                rollout(policy, circle, plant)['metrics']['rmse_m']
             evals.append({'step': self.num_timesteps, 'updates': model._n_updates,
                           'train_wall_s': self.train_wall, 'rmse_m': rmse})
             self.t0 = time.monotonic()

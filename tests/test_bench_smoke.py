@@ -1,7 +1,9 @@
 """Every benchmark runs in its quick form, so none of them rots (timings are not judged
 here: `make bench` measures them). The two longest, time_to_track and soak, run shorter
 still in `make test` (a 1 s training budget with the three runs at once, a 6 s soak) and
-in their whole quick form in `make test-slow`."""
+in their whole quick form in `make test-slow`; sweep_overhead (two Ray sessions, about 30 s
+whatever the trials' length) runs only there, tests/test_sweep.py starting Ray in
+`make test`."""
 
 from __future__ import annotations
 
@@ -36,7 +38,7 @@ def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
     _case('time_to_track', ('figures', 'target'), '--task', 'random', '--budget', '1', '--jobs',
           '3', slow=True),
     _case('defaults_sweep', ('figures', 'variants')),
-    _case('sweep_overhead', ('figures', 'trials')),
+    _case('sweep_overhead', ('figures', 'trials'), slow=True),  # Ray's start: 30 s
     _case('soak', ('missed_ticks', 'bag_complete'), '--minutes', '0.1'),
     _case('soak', ('missed_ticks', 'bag_complete'), slow=True),
 ])

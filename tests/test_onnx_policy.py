@@ -59,9 +59,10 @@ def test_every_shipped_actor_has_its_onnx_file():
 @pytest.mark.parametrize('stem', SHIPPED)
 def test_a_shipped_onnx_actor_acts_as_its_torch_actor(stem):
     """On 10,000 random observations in one batch the actions are equal within 2e-5
-    (0.3e-6 measured; 3e-6 for the 400-300 actors; 1.05e-5 under MKL_CBWR=COMPATIBLE). One observation at a time (as
-    agent_node runs it) each library sums in another order, and both are float32: they
-    differ by up to about 2e-5, each as far from the float64 result."""
+    (0.3e-6 measured; 3e-6 for the 400-300 actors; 1.05e-5 under MKL_CBWR=COMPATIBLE). One
+    observation at a time (as agent_node runs it) each library sums in another order, and
+    both are float32: they differ by up to about 2e-5, each as far from the float64
+    result."""
     torch_actor, onnx_actor = ActorPolicy(POLICIES / f'{stem}.pt'), \
         OnnxPolicy(POLICIES / f'{stem}.onnx')
     assert onnx_actor.meta == torch_actor.meta and onnx_actor.residual == torch_actor.residual
@@ -146,6 +147,35 @@ def test_training_writes_each_actor_as_onnx_beside_its_pt(tmp_path):
         np.testing.assert_allclose(onnx(obs), t.agent.act(obs), atol=1e-5)
     assert [p.name for p in t.out.glob('.*.tmp')] == []
 
+
+
+FLUSH_AFTER_TRAINING = textwrap.dedent("""
+    import sys, tempfile
+    from pathlib import Path
+    import torch
+    sys.path.insert(0, 'tests')
+    from train_helpers import tiny
+    from omni_ddpg_agent.onnx_policy import denormals_flushed
+    from omni_ddpg_agent.train import Trainer
+    flush = sys.argv[1] == 'on'
+    with tempfile.TemporaryDirectory() as out:
+        t = Trainer(tiny(flush_denormals=flush), Path(out))
+        before = denormals_flushed()
+        t.run()  # exports actor.pt and actor.onnx, so starts onnxruntime's first session
+        print(before, denormals_flushed(), float(torch.tensor([1e-39]) * 1.0) == 0.0)
+""")
+
+
+@pytest.mark.parametrize('flush', ['on', 'off'])
+def test_exporting_the_onnx_actor_keeps_the_training_process_subnormal_mode(flush):
+    """onnxruntime's first session in a process sets the thread's subnormal mode to its own
+    option; that undid --flush-denormals in every training run that exported an actor (the
+    paper preset then slowed tenfold). A process of its own: the first session is the
+    export's."""
+    out = subprocess.run([sys.executable, '-c', FLUSH_AFTER_TRAINING, flush], check=True,
+                         capture_output=True, text=True, cwd=Path(__file__).parents[1]).stdout
+    want = str(flush == 'on')
+    assert out.split() == [want, want, want]
 
 # --- refused files ---------------------------------------------------------------------------
 

@@ -171,6 +171,77 @@ def test_residual_settings_are_flags_and_recorded_only_when_on():
         AgentConfig(caps_spatial=0.1, caps_sigma=0.0)
 
 
+
+def test_scale_saturation_keeps_the_twists_direction_and_clip_turns_it():
+    """Commands past the bound: 'scale' divides the three wheels by one factor, so the
+    body twist they make (inverse of the kinematics) keeps its direction; clipping each
+    wheel turns it. Within the bound both leave the command alone."""
+    from omni_ddpg_agent.rollout import saturate
+    from omni_sim.kinematics import wheel_matrix
+    from omni_sim.params import RobotParams
+    p = RobotParams()
+    inverse = np.linalg.inv(wheel_matrix(p.r, p.L))
+    command = np.array([[52.0, -30.0, 10.0], [20.0, -5.0, 3.0]])
+    scaled, clipped = saturate(command, 40.0, 'scale'), saturate(command, 40.0, 'clip')
+    np.testing.assert_allclose(scaled[0], command[0] * 40.0 / 52.0, rtol=1e-15)
+    assert np.array_equal(scaled[1], command[1]) and np.array_equal(clipped[1], command[1])
+    twist, kept, turned = (inverse @ c[0] for c in (command, scaled, clipped))
+    np.testing.assert_allclose(np.cross(twist, kept), 0.0, atol=1e-9)
+    cos = turned @ twist / np.linalg.norm(turned) / np.linalg.norm(twist)
+    assert cos < 0.999  # the clipped twist points elsewhere
+    assert saturate(command[0], 40.0, 'scale').shape == (3,)  # one robot
+
+
+def test_a_scale_saturation_residual_round_trips_and_runs_in_training_and_deployment(tmp_path):
+    residual = Residual.for_robot('pd', 0.25, 0.02, 40.0, saturation='scale')
+    assert residual.meta()['residual_saturation'] == 'scale'
+    assert 'residual_saturation' not in Residual.for_robot('pd', 0.25, 0.02, 40.0).meta()
+    export_actor(tmp_path / 'a.pt', _actor(False), {**META, **residual.meta()})
+    actor = ActorPolicy(tmp_path / 'a.pt')
+    assert actor.residual == residual and actor.controller().saturation == 'scale'
+    # far off the reference the base commands past the bound: the total is scaled
+    env = ResidualVecEnv(TrackingVecEnv(2, TaskConfig(task='circle')), residual)
+    env.reset()
+    env.sim.state[:, 0] = [-3.0, 0.0]
+    total = env.command(np.ones((2, 3)))
+    assert np.isclose(np.abs(total[0]).max(), 40.0)
+    ref = env.reference()
+    raw = env.base.__class__(**residual.base)(env.seen_state, ref.pose, ref.velocity) + 10.0
+    np.testing.assert_allclose(total[0], raw[0] * 40.0 / np.abs(raw[0]).max(), rtol=1e-12)
+    with pytest.raises(ValueError, match='residual_saturation must be one of'):
+        Residual.for_robot('pd', 0.25, 0.02, 40.0, saturation='wrap')
+    with pytest.raises(ValueError, match='residual_saturation needs a residual base'):
+        TrainSettings(residual_saturation='scale')
+    s = TrainSettings(residual='pid', residual_saturation='scale', residual_integral_zone=0.05)
+    assert TrainSettings.from_dict(s.to_dict()) == s
+    assert 'residual_saturation' not in TrainSettings(residual='pid').to_dict()
+
+
+def test_the_integral_zone_keeps_a_start_offset_out_of_the_integral():
+    """With a 5 cm zone the integral grows only while the error is within 5 cm; an older
+    record without the field reads as 'always' (0)."""
+    zone, always = WorldPID(integral_zone=0.05), WorldPID()
+    state = np.zeros(6)
+    for pose in ([1.0, 0.0, 0.0], [0.03, -0.04, 0.0]):  # 1 m off, then 5 cm off (inside)
+        zone(state, np.array(pose), np.zeros(3))
+        always(state, np.array(pose), np.zeros(3))
+    np.testing.assert_allclose(zone._integral, [0.03 * 0.02, -0.04 * 0.02], rtol=1e-12)
+    np.testing.assert_allclose(always._integral, [1.03 * 0.02, -0.04 * 0.02], rtol=1e-12)
+    many = WorldPID(integral_zone=0.05)  # N robots: per robot
+    many(np.zeros((2, 6)), np.array([[1.0, 0.0, 0.0], [0.01, 0.0, 0.0]]), np.zeros((2, 3)))
+    np.testing.assert_allclose(many._integral, [[0.0, 0.0], [0.01 * 0.02, 0.0]], rtol=1e-12)
+    pid = Residual.for_robot('pid', 0.25, 0.02, 40.0, integral_zone=0.05)
+    old = {k: v for k, v in Residual.for_robot('pid', 0.25, 0.02, 40.0).base.items()
+           if k != 'integral_zone'}
+    assert Residual('pid', 0.25, old).base['integral_zone'] == 0.0
+    assert Residual.from_meta({**pid.meta(), **META}).make_base().integral_zone == 0.05
+    with pytest.raises(ValueError, match="'pid' base's"):
+        Residual.for_robot('pd', 0.25, 0.02, 40.0, integral_zone=0.05)
+    with pytest.raises(ValueError, match="'pid' base's"):
+        TrainSettings(residual='pd', residual_integral_zone=0.05)
+    with pytest.raises(ValueError, match='>= 0'):
+        Residual('pid', 0.25, {**pid.base, 'integral_zone': -1.0})
+
 def test_a_residual_run_with_caps_resumes_exactly(tmp_path):
     kw = dict(residual='pid', caps_temporal=0.1, caps_spatial=0.1, noise='ou')
     straight = Trainer(tiny(**kw), tmp_path / 'straight')

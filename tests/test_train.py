@@ -159,6 +159,38 @@ def test_the_learner_settings_are_defined_once():
         TrainSettings(tau=0.0)
 
 
+
+@pytest.mark.parametrize('bad, message', [
+    (dict(actor_lr=-1e-3), 'actor_lr must be positive'),
+    (dict(critic_lr=0.0), 'critic_lr must be positive'),
+    (dict(weight_decay=-1e-5), 'weight_decay'),
+    (dict(reward_weights='{"w_pos": -1}'), 'w_pos must be a number >= 0'),
+    (dict(reward_weights='{"w_speed": 1}'), r"unknown \['w_speed'\]"),
+    (dict(reward_weights='{"e0": 0}'), 'e0 must be positive'),
+    (dict(reward_weights='[1, 2]'), 'reward_weights must be a mapping'),
+    (dict(reward_weights='{"w_heading": 1}', reward='r2'), "the 'tracking' reward's"),
+])
+def test_a_setting_out_of_range_is_refused_naming_it(bad, message):
+    with pytest.raises(ValueError, match=message):
+        TrainSettings(**bad)
+
+
+def test_reward_weights_change_the_training_reward_and_are_recorded():
+    """A zero heading weight leaves a pure heading error unpunished; the default does not."""
+    from omni_ddpg_agent.train import task_config
+    from omni_sim.tracking import step_reward
+    from omni_sim.trajectories import RefSample
+    state = np.array([[0.0, 0.0, 0.3, 0.0, 0.0, 0.0]])  # on the reference's point, 0.3 rad off
+    ref = RefSample(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))
+    still = np.zeros((1, 3))
+    rewards = {}
+    for text in ('', '{"w_heading": 0, "w_heading_log": 0}'):
+        s = TrainSettings(reward_weights=text)
+        rewards[text] = float(step_reward(task_config(s), state, ref, still, still)[0][0])
+        assert TrainSettings.from_dict(s.to_dict()) == s
+        assert ('reward_weights' in s.to_dict()) == bool(text)
+    assert rewards[''] < -0.5 and rewards['{"w_heading": 0, "w_heading_log": 0}'] == 0.0
+
 def test_help_documents_every_flag_and_prints_each_default_once():
     text = build_parser('omni-train', '').format_help()
     names = [f.name for f in fields(TrainSettings)]

@@ -56,7 +56,12 @@ def rows(names: list[str]) -> list[str]:
         caps = f"{st['caps_temporal']:g} / {st['caps_spatial']:g}"
         if st['caps_spatial']:
             caps += f" (sigma {st['caps_sigma']:g})"
-        cells = [f'`{name}`', st['algo'].upper(), st.get('residual', 'none'), caps,
+        residual = st.get('residual', 'none')
+        if st.get('residual_integral_zone'):
+            residual += f", integral within {100 * st['residual_integral_zone']:g} cm"
+        if st.get('residual_saturation', 'clip') != 'clip':
+            residual += f", saturation {st['residual_saturation']}"
+        cells = [f'`{name}`', st['algo'].upper(), residual, caps,
                  f"{100 * best['rmse_m']:.2f} at {best['step'] // 1000}k", *_figures(entries),
                  f'{met}/6', f"{sm['wall_time_s'] / 60:.0f}"]
         out.append('| ' + ' | '.join(cells) + ' |')

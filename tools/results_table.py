@@ -30,11 +30,23 @@ LEARNED = [  # (row label, {task: policy file suffix})
     ('TD3, default preset', {'circle': 'td3', 'point': 'td3'}),
     ('DDPG, default preset, voltage drive', {'circle': 'ddpg_voltage', 'point': 'ddpg_voltage'}),
     ('DDPG, paper preset, voltage drive', {'circle': 'ddpg_voltage_paper',
-                                           'point': 'ddpg_voltage_paper'})]
+                                           'point': 'ddpg_voltage_paper'}),
+    ("DDPG, default preset, voltage drive, the paper's observation",
+     {'circle': 'ddpg_voltage_paper_obs', 'point': 'ddpg_voltage_paper_obs'}),
+    ("DDPG, default preset, voltage drive, the paper's R2 (circle) and R1 (point)",
+     {'circle': 'ddpg_voltage_paper_reward', 'point': 'ddpg_voltage_paper_reward'}),
+    ("DDPG, default preset, voltage drive, the paper's observation and R2/R1",
+     {'circle': 'ddpg_voltage_paper_obs_reward', 'point': 'ddpg_voltage_paper_obs_reward'}),
+    ("DDPG, the paper's whole setting (voltage, its observation, R2/R1, paper preset)",
+     {'circle': 'ddpg_voltage_paper_full', 'point': 'ddpg_voltage_paper_full'})]
 SETTINGS_BEGIN, SETTINGS_END = '<!-- settings:begin -->', '<!-- settings:end -->'
 #: the paper's setting vs ours: (policy file suffix of both tasks, or circle's and point's)
 SETTINGS = [('ddpg', 'ddpg'), ('ddpg_paper', 'ddpg_paper'), ('ddpg_voltage', 'ddpg_voltage'),
-            ('ddpg_voltage_paper', 'ddpg_voltage_paper')]
+            ('ddpg_voltage_paper', 'ddpg_voltage_paper'),
+            ('ddpg_voltage_paper_obs', 'ddpg_voltage_paper_obs'),
+            ('ddpg_voltage_paper_reward', 'ddpg_voltage_paper_reward'),
+            ('ddpg_voltage_paper_obs_reward', 'ddpg_voltage_paper_obs_reward'),
+            ('ddpg_voltage_paper_full', 'ddpg_voltage_paper_full')]
 CLASSICAL = [('PID (world frame, feedforward)', 'pid'),
              ('computed torque (nominal model)', 'computed-torque')]
 MKL_CBWR = 'COMPATIBLE'
@@ -83,10 +95,12 @@ def settings_rows() -> list[str]:
         ct, pt = (json.loads(f.with_suffix('.train.json').read_text()) for f in (c, p))
         ce, pe = (learned(f.with_suffix('.eval.json')) for f in (c, p))
         s = ct['settings']
+        reward = s['reward'] if s['reward'] == pt['settings']['reward'] else \
+            f"{s['reward']} (circle), {pt['settings']['reward']} (point)"
         hit = ct['summary']['first_eval_below_m']['0.02']
         to2 = '-' if hit is None else f"{hit['wall_time_s']:.0f}"
         rows.append(
-            f"| {s.get('drive', 'velocity')} | {s['observation']} | {s['reward']} | "
+            f"| {s.get('drive', 'velocity')} | {s['observation']} | {reward} | "
             f"{s['preset']} | {100 * ce['nominal']['rmse_m']:.2f} | "
             f"{to2} / "
             f"{ct['summary']['wall_time_s']:.0f} | {100 * pe['nominal']['final_error_m']:.2f} | "

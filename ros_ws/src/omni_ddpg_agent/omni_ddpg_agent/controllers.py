@@ -42,6 +42,9 @@ class WorldPID:
         gain (on the error), dimensionless. :param kp_phi: heading gain, 1/s.
     :param dt: control period, s (for the integral and derivative).
     :param wheel_speed_max: command bound, rad/s.
+    :param integral_zone: m; the integral grows only while the position error is at most
+        this (conditional integration: a large start offset does not wind it up); 0:
+        always.
     """
 
     kp: float = 4.0
@@ -50,6 +53,7 @@ class WorldPID:
     kp_phi: float = 4.0
     dt: float = 0.02
     wheel_speed_max: float = 40.0
+    integral_zone: float = 0.0
     params: RobotParams = field(default_factory=RobotParams)
 
     drive_mode = 'velocity'
@@ -95,7 +99,11 @@ class WorldPID:
         state = np.asarray(state, dtype=float)
         e = np.asarray(ref_pose, dtype=float)[..., :2] - state[..., :2]
         ephi = wrap_angle(np.asarray(ref_pose)[..., 2] - state[..., 2])
-        self._integral = self._integral + e * self.dt
+        if self.integral_zone > 0.0:
+            inside = np.hypot(e[..., 0], e[..., 1]) <= self.integral_zone
+            self._integral = self._integral + np.where(inside[..., None], e, 0.0) * self.dt
+        else:
+            self._integral = self._integral + e * self.dt
         if self._prev_error is None:
             de = np.zeros_like(e)
         else:  # NaN: a robot reset since (reset(mask))

@@ -124,6 +124,11 @@ class AgentConfig:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
         if not self.caps_sigma > 0.0:
             raise ValueError(f'caps_sigma must be positive, got {self.caps_sigma}')
+        for name in ('actor_lr', 'critic_lr'):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f'{name} must be positive, got {getattr(self, name)}')
+        if self.weight_decay < 0.0 or self.grad_clip < 0.0:
+            raise ValueError('weight_decay and grad_clip must be >= 0 (0: off)')
 
 
 def _whole(value: Any) -> Any:

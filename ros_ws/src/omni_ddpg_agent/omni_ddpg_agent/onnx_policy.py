@@ -142,6 +142,13 @@ def record_digest(graph: bytes, record_json: str) -> str:
     return h.hexdigest()
 
 
+def denormals_flushed() -> bool:
+    """Whether this thread's floating-point unit treats subnormal floats as zero (the x86
+    MXCSR's flush-to-zero and denormals-are-zero bits, which ``torch.set_flush_denormal``
+    sets): a subnormal float times one comes out as zero."""
+    return bool(np.float32(1e-39) * np.float32(1.0) == 0.0)
+
+
 def layer_shapes(sizes: list[int]) -> list[tuple[int, ...]]:
     """The weight and bias shapes of an MLP with layer widths ``sizes``, in order."""
     out: list[tuple[int, ...]] = []
@@ -201,6 +208,11 @@ class OnnxPolicy:
         options.intra_op_num_threads = options.inter_op_num_threads = 1
         options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         options.log_severity_level = 3  # errors only
+        # onnxruntime's first session in a process sets the calling thread's subnormal mode
+        # to its option (default: off), which would undo ``--flush-denormals`` in a training
+        # process that exports its actor, and slow its updates tenfold; keep the caller's.
+        options.add_session_config_entry('session.set_denormal_as_zero',
+                                          '1' if denormals_flushed() else '0')
         try:
             self.session = ort.InferenceSession(data, options,
                                                 providers=['CPUExecutionProvider'])

@@ -20,6 +20,11 @@ with ``a`` in [-1, 1]^3 the actor's output, ``action_scale`` the wheel-speed bou
   kinematics, no error feedback;
 * ``'none'``: no base, the actor's action is the command (``residual_scale`` unused).
 
+``saturation`` says how a total past the bound is brought back: ``'clip'`` (default)
+clips each wheel, which turns the body twist the three wheels make; ``'scale'`` divides
+all three by the same factor, so the robot keeps the direction of the commanded twist
+(and its rotation to translation ratio) at a lower speed.
+
 The observation is unchanged; its previous action (``prev_a1..3``) is the total command
 sent, over ``action_scale``, in training (the environment's ``prev_action``) as in
 deployment (`omni_ddpg_agent.control.Tracker`, `omni_ddpg_agent.rollout.rollout`).
@@ -41,11 +46,14 @@ from typing import Any
 import numpy as np
 
 from .controllers import WorldPID
-from .rollout import PolicyController
+from .rollout import PolicyController, saturate
 
 RESIDUALS = ('none', 'pid', 'pd', 'feedforward')
+SATURATIONS = ('clip', 'scale')
 #: the WorldPID fields an actor file records for its base (all but the robot's params).
 BASE_FIELDS = tuple(f.name for f in fields(WorldPID) if f.name != 'params')
+#: base fields added since actors were first shipped, and the value an older record means.
+OPTIONAL_BASE = {'integral_zone': 0.0}
 _FEEDBACK_GAINS = ('kp', 'ki', 'kd', 'kp_phi')
 
 
@@ -57,12 +65,14 @@ class Residual:
     :param scale: the residual's share of the command range: a full action of 1 adds
         ``scale * action_scale`` (rad/s).
     :param base: the base's `WorldPID` fields (gains in 1/s, 1/s^2; ``dt`` in s;
-        ``wheel_speed_max`` in rad/s); empty for ``'none'``.
+        ``wheel_speed_max`` in rad/s; ``integral_zone`` in m); empty for ``'none'``.
+    :param saturation: ``'clip'`` or ``'scale'`` (see the module docstring).
     """
 
     kind: str = 'none'
     scale: float = 1.0
     base: Mapping[str, float] = field(default_factory=dict)
+    saturation: str = 'clip'
 
     def __post_init__(self) -> None:
         if self.kind not in RESIDUALS:
@@ -70,12 +80,19 @@ class Residual:
         if not (isinstance(self.scale, (int, float)) and math.isfinite(self.scale)
                 and self.scale > 0.0):
             raise ValueError(f'residual_scale must be a positive number, got {self.scale!r}')
+        if self.saturation not in SATURATIONS:
+            raise ValueError(f'residual_saturation must be one of {SATURATIONS}, got '
+                             f'{self.saturation!r}')
         base = dict(self.base)
+        if self.kind != 'none' and base:
+            base = {**OPTIONAL_BASE, **base}
         object.__setattr__(self, 'base', base)
         if self.kind == 'none':
             if base:
                 raise ValueError("residual 'none' has no base controller, but its gains are "
                                  f'given: {base}')
+            if self.saturation != 'clip':
+                raise ValueError("residual 'none' has no total command to saturate")
             return
         unknown = set(base) - set(BASE_FIELDS)
         missing = set(BASE_FIELDS) - set(base)
@@ -84,6 +101,9 @@ class Residual:
                              f'{sorted(missing)}; expected {list(BASE_FIELDS)}')
         if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in base.values()):
             raise ValueError(f'residual base gains must be finite numbers, got {base}')
+        if base['integral_zone'] < 0.0:
+            raise ValueError(f"residual base integral_zone must be >= 0 m, got "
+                             f"{base['integral_zone']}")
         if self.kind == 'pd' and base['ki'] != 0.0:
             raise ValueError(f"residual 'pd' has no integral, but its gain ki is {base['ki']}")
         feedback = any(base[g] != 0.0 for g in _FEEDBACK_GAINS)
@@ -92,20 +112,24 @@ class Residual:
                              f'{ {g: base[g] for g in _FEEDBACK_GAINS} }')
 
     @classmethod
-    def for_robot(cls, kind: str, scale: float, control_dt: float,
-                  wheel_speed_max: float) -> Residual:
+    def for_robot(cls, kind: str, scale: float, control_dt: float, wheel_speed_max: float,
+                  integral_zone: float = 0.0, saturation: str = 'clip') -> Residual:
         """The setting ``kind`` with the base's default gains for a robot commanded every
-        ``control_dt`` s with wheel speeds bounded by ``wheel_speed_max`` rad/s."""
+        ``control_dt`` s with wheel speeds bounded by ``wheel_speed_max`` rad/s (and, for
+        ``'pid'``, the integral's zone in m)."""
         if kind == 'none':
-            return cls('none', scale)
+            return cls('none', scale, saturation=saturation)
+        if integral_zone and kind != 'pid':
+            raise ValueError(f"residual_integral_zone is the 'pid' base's, not {kind!r}'s")
         defaults = WorldPID()
         base = {name: float(getattr(defaults, name)) for name in BASE_FIELDS}
-        base.update(dt=float(control_dt), wheel_speed_max=float(wheel_speed_max))
+        base.update(dt=float(control_dt), wheel_speed_max=float(wheel_speed_max),
+                    integral_zone=float(integral_zone))
         if kind == 'feedforward':
             base.update({g: 0.0 for g in _FEEDBACK_GAINS})
         elif kind == 'pd':
             base['ki'] = 0.0
-        return cls(kind, scale, base)
+        return cls(kind, scale, base, saturation)
 
     def make_base(self) -> WorldPID | None:
         """A fresh base controller (None for ``'none'``); one or N robots."""
@@ -115,8 +139,11 @@ class Residual:
         """What an exported actor records (plain values)."""
         if self.kind == 'none':
             return {'residual': 'none'}
-        return {'residual': self.kind, 'residual_scale': float(self.scale),
-                'residual_base': dict(self.base)}
+        out = {'residual': self.kind, 'residual_scale': float(self.scale),
+               'residual_base': dict(self.base)}
+        if self.saturation != 'clip':  # an older reader would take the file for 'clip'
+            out['residual_saturation'] = self.saturation
+        return out
 
     @classmethod
     def from_meta(cls, meta: Mapping[str, Any]) -> Residual:
@@ -125,16 +152,17 @@ class Residual:
         drive mode, action scale and control period."""
         kind = meta.get('residual', 'none')
         if kind == 'none':
-            if 'residual_scale' in meta or 'residual_base' in meta:
+            if {'residual_scale', 'residual_base', 'residual_saturation'} & set(meta):
                 raise ValueError("residual 'none' with residual settings recorded "
-                                 '(residual_scale, residual_base)')
+                                 '(residual_scale, residual_base, residual_saturation)')
             return cls('none')
         for key in ('residual_scale', 'residual_base'):
             if key not in meta:
                 raise ValueError(f'residual {kind!r} without {key!r}')
         if not isinstance(meta['residual_base'], Mapping):
             raise ValueError(f"residual_base must be a mapping, got {meta['residual_base']!r}")
-        residual = cls(kind, meta['residual_scale'], meta['residual_base'])
+        residual = cls(kind, meta['residual_scale'], meta['residual_base'],
+                       meta.get('residual_saturation', 'clip'))
         drive = meta.get('drive_mode', 'velocity')
         if drive != WorldPID.drive_mode:
             raise ValueError(f'residual {kind!r} adds to wheel-speed commands, but the actor '
@@ -154,7 +182,7 @@ class Residual:
         if self.kind == 'none':
             return PolicyController(policy, action_scale)
         return PolicyController(policy, action_scale, base=self.make_base(),
-                                residual_scale=self.scale)
+                                residual_scale=self.scale, saturation=self.saturation)
 
 
 class ResidualVecEnv:
@@ -193,7 +221,7 @@ class ResidualVecEnv:
         base = self.base(env.seen_state, ref.pose, ref.velocity, ref.acceleration)
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(env.num_envs, 3), -1.0, 1.0)
         scale = env.action_scale
-        return np.clip(base + self.residual.scale * scale * a, -scale, scale)
+        return saturate(base + self.residual.scale * scale * a, scale, self.residual.saturation)
 
     def reset(self, seed: int | None = None) -> np.ndarray:
         obs = self.env.reset(seed=seed)

@@ -28,6 +28,16 @@ class Controller(Protocol):
     def reset(self) -> None: ...
 
 
+def saturate(command: np.ndarray, bound: float, how: str = 'clip') -> np.ndarray:
+    """Wheel commands ``(..., 3)`` brought within ``bound``: ``'clip'`` clips each wheel;
+    ``'scale'`` divides each robot's three by one factor (the largest over the bound), which
+    keeps the direction of the body twist they make."""
+    if how == 'clip':
+        return np.clip(command, -bound, bound)
+    peak = np.abs(command).max(axis=-1, keepdims=True)
+    return command * np.minimum(1.0, bound / np.maximum(peak, 1e-300))
+
+
 class PolicyController:
     """A policy on normalised actions (``obs -> [-1, 1]^3``) as a controller.
 
@@ -39,9 +49,11 @@ class PolicyController:
     """
 
     def __init__(self, policy: Callable[[np.ndarray], np.ndarray], action_scale: float,
-                 base: Controller | None = None, residual_scale: float = 1.0) -> None:
+                 base: Controller | None = None, residual_scale: float = 1.0,
+                 saturation: str = 'clip') -> None:
         self.policy, self.action_scale = policy, action_scale
         self.base, self.residual_scale = base, residual_scale
+        self.saturation = saturation
 
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
         action = np.asarray(self.policy(obs), dtype=np.float64)
@@ -49,7 +61,7 @@ class PolicyController:
             return action * self.action_scale
         a = np.clip(action, -1.0, 1.0)
         cmd = self.base.act(obs, state, ref) + self.residual_scale * self.action_scale * a
-        return np.clip(cmd, -self.action_scale, self.action_scale)
+        return saturate(cmd, self.action_scale, self.saturation)
 
     def reset(self) -> None:
         if self.base is not None:

@@ -26,13 +26,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 from dataclasses import dataclass, fields
 from typing import Any
 
 from omni_sim.params import DRIVE_MODES
+from omni_sim.rewards import TrackingReward
 
 from .ddpg import AgentConfig
-from .residual import RESIDUALS
+from .residual import RESIDUALS, SATURATIONS
 
 PRESETS: dict[str, dict[str, Any]] = {
     'paper': {
@@ -94,6 +96,10 @@ class TrainSettings(AgentConfig):
     the body velocities vx, vy, omega and the previous action (u / u_max with 'voltage')."""
     reward: str = 'tracking'
     """'tracking', 'r1' or 'r2'."""
+    reward_weights: str = ''
+    """the 'tracking' reward's weights that differ from omni_sim.rewards.TrackingReward's,
+    as a JSON or YAML mapping, e.g. '{"w_heading": 0.5}' (w_pos per m, w_log, e0 in m,
+    w_heading per rad, w_heading_log, phi0 in rad, w_rate; '': its defaults)."""
     residual: str = 'none'
     """residual learning: the action is added to a classical controller's command, 'pid'
     (controllers.WorldPID), 'pd' (the same without its integral) or 'feedforward' (the
@@ -101,6 +107,14 @@ class TrainSettings(AgentConfig):
     (see omni_ddpg_agent.residual)."""
     residual_scale: float = 0.25
     """residual: a full action adds this fraction of the wheel-speed bound (0.25: 10 rad/s)."""
+    residual_saturation: str = 'clip'
+    """residual: a total command past the wheel-speed bound is clipped per wheel ('clip',
+    which turns the body twist) or divided, all three wheels by one factor ('scale', which
+    keeps the twist's direction)."""
+    residual_integral_zone: float = 0.0
+    """residual 'pid': the base's integral grows only while the position error is at
+    most this (m; conditional integration, so a start offset does not wind it up; 0:
+    always)."""
     episode_length: float = 0.0
     """s per episode (0: the task's default)."""
     init_pose_noise: float = 0.05
@@ -165,6 +179,13 @@ class TrainSettings(AgentConfig):
             (self.threads > 0, 'threads must be positive'),
             (self.residual in RESIDUALS, f'residual must be one of {RESIDUALS}'),
             (self.residual_scale > 0, 'residual_scale must be positive'),
+            (self.residual_saturation in SATURATIONS,
+             f'residual_saturation must be one of {SATURATIONS}'),
+            (self.residual_integral_zone >= 0, 'residual_integral_zone must be >= 0 m'),
+            (self.residual_integral_zone == 0 or self.residual == 'pid',
+             "residual_integral_zone is the 'pid' base's (residual pid)"),
+            (self.residual_saturation == 'clip' or self.residual != 'none',
+             'residual_saturation needs a residual base (residual pid, pd or feedforward)'),
             (self.drive in DRIVE_MODES, f'drive must be one of {DRIVE_MODES}, got {self.drive!r}'),
             (self.residual == 'none' or self.drive == 'velocity',
              "residual needs drive 'velocity' (its base controllers command wheel speeds)"),
@@ -172,6 +193,10 @@ class TrainSettings(AgentConfig):
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
+        if self.reward_weights.strip() and self.reward != 'tracking':
+            raise ValueError("reward_weights are the 'tracking' reward's; reward is "
+                             f'{self.reward!r}')
+        self.tracking_reward()
         from omni_sim.tracking import TaskConfig  # the task's own validation
         TaskConfig(task=self.task, trajectory=self.trajectory_params(),
                    resample=self.resamples())
@@ -183,28 +208,39 @@ class TrainSettings(AgentConfig):
 
     def trajectory_params(self) -> dict[str, Any]:
         """``trajectory`` parsed: the kind's parameters by name."""
-        if not self.trajectory.strip():
-            return {}
-        import yaml  # JSON is YAML too
-        try:
-            params = yaml.safe_load(self.trajectory)
-        except yaml.YAMLError as err:
-            raise ValueError(f'trajectory is not a JSON or YAML mapping: {err}') from None
-        if not isinstance(params, dict):
-            raise ValueError(f'trajectory must be a mapping of parameters, got '
-                             f'{self.trajectory!r}')
-        return params
+        return _mapping('trajectory', self.trajectory)
+
+    def tracking_reward(self) -> TrackingReward:
+        """The 'tracking' reward's weights: ``reward_weights`` over the defaults."""
+        given = _mapping('reward_weights', self.reward_weights)
+        known = {f.name for f in fields(TrackingReward)}
+        if set(given) - known:
+            raise ValueError(f'reward_weights: unknown {sorted(set(given) - known)}; known: '
+                             f'{sorted(known)}')
+        for key, value in given.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                    not math.isfinite(value) or value < 0.0:
+                raise ValueError(f'reward_weights: {key} must be a number >= 0, got {value!r}')
+            if key in ('e0', 'phi0') and value == 0.0:
+                raise ValueError(f'reward_weights: {key} must be positive')
+        return TrackingReward(**{k: float(v) for k, v in given.items()})
 
     def to_dict(self) -> dict[str, Any]:
         """All fields; ``trajectory`` only when given, the residual's and the CAPS terms'
-        settings only when they are on, ``resample`` only with task 'random',
+        settings only when they are on (the residual's saturation and integral zone only when
+        not their defaults), ``resample`` only with task 'random',
         ``domain_randomization`` only when on and ``drive`` only when 'voltage', so that
         the settings of a run without them read as they did before those fields existed."""
         d = dataclasses.asdict(self)
         if not d['trajectory']:
             del d['trajectory']
+        if not d['reward_weights']:
+            del d['reward_weights']
         if self.residual == 'none':
             del d['residual'], d['residual_scale']
+        for key, default in (('residual_saturation', 'clip'), ('residual_integral_zone', 0.0)):
+            if d[key] == default:
+                del d[key]
         if self.caps_temporal == 0.0 and self.caps_spatial == 0.0:
             del d['caps_temporal'], d['caps_spatial'], d['caps_sigma']
         if self.task != 'random':
@@ -279,3 +315,17 @@ def settings_from_args(args: argparse.Namespace) -> TrainSettings:
     if preset not in PRESETS:
         raise ValueError(f'preset must be one of {sorted(PRESETS)}, got {preset!r}')
     return TrainSettings(**{**PRESETS[preset], **given})
+
+
+def _mapping(name: str, text: str) -> dict[str, Any]:
+    """``text`` (setting ``name``) parsed as a JSON or YAML mapping ('' : empty)."""
+    if not text.strip():
+        return {}
+    import yaml  # JSON is YAML too
+    try:
+        params = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ValueError(f'{name} is not a JSON or YAML mapping: {err}') from None
+    if not isinstance(params, dict):
+        raise ValueError(f'{name} must be a mapping of parameters, got {text!r}')
+    return params

@@ -56,7 +56,7 @@ def task_config(s: TrainSettings, evaluation: bool = False) -> TaskConfig:
     if s.resamples() and evaluation:
         raise ValueError("a resampling task is evaluated on eval_tasks' references")
     return TaskConfig(task=s.task, trajectory=s.trajectory_params(), reward=s.reward,
-                      observation=s.observation,
+                      reward_weights=s.tracking_reward(), observation=s.observation,
                       episode_length=s.episode_length or None,
                       init_pose_noise=0.0 if evaluation or s.resamples() else s.init_pose_noise,
                       resample=s.resamples(),
@@ -82,8 +82,8 @@ def eval_tasks(s: TrainSettings) -> list[TaskConfig]:
     for seed in VALIDATION_SEEDS:
         traj = dist.draw(seed)
         out.append(TaskConfig(task=traj.kind, trajectory=traj.params(), reward=s.reward,
-                              observation=s.observation, episode_length=train.length_s,
-                              start='reference'))
+                              reward_weights=s.tracking_reward(), observation=s.observation,
+                              episode_length=train.length_s, start='reference'))
     return out
 
 
@@ -106,8 +106,9 @@ class Trainer:
         self.env = TrackingVecEnv(settings.envs, task_config(settings),
                                   sim_config=sim_config(settings), seed=settings.seed)
         # residual learning: the learner's actions are added to a base controller's
-        self.residual = Residual.for_robot(settings.residual, settings.residual_scale,
-                                           self.env.dt, self.env.action_scale)
+        self.residual = Residual.for_robot(
+            settings.residual, settings.residual_scale, self.env.dt, self.env.action_scale,
+            settings.residual_integral_zone, settings.residual_saturation)
         self.env = wrap(self.env, self.residual)
         self.eval_tasks = eval_tasks(settings)
         self.eval_task = self.eval_tasks[0]

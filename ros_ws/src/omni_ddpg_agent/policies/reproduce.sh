@@ -11,7 +11,10 @@
 # shipped NAME.pt without training.
 # The *_voltage policies command the model's inputs u (--drive voltage: the simulator's
 # voltage drive, no wheel-speed loop in between) and stop on their RMSE criterion
-# (windowed over 3 evaluations) or their time limit.
+# (windowed over 3 evaluations) or their time limit. With the default preset,
+# *_voltage_paper_obs take the paper's 13-value observation, *_voltage_paper_reward its
+# rewards (R2 for the circle, R1 for the point) and *_voltage_paper_obs_reward both;
+# *_voltage_paper_full add the paper preset: the paper's whole setting.
 #   bash ros_ws/src/omni_ddpg_agent/policies/reproduce.sh --suite
 # rebuilds only the evaluation-suite records suite/<controller>/ (omni-eval --suite --robust:
 # suite.md, suite.json, suite.png) of the PID and computed-torque controllers, the shipped
@@ -37,6 +40,14 @@ declare -A CMD=(
   [point_ddpg_voltage]='--task point --drive voltage --algo ddpg --seed 0 --steps 1000000 --stop-threshold 0.005 --max-minutes 10'
   [circle_ddpg_voltage_paper]='--task circle --drive voltage --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_voltage_paper]='--task point --drive voltage --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
+  [circle_ddpg_voltage_paper_obs]='--task circle --drive voltage --observation paper --algo ddpg --seed 0 --steps 400000 --max-minutes 8'
+  [point_ddpg_voltage_paper_obs]='--task point --drive voltage --observation paper --algo ddpg --seed 0 --steps 300000 --max-minutes 8'
+  [circle_ddpg_voltage_paper_reward]='--task circle --drive voltage --reward r2 --algo ddpg --seed 0 --steps 400000 --max-minutes 8'
+  [point_ddpg_voltage_paper_reward]='--task point --drive voltage --reward r1 --algo ddpg --seed 0 --steps 300000 --max-minutes 8'
+  [circle_ddpg_voltage_paper_obs_reward]='--task circle --drive voltage --observation paper --reward r2 --algo ddpg --seed 0 --steps 400000 --max-minutes 8'
+  [point_ddpg_voltage_paper_obs_reward]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --seed 0 --steps 300000 --max-minutes 8'
+  [circle_ddpg_voltage_paper_full]='--task circle --drive voltage --observation paper --reward r2 --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
+  [point_ddpg_voltage_paper_full]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
   [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --algo ddpg --seed 0 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
 )
 eval_only=0 suite=0
@@ -47,7 +58,10 @@ if [ ${#names[@]} -eq 0 ] && [ $suite = 0 ]; then
   suite=1
   names=(circle_ddpg circle_ddpg_batch128 point_ddpg circle_td3 point_td3 circle_ddpg_paper
          point_ddpg_paper circle_ddpg_voltage point_ddpg_voltage circle_ddpg_voltage_paper
-         point_ddpg_voltage_paper general_ddpg)
+         point_ddpg_voltage_paper circle_ddpg_voltage_paper_obs point_ddpg_voltage_paper_obs
+         circle_ddpg_voltage_paper_reward point_ddpg_voltage_paper_reward
+         circle_ddpg_voltage_paper_obs_reward point_ddpg_voltage_paper_obs_reward
+         circle_ddpg_voltage_paper_full point_ddpg_voltage_paper_full general_ddpg)
 fi
 for name in "${names[@]+"${names[@]}"}"; do
   args=${CMD[$name]:?unknown policy $name}
