@@ -82,7 +82,7 @@ demo: $(VENV)/.installed
 	$(VENV)/bin/omni-demo $(DEMO_ARGS)
 
 test: $(VENV)/.installed
-	$(PY) -m pytest -q -m 'not slow' tests
+	$(PY) -m pytest -q -m 'not slow' --durations=20 tests
 
 test-slow: $(VENV)/.installed
 	$(PY) -m pytest -q -m slow tests

@@ -59,6 +59,8 @@ def rows(names: list[str]) -> list[str]:
         residual = st.get('residual', 'none')
         if st.get('residual_integral_zone'):
             residual += f", integral within {100 * st['residual_integral_zone']:g} cm"
+        if residual != 'none' and st.get('residual_scale', 0.25) != 0.25:
+            residual += f", at most {st['residual_scale']:g} of the bound"
         if st.get('residual_saturation', 'clip') != 'clip':
             residual += f", saturation {st['residual_saturation']}"
         cells = [f'`{name}`', st['algo'].upper(), residual, caps,

@@ -214,9 +214,9 @@ class TrainSettings(AgentConfig):
         """The 'tracking' reward's weights: ``reward_weights`` over the defaults."""
         given = _mapping('reward_weights', self.reward_weights)
         known = {f.name for f in fields(TrackingReward)}
-        if set(given) - known:
-            raise ValueError(f'reward_weights: unknown {sorted(set(given) - known)}; known: '
-                             f'{sorted(known)}')
+        unknown = sorted(map(str, set(given) - known))
+        if unknown:
+            raise ValueError(f'reward_weights: unknown {unknown}; known: {sorted(known)}')
         for key, value in given.items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or \
                     not math.isfinite(value) or value < 0.0:
