@@ -42,6 +42,9 @@ from omni_msgs_util.recorder_node import RecorderNode
 from omni_sim.sim_node import SimNode
 
 SHARE = Path(sys.prefix) / 'share'
+#: messages of the split sample: with 4 KiB files each file holds one, and every file is
+#: checked against rosbag2's rules (400 took 32 s to check, 60 take 2 s)
+SPLIT_N = 60
 
 
 def write_sample(path: Path, n: int = 20, **kwargs) -> Path:
@@ -101,7 +104,7 @@ def writer_bags(tmp_path_factory):
             'folder': write_sample(d / 'folder', folder=True),
             'zstd folder': write_sample(d / 'zstd', folder=True, compression='zstd'),
             'empty': write_sample(d / 'empty.mcap', n=0),
-            'split': write_sample(d / 'split', n=400, folder=True, chunk_size=1024,
+            'split': write_sample(d / 'split', n=SPLIT_N, folder=True, chunk_size=1024,
                                   max_bag_size=4096),
             'recovered': d / 'recovered.mcap'}
 
@@ -119,7 +122,7 @@ def test_a_split_bag_lists_every_file(writer_bags):
                    key=lambda n: int(n.rsplit('_', 1)[1].split('.')[0]))
     assert len(names) >= 3 and meta['relative_file_paths'] == names
     assert [f['path'] for f in meta['files']] == names
-    assert sum(f['message_count'] for f in meta['files']) == meta['message_count'] == 400
+    assert sum(f['message_count'] for f in meta['files']) == meta['message_count'] == SPLIT_N
     starts = [f['starting_time']['nanoseconds_since_epoch'] for f in meta['files']]
     assert starts == sorted(starts) and starts[0] == meta['starting_time'][
         'nanoseconds_since_epoch']

@@ -183,7 +183,7 @@ def stamp_ns(data: bytes) -> int:
 @pytest.fixture(scope='module')
 def system_run(layout, tmp_path_factory):
     """The Bags section's recorder and the omni-launch set-up, each in a plain shell, run
-    together; once both recorders subscribe, 8 s more of the running system (400 /odom
+    together; once both recorders subscribe, 12 s more of the running system (600 /odom
     messages heard by a listener in this process), then both are stopped with Ctrl-C
     (SIGINT)."""
     logdir = tmp_path_factory.mktemp('logs')
@@ -198,8 +198,11 @@ def system_run(layout, tmp_path_factory):
             assert r.spin_until(lambda: listener.subscribers('/odom', 'recorder_node') >= 2
                                 and listener.wheel_cmd > 0, 120.0), \
                 (logs(logdir / 'recorder'), logs(logdir / 'launch'))
+            # 600 more heard here, of which each recorder must have 400: a subscription
+            # is matched by the publisher a little after this process sees it (1-2 s on 2
+            # busy cores, where the recorder had 367 of 400)
             n = len(listener.odom)
-            assert r.spin_until(lambda: len(listener.odom) >= n + 400, 60.0)
+            assert r.spin_until(lambda: len(listener.odom) >= n + 600, 60.0)
             for proc in (recorder, launch):
                 proc.send_signal(signal.SIGINT)
             r.spin_until(lambda: recorder.poll() is not None and launch.poll() is not None,
@@ -224,8 +227,9 @@ def test_omni_launch_run_policy_records_a_complete_bag(system_run, layout):
     msgs = list(bag.read_messages(path))  # complete: a cut file raises
     counts = {t: sum(1 for m in msgs if m.topic == t) for t in ('/odom', '/wheel_cmd',
                                                                 '/reference')}
-    # 400 /odom after both recorders subscribed and the agent commanded: a command and a
-    # reference answer each (a few may still be in flight at Ctrl-C)
+    # at least 400 /odom of the 600 heard after both recorders subscribed and the agent
+    # commanded: a command and a reference answer each (a few may still be in flight at
+    # Ctrl-C)
     assert min(counts.values()) >= 390, counts
     # every /odom this process heard is in the bag, as sent, up to the last one before
     # Ctrl-C (the recorder takes what is in flight after the other nodes are gone)

@@ -260,6 +260,7 @@ def test_a_trial_with_a_bad_setting_or_a_nan_stop_fails_and_the_others_finish(tm
     assert json.loads(stdout.splitlines()[-1])['failed'] == 3
 
 
+@pytest.mark.slow  # two Ray sessions and a kill: 35 s (make test runs a whole sweep)
 @needs_ray
 def test_a_sigkilled_sweep_continues_when_rerun_and_keeps_its_finished_trials(tmp_path):
     sweep_file = write_sweep(tmp_path / 'kill.yaml', settings={**TINY, 'eval_every': 1200,
