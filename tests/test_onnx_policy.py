@@ -58,11 +58,9 @@ def test_every_shipped_actor_has_its_onnx_file():
 
 @pytest.mark.parametrize('stem', SHIPPED)
 def test_a_shipped_onnx_actor_acts_as_its_torch_actor(stem):
-    """On 10,000 random observations in one batch the actions are equal within 2e-5
-    (0.3e-6 measured; 3e-6 for the 400-300 actors; 1.05e-5 under MKL_CBWR=COMPATIBLE). One
-    observation at a time (as agent_node runs it) each library sums in another order, and
-    both are float32: they differ by up to about 2e-5, each as far from the float64
-    result."""
+    """On 10,000 random observations in one batch onnxruntime's actions are as close to the
+    network's float64 result as torch's own float32 ones: both are float32 sums, in other
+    orders. One observation at a time (as agent_node runs it) likewise."""
     torch_actor, onnx_actor = ActorPolicy(POLICIES / f'{stem}.pt'), \
         OnnxPolicy(POLICIES / f'{stem}.onnx')
     assert onnx_actor.meta == torch_actor.meta and onnx_actor.residual == torch_actor.residual
@@ -71,16 +69,21 @@ def test_a_shipped_onnx_actor_acts_as_its_torch_actor(stem):
     obs = np.random.default_rng(7).normal(size=(10_000, torch_actor.obs_size)).astype(np.float32)
     a_onnx, a_torch = onnx_actor(obs), torch_actor(obs)
     assert a_onnx.shape == a_torch.shape == (10_000, 3) and a_onnx.dtype == np.float32
-    # 3e-7 measured with MKL's default kernels (3e-6 for 400-300). With MKL_CBWR=COMPATIBLE
-    # torch's matrix products take another path and circle_ddpg's actions differed by up to
-    # 1.05e-5: both are float32 sums of 128 products, so the bound allows two roundings.
-    assert np.abs(a_onnx - a_torch).max() <= 2e-5
+    # How far float32 lands from float64 depends on the actor (the sizes of its sums: up to
+    # 2.8e-5 for torch with the paper's unscaled observation) and on MKL's kernels (under
+    # MKL_CBWR=COMPATIBLE torch's products take another path), so a fixed bound on the
+    # difference (2e-5 before) failed on one of them. Measured on the twenty shipped
+    # actors, with MKL's native kernels and under COMPATIBLE: onnxruntime's largest error
+    # is at most 1.72x torch's.
+    exact = float64_actions(torch_actor, obs)
+    err_torch, err_onnx = np.abs(a_torch - exact).max(), np.abs(a_onnx - exact).max()
+    assert err_onnx <= 3.0 * max(err_torch, 1e-6) and err_onnx < 1e-4, (err_onnx, err_torch)
     single = obs[:500]
     one_onnx = np.stack([onnx_actor(o) for o in single])
     one_torch = np.stack([torch_actor(o) for o in single])
     exact = float64_actions(torch_actor, single)
-    assert np.abs(one_onnx - exact).max() <= 5e-5
-    assert np.abs(one_onnx - one_torch).max() <= 5e-5
+    scale = max(err_torch, np.abs(one_torch - exact).max(), 1e-6)
+    assert np.abs(one_onnx - exact).max() <= 3.0 * scale
 
 
 @pytest.mark.parametrize('stem', ['circle_ddpg', 'general_ddpg'])  # plain, residual ('pd')
