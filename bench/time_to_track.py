@@ -97,6 +97,7 @@ def _train_until_tracking(t, budget: float) -> dict:
     from omni_ddpg_agent.rollout import Plant
     from omni_ddpg_agent.train import sim_config
     s = t.s
+    plant = Plant(sim_config=sim_config(s))  # the suite's rollouts on the run's drive
     t.open_logs()
     evals, train_wall, t0 = [], 0.0, time.monotonic()
     try:
@@ -106,7 +107,7 @@ def _train_until_tracking(t, budget: float) -> dict:
                 train_wall += time.monotonic() - t0
                 if s.task == 'random':
                     rmse = suite_median(t.residual.controller(t.agent.act, t.env.action_scale),
-                                        Plant(sim_config=sim_config(s)))
+                                        plant)
                 else:
                     rmse = t.evaluate()['rmse_m']
                 evals.append({'step': t.global_step, 'updates': t.agent.updates,

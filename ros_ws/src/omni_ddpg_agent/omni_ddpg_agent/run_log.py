@@ -82,6 +82,14 @@ def append_eval(out: Path, row: dict[str, Any]) -> None:
         f.write(json.dumps(row) + '\n')
 
 
+def read_evals(out: Path) -> list[dict[str, Any]]:
+    """The run folder's evaluation rows (``eval.jsonl``; none before its first)."""
+    path = out / EVALS
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
 def plot_learning_curve(out: Path) -> None:
     """``learning_curve.png``: training and evaluation returns, and the evaluation RMSE,
     against environment steps."""

@@ -61,6 +61,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .run_log import read_evals
 from .settings import PRESETS, TrainSettings
 
 DISTRIBUTIONS = ('grid', 'choice', 'uniform', 'loguniform')
@@ -210,14 +211,6 @@ def param_space(sweep: dict[str, Any]) -> dict[str, Any]:
 
 
 # --- one trial (runs in a Ray worker) -------------------------------------------------------
-
-def read_evals(run: Path) -> list[dict[str, Any]]:
-    """A run folder's evaluation rows (``eval.jsonl``)."""
-    path = run / 'eval.jsonl'
-    if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-
 
 def _scalars(row: dict[str, Any]) -> dict[str, Any]:
     """The numbers of an evaluation row (what Tune gets)."""
