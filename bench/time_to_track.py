@@ -127,6 +127,7 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int | None = None,
     import torch
     from stable_baselines3 import DDPG, TD3
     from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.noise import NormalActionNoise
 
     import omni_sim.envs  # noqa: F401
@@ -152,6 +153,8 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int | None = None,
                 tau=ours.tau, seed=seed, device='cpu',
                 action_noise=NormalActionNoise(np.zeros(3), sigma), verbose=0)
     model.policy_delay = ours.resolved_policy_delay  # SB3's DDPG constructor fixes 1
+    # no log output: SB3's default logger makes a folder under the temp dir for every run
+    model.set_logger(Logger(folder=None, output_formats=[]))
     evals: list[dict] = []
     circle = TaskConfig(task='circle')
 

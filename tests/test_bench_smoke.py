@@ -8,6 +8,7 @@ whatever the trials' length) runs only there, tests/test_sweep.py starting Ray i
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -42,10 +43,14 @@ def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
     _case('soak', ('missed_ticks', 'bag_complete'), '--minutes', '0.1'),
     _case('soak', ('missed_ticks', 'bag_complete'), slow=True),
 ])
-def test_benchmark_quick_run_writes_its_json(name, keys, shorter):
+def test_benchmark_quick_run_writes_its_json(name, keys, shorter, tmp_path):
+    # time_to_track's SB3 runs get a temp dir of their own: they must leave nothing in it
+    # (SB3's default logger makes an SB3-<date> folder there for every run)
+    env = dict(os.environ, TMPDIR=str(tmp_path)) if name == 'time_to_track' else None
     proc = subprocess.run([sys.executable, str(BENCH / f'{name}.py'), '--quick', *shorter],
-                          capture_output=True, text=True, timeout=300)
+                          capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    assert not list(tmp_path.glob('SB3-*'))
     stem = name + ('.random' if 'random' in shorter else '')  # time_to_track --task random
     result = json.loads((BENCH / 'results' / f'{stem}.quick.json').read_text())
     assert result['benchmark'] == stem and result['quick'] is True
