@@ -66,7 +66,8 @@ def send(pub, rate: float, seconds: float, wait: float) -> None:
 
 def run(kind: str, rate: float, seconds: float) -> tuple[int, int]:
     count = [0]
-    tmp = Path(tempfile.mkdtemp()) / 'rate.mcap'
+    tmpdir = tempfile.TemporaryDirectory()
+    tmp = Path(tmpdir.name) / 'rate.mcap'
 
     def make(context) -> Node:
         if kind == 'recorder':
@@ -88,6 +89,7 @@ def run(kind: str, rate: float, seconds: float) -> tuple[int, int]:
             got = sum(1 for _ in bag.read_messages(tmp))
         else:
             got = count[0]
+        tmpdir.cleanup()
         return sent, got
 
 

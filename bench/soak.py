@@ -45,7 +45,8 @@ def main() -> None:
     ap.add_argument('--minutes', type=float, default=None, help='10 (1/3 with --quick)')
     args = ap.parse_args()
     seconds = 60.0 * (args.minutes or (1 / 3 if args.quick else 10.0))
-    path = Path(tempfile.mkdtemp()) / 'soak.mcap'
+    tmp = tempfile.TemporaryDirectory()  # the bag (150 MB in 10 minutes) goes with it
+    path = Path(tmp.name) / 'soak.mcap'
     rss = []
 
     def recorder(context) -> RecorderNode:  # the topics counted below
@@ -85,6 +86,7 @@ def main() -> None:
         counts[m.topic] = counts.get(m.topic, 0) + 1
         if m.topic == '/odom':
             stamps.append(deserialize_message(m.data, Odometry).header.stamp)
+    tmp.cleanup()
     ns = sorted(s.sec * 10**9 + s.nanosec for s in stamps)
     period = sim.period_ns
     missed = sum(max(0, (b - a) // period - 1) for a, b in zip(ns, ns[1:]))

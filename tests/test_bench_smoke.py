@@ -24,6 +24,12 @@ def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
                         marks=[pytest.mark.slow] if slow else [])
 
 
+def _onnxruntime_own(name: str) -> bool:
+    """The files onnxruntime (1.30) itself writes to the temp dir once per process: a
+    ``.ses`` record and an empty ``mat-debug-<pid>.log``."""
+    return name == '.ses' or (name.startswith('mat-debug-') and name.endswith('.log'))
+
+
 @pytest.mark.parametrize('name, keys, shorter', [
     _case('sim_throughput', ('figures', 'targets')),
     _case('ros_loop', ('figures', 'target')),
@@ -44,13 +50,14 @@ def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
     _case('soak', ('missed_ticks', 'bag_complete'), slow=True),
 ])
 def test_benchmark_quick_run_writes_its_json(name, keys, shorter, tmp_path):
-    # time_to_track's SB3 runs get a temp dir of their own: they must leave nothing in it
-    # (SB3's default logger makes an SB3-<date> folder there for every run)
-    env = dict(os.environ, TMPDIR=str(tmp_path)) if name == 'time_to_track' else None
+    # a temp dir of its own, which it must leave empty (a bag of the soak is 150 MB; SB3's
+    # default logger makes a folder there for every run); not for Ray (sweep_overhead),
+    # whose socket paths under it would pass the 107-character limit of a Unix socket
+    env = None if name == 'sweep_overhead' else dict(os.environ, TMPDIR=str(tmp_path))
     proc = subprocess.run([sys.executable, str(BENCH / f'{name}.py'), '--quick', *shorter],
                           capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert not list(tmp_path.glob('SB3-*'))
+    assert sorted(p.name for p in tmp_path.iterdir() if not _onnxruntime_own(p.name)) == []
     stem = name + ('.random' if 'random' in shorter else '')  # time_to_track --task random
     result = json.loads((BENCH / 'results' / f'{stem}.quick.json').read_text())
     assert result['benchmark'] == stem and result['quick'] is True
