@@ -169,6 +169,7 @@ def test_the_learner_settings_are_defined_once():
     (dict(reward_weights='{"e0": 0}'), 'e0 must be positive'),
     (dict(reward_weights='[1, 2]'), 'reward_weights must be a mapping'),
     (dict(reward_weights='{"w_heading": 1}', reward='r2'), "the 'tracking' reward's"),
+    (dict(lr_schedule='cosine'), 'lr_schedule must be one of'),
 ])
 def test_a_setting_out_of_range_is_refused_naming_it(bad, message):
     with pytest.raises(ValueError, match=message):
@@ -190,6 +191,22 @@ def test_reward_weights_change_the_training_reward_and_are_recorded():
         assert TrainSettings.from_dict(s.to_dict()) == s
         assert ('reward_weights' in s.to_dict()) == bool(text)
     assert rewards[''] < -0.5 and rewards['{"w_heading": 0, "w_heading_log": 0}'] == 0.0
+
+def test_a_linear_learning_rate_schedule_ends_at_zero_and_is_recorded_only_when_on(tmp_path):
+    """Both learning rates fall with the steps left: at the run's last step they are 0 (a
+    constant run keeps its own), and the two runs of one seed learn different actors."""
+    params = {}
+    for schedule in ('constant', 'linear'):
+        s = tiny(lr_schedule=schedule, actor_lr=2e-3, critic_lr=1e-3)
+        t = Trainer(s, tmp_path / schedule)
+        t.run()
+        lrs = t.agent.actor_optimizer.lr, t.agent.critic_optimizer.lr
+        assert lrs == ((2e-3, 1e-3) if schedule == 'constant' else (0.0, 0.0))
+        params[schedule] = torch.cat([p.flatten() for p in t.agent.actor.parameters()])
+        assert TrainSettings.from_dict(s.to_dict()) == s
+        assert ('lr_schedule' in s.to_dict()) == (schedule == 'linear')
+    assert not torch.equal(params['constant'], params['linear'])
+
 
 def test_help_documents_every_flag_and_prints_each_default_once():
     text = build_parser('omni-train', '').format_help()

@@ -36,6 +36,8 @@ from omni_sim.rewards import TrackingReward
 from .ddpg import AgentConfig
 from .residual import RESIDUALS, SATURATIONS
 
+#: how the learning rates change over a run (`TrainSettings.lr_schedule`).
+LR_SCHEDULES = ('constant', 'linear')
 PRESETS: dict[str, dict[str, Any]] = {
     'paper': {
         'hidden': (400, 300), 'gamma': 0.99, 'batch_size': 128, 'buffer_size': 1_000_000,
@@ -73,6 +75,10 @@ class TrainSettings(AgentConfig):
     """robots simulated in parallel."""
     out: str = ''
     """run folder ('': runs/<task>-<algo>-<preset>-s<seed>)."""
+    lr_schedule: str = 'constant'
+    """'constant', or 'linear': both learning rates fall in proportion to the steps left,
+    from actor_lr and critic_lr at step 0 to 0 at `steps` (the policy moves less and less
+    between the late evaluations)."""
     batch_size: int = 128
     """minibatch size."""
     buffer_size: int = 1_000_000
@@ -177,6 +183,7 @@ class TrainSettings(AgentConfig):
              'stop_metric must be rmse, reward or none'),
             (self.stop_window > 0, 'stop_window must be positive'),
             (self.threads > 0, 'threads must be positive'),
+            (self.lr_schedule in LR_SCHEDULES, f'lr_schedule must be one of {LR_SCHEDULES}'),
             (self.residual in RESIDUALS, f'residual must be one of {RESIDUALS}'),
             (self.residual_scale > 0, 'residual_scale must be positive'),
             (self.residual_saturation in SATURATIONS,
@@ -227,10 +234,11 @@ class TrainSettings(AgentConfig):
 
     def to_dict(self) -> dict[str, Any]:
         """All fields; ``trajectory`` only when given, the residual's and the CAPS terms'
-        settings only when they are on (the residual's saturation and integral zone only when
-        not their defaults), ``resample`` only with task 'random',
-        ``domain_randomization`` only when on and ``drive`` only when 'voltage', so that
-        the settings of a run without them read as they did before those fields existed."""
+        settings only when they are on (the residual's saturation and integral zone, and the
+        learning-rate schedule, only when not their defaults), ``resample`` only with task
+        'random', ``domain_randomization`` only when on and ``drive`` only when 'voltage',
+        so that the settings of a run without them read as they did before those fields
+        existed."""
         d = dataclasses.asdict(self)
         if not d['trajectory']:
             del d['trajectory']
@@ -238,7 +246,8 @@ class TrainSettings(AgentConfig):
             del d['reward_weights']
         if self.residual == 'none':
             del d['residual'], d['residual_scale']
-        for key, default in (('residual_saturation', 'clip'), ('residual_integral_zone', 0.0)):
+        for key, default in (('residual_saturation', 'clip'), ('residual_integral_zone', 0.0),
+                             ('lr_schedule', 'constant')):
             if d[key] == default:
                 del d[key]
         if self.caps_temporal == 0.0 and self.caps_spatial == 0.0:

@@ -269,6 +269,10 @@ class Trainer:
         if self.global_step < self.s.learning_starts:
             return
         self.update_debt += self.s.updates_per_step * self.s.envs
+        if self.s.lr_schedule == 'linear':  # from the step count alone: a resume continues it
+            left = max(0.0, 1.0 - self.global_step / self.s.steps)
+            self.agent.actor_optimizer.lr = self.agent.config.actor_lr * left
+            self.agent.critic_optimizer.lr = self.agent.config.critic_lr * left
         while self.update_debt >= 1.0:
             self.update_debt -= 1.0
             last = self.update_debt < 1.0  # the losses of the last update are checked
