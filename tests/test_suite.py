@@ -193,3 +193,27 @@ def test_the_acceptance_check_reads_suite_records_and_names_the_misses(capsys):
     extra = tool.unseen('pid', 0.01, 1)
     assert list(extra['rmse_m']) == ['random_900100'] and extra['passed']
     assert not tool.unseen('pid', 1e-5, 1)['passed']
+
+
+def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
+    """tools/swap_residual_base.py: the copy of the shipped general tracker (base 'pd') on a
+    'pid' base loads as a 'pid' residual with the given integral and runs it (the circle's
+    1 m start offset winds the integral up, so the copy tracks differently); a plain actor
+    is refused."""
+    from omni_ddpg_agent.policy import ActorPolicy
+    from omni_ddpg_agent.shipped import shipped_policy
+    tool = Path(__file__).resolve().parents[1] / 'tools' / 'swap_residual_base.py'
+    src, out = shipped_policy('general_ddpg'), tmp_path / 'pid.pt'
+    run = subprocess.run([sys.executable, str(tool), str(src), str(out), '--residual', 'pid',
+                          '--ki', '1', '--integral-zone', '0'], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    copy = ActorPolicy(out)
+    assert copy.residual.kind == 'pid' and copy.residual.base['ki'] == 1.0
+    task = TaskConfig(task='circle', episode_length=8.0)
+    figures = [evaluate(str(p), task)['nominal']['rmse_m'] for p in (src, out)]
+    assert figures[0] != figures[1]
+    plain = subprocess.run([sys.executable, str(tool), str(shipped_policy('circle_ddpg')),
+                            str(tmp_path / 'x.pt'), '--residual', 'pid'],
+                           capture_output=True, text=True)
+    assert plain.returncode == 2 and 'not a residual actor' in plain.stderr
+    assert not (tmp_path / 'x.pt').exists()

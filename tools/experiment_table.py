@@ -7,11 +7,13 @@ given, then PID and computed torque from the shipped suite records:
 
     python tools/experiment_table.py NAME [NAME ...]
 
-Columns: learner, residual base, CAPS weights, the best validation RMSE during training
-(median over the 5 validation references) and its step, the suite's nominal median RMSE,
-the paper circle's RMSE and the point's final error, the nominal median command TV, the
-perturbed plants' median of the mean RMSE and of the TV, the bars of
-`suite_acceptance.check` met, and the training wall time.
+Columns: learner (and its learning-rate schedule when not constant), residual base, CAPS
+weights, the tracking reward's weights that are not the defaults, the best validation RMSE
+during training (median over the 5 validation references) and its step, the suite's
+nominal median RMSE, the paper circle's RMSE, the point's final error and the waypoint
+path's RMSE (the hardest entry), the nominal median command TV, the perturbed plants'
+median of the mean RMSE and of the TV, the bars of `suite_acceptance.check` met, and the
+training wall time.
 """
 
 from __future__ import annotations
@@ -25,8 +27,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import suite_acceptance as sa  # noqa: E402
 
 RECORDS = Path(__file__).resolve().parents[1] / 'bench' / 'results' / 'issue14_experiments'
-HEAD = ('| run | learner | residual | CAPS temporal / spatial | best validation [cm] | '
-        'suite median [cm] | circle [cm] | point final [cm] | TV | perturbed median [cm] | '
+HEAD = ('| run | learner | residual | CAPS temporal / spatial | reward weights | '
+        'best validation [cm] | '
+        'suite median [cm] | circle [cm] | point final [cm] | waypoints [cm] | TV | '
+        'perturbed median [cm] | '
         'perturbed TV | bars met | wall [min] |')
 
 
@@ -37,6 +41,7 @@ def _figures(entries: dict) -> list[str]:
     return [f"{100 * med(m['rmse_m'] for m in nominal):.2f}",
             f"{100 * entries['circle']['nominal']['rmse_m']:.2f}",
             f"{100 * entries['point']['nominal']['final_error_m']:.2f}",
+            f"{100 * entries['waypoints']['nominal']['rmse_m']:.2f}",
             f"{med(m['command_tv_per_s'] for m in nominal):.0f}",
             f"{100 * med(m['rmse_m'] for m in pert):.2f}",
             f"{med(m['command_tv_per_s'] for m in pert):.0f}"]
@@ -63,13 +68,19 @@ def rows(names: list[str]) -> list[str]:
             residual += f", at most {st['residual_scale']:g} of the bound"
         if st.get('residual_saturation', 'clip') != 'clip':
             residual += f", saturation {st['residual_saturation']}"
-        cells = [f'`{name}`', st['algo'].upper(), residual, caps,
+        learner = st['algo'].upper()
+        if st.get('lr_schedule', 'constant') != 'constant':
+            learner += f", learning rates {st['lr_schedule']}"
+        weights = json.loads(st['reward_weights']) if st.get('reward_weights') else {}
+        reward = ', '.join(f'{k} {v:g}' for k, v in weights.items()) or 'defaults'
+        cells = [f'`{name}`', learner, residual, caps, reward,
                  f"{100 * best['rmse_m']:.2f} at {best['step'] // 1000}k", *_figures(entries),
                  f'{met}/6', f"{sm['wall_time_s'] / 60:.0f}"]
         out.append('| ' + ' | '.join(cells) + ' |')
     for label, entries in (('PID', pid), ('computed torque', ct)):
         met = sum(b['passed'] for b in sa.check(entries, pid, ct))
-        out.append('| ' + ' | '.join([label, '', '', '', '', *_figures(entries), f'{met}/6', ''])
+        out.append('| ' + ' | '.join([label, '', '', '', '', '', *_figures(entries), f'{met}/6',
+                                      ''])
                    + ' |')
     return out
 

@@ -48,7 +48,7 @@ declare -A CMD=(
   [point_ddpg_voltage_paper_obs_reward]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --seed 0 --steps 300000 --max-minutes 8'
   [circle_ddpg_voltage_paper_full]='--task circle --drive voltage --observation paper --reward r2 --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_voltage_paper_full]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
-  [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --algo ddpg --seed 0 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
+  [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --seed 0 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
 )
 eval_only=0 suite=0
 if [ "${1:-}" = --eval-only ]; then eval_only=1; shift; fi
