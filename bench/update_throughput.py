@@ -73,8 +73,8 @@ def sb3(algo: str, hidden: tuple[int, ...], n: int) -> float | None:
     model = cls('MlpPolicy', env, policy_kwargs={'net_arch': list(hidden)}, batch_size=BATCH,
                 learning_rate=1e-3, gamma=0.99, tau=0.005, learning_starts=0, seed=0,
                 device='cpu', verbose=0, buffer_size=20_000)
-    from stable_baselines3.common.logger import configure
-    model.set_logger(configure(None, []))
+    from stable_baselines3.common.logger import Logger
+    model.set_logger(Logger(folder=None, output_formats=[]))  # configure() makes a folder
     rng = np.random.default_rng(0)
     for _ in range(2_000):
         o = rng.normal(size=(1, OBS)).astype(np.float32)

@@ -24,10 +24,12 @@ def _case(name: str, keys: tuple[str, ...], *shorter: str, slow: bool = False):
                         marks=[pytest.mark.slow] if slow else [])
 
 
-def _onnxruntime_own(name: str) -> bool:
-    """The files onnxruntime (1.30) itself writes to the temp dir once per process: a
-    ``.ses`` record and an empty ``mat-debug-<pid>.log``."""
-    return name == '.ses' or (name.startswith('mat-debug-') and name.endswith('.log'))
+def _libraries_own(name: str) -> bool:
+    """What the libraries themselves keep in the temp dir: onnxruntime (1.30) a ``.ses``
+    record and an empty ``mat-debug-<pid>.log`` per process, torch its compile cache
+    ``torchinductor_<user>`` (one per user, reused by the next run)."""
+    return name == '.ses' or (name.startswith('mat-debug-') and name.endswith('.log')) \
+        or name.startswith('torchinductor_')
 
 
 @pytest.mark.parametrize('name, keys, shorter', [
@@ -57,7 +59,7 @@ def test_benchmark_quick_run_writes_its_json(name, keys, shorter, tmp_path):
     proc = subprocess.run([sys.executable, str(BENCH / f'{name}.py'), '--quick', *shorter],
                           capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert sorted(p.name for p in tmp_path.iterdir() if not _onnxruntime_own(p.name)) == []
+    assert sorted(p.name for p in tmp_path.iterdir() if not _libraries_own(p.name)) == []
     stem = name + ('.random' if 'random' in shorter else '')  # time_to_track --task random
     result = json.loads((BENCH / 'results' / f'{stem}.quick.json').read_text())
     assert result['benchmark'] == stem and result['quick'] is True
