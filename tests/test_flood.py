@@ -34,7 +34,7 @@ at least 45 ``/odom`` a second, no ``/odom`` holds
 a non-finite value, and the node's counts add up: every message it received was accepted
 or rejected for a reason (``oversize``: over ``max_input_bytes``, refused before
 conversion), the rest of what was sent was dropped by the keep-last queue. `make test`
-floods for 20 s, `make test-slow` for 60 s, `make soak` for 10 minutes
+floods sim_node for 20 s, `make test-slow` every node for 60 s, `make soak` for 10 minutes
 (``bench/results/flood.json``); ``pytest -s`` prints the figures as JSON.
 """
 
@@ -109,10 +109,9 @@ def check_node(result: dict) -> None:
         assert node['nonfinite_commands'] <= node['commands']
 
 
+@pytest.mark.slow  # 60 s each; make test floods sim_node (above), to keep it near 10 minutes
 @pytest.mark.parametrize('target, seconds, warmup', [
-    ('reference', 16.0, 8.0), ('agent', 16.0, 8.0), ('recorder', 12.0, 4.0),
-    *(pytest.param(t, 60.0, 10.0, marks=pytest.mark.slow, id=f'{t}-60s')
-      for t in ('reference', 'agent', 'recorder'))])
+    pytest.param(t, 60.0, 10.0, id=f'{t}-60s') for t in ('reference', 'agent', 'recorder')])
 def test_every_node_with_graph_input_stays_bounded_under_a_hostile_flood(target, seconds,
                                                                         warmup):
     """reference_node (``odom``, ``~/path``), agent_node (``odom``, ``reference``) and
