@@ -217,3 +217,8 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
                            capture_output=True, text=True)
     assert plain.returncode == 2 and 'not a residual actor' in plain.stderr
     assert not (tmp_path / 'x.pt').exists()
+    bad = subprocess.run([sys.executable, str(tool), str(src), str(tmp_path / 'x.pt'),
+                          '--residual', 'pid', '--integral-zone', '-1'],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and 'integral_zone' in bad.stderr and 'Traceback' not in \
+        bad.stderr

@@ -16,29 +16,34 @@ from pathlib import Path
 
 from omni_ddpg_agent.actor_file import check_record
 from omni_ddpg_agent.policy import atomic_save, safe_load
-from omni_ddpg_agent.residual import RESIDUALS
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('actor', type=Path, help='a residual actor, .pt')
     ap.add_argument('out', type=Path, help='the copy, .pt')
-    ap.add_argument('--residual', choices=[r for r in RESIDUALS if r != 'none'],
-                    required=True)
-    ap.add_argument('--ki', type=float, help='integral gain, 1/s^2 (default: unchanged)')
+    ap.add_argument('--residual', choices=('pid', 'pd'), required=True,
+                    help="the new base ('pd': the integral gain is 0)")
+    ap.add_argument('--ki', type=float, help="integral gain of 'pid', 1/s^2 (default: "
+                    'unchanged)')
     ap.add_argument('--integral-zone', type=float, help='m (default: unchanged)')
     args = ap.parse_args(argv)
-    record = safe_load(args.actor)
-    check_record(args.actor, record)
-    if record.get('residual', 'none') == 'none':
-        print(f'{args.actor}: not a residual actor', file=sys.stderr)
+    try:
+        record = safe_load(args.actor)
+        check_record(args.actor, record)
+        if record.get('residual', 'none') == 'none':
+            raise ValueError(f'{args.actor}: not a residual actor')
+        base = dict(record['residual_base'])
+        for key, value in (('ki', args.ki), ('integral_zone', args.integral_zone)):
+            if value is not None:
+                base[key] = value
+        if args.residual == 'pd':
+            base['ki'] = 0.0
+        out = {**record, 'residual': args.residual, 'residual_base': base}
+        check_record(args.out, out)  # the new combination is a valid one
+    except (OSError, ValueError) as e:  # PolicyFileError is a ValueError
+        print(f'swap_residual_base: {e}', file=sys.stderr)
         return 2
-    base = dict(record['residual_base'])
-    for key, value in (('ki', args.ki), ('integral_zone', args.integral_zone)):
-        if value is not None:
-            base[key] = value
-    out = {**record, 'residual': args.residual, 'residual_base': base}
-    check_record(args.out, out)  # the new combination is a valid one
     args.out.parent.mkdir(parents=True, exist_ok=True)
     atomic_save(out, args.out)
     print(f'wrote {args.out}: residual {args.residual}, base {base}')
