@@ -21,10 +21,16 @@ from __future__ import annotations
 import json
 import statistics
 import sys
+from dataclasses import fields
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import suite_acceptance as sa  # noqa: E402
+
+from omni_ddpg_agent.settings import TrainSettings  # noqa: E402
+from omni_sim.rewards import TrackingReward  # noqa: E402
+
+DEFAULT_WEIGHTS = TrackingReward()
 
 RECORDS = Path(__file__).resolve().parents[1] / 'bench' / 'results' / 'issue14_experiments'
 HEAD = ('| run | learner | residual | CAPS temporal / spatial | reward weights | '
@@ -71,8 +77,11 @@ def rows(names: list[str]) -> list[str]:
         learner = st['algo'].upper()
         if st.get('lr_schedule', 'constant') != 'constant':
             learner += f", learning rates {st['lr_schedule']}"
-        weights = json.loads(st['reward_weights']) if st.get('reward_weights') else {}
-        reward = ', '.join(f'{k} {v:g}' for k, v in weights.items()) or 'defaults'
+        # the weights as omni-train reads them (JSON or YAML), those not the defaults
+        weights = TrainSettings.from_dict(st).tracking_reward()
+        reward = ', '.join(f'{f.name} {getattr(weights, f.name):g}' for f in fields(weights)
+                           if getattr(weights, f.name) != getattr(DEFAULT_WEIGHTS, f.name))
+        reward = reward or 'defaults'
         cells = [f'`{name}`', learner, residual, caps, reward,
                  f"{100 * best['rmse_m']:.2f} at {best['step'] // 1000}k", *_figures(entries),
                  f'{met}/6', f"{sm['wall_time_s'] / 60:.0f}"]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from omni_ddpg_agent.actor_file import check_record
@@ -30,17 +31,17 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         record = safe_load(args.actor)
-        check_record(args.actor, record)
-        if record.get('residual', 'none') == 'none':
+        residual = check_record(args.actor, record)
+        if residual.kind == 'none':
             raise ValueError(f'{args.actor}: not a residual actor')
-        base = dict(record['residual_base'])
+        base = dict(residual.base)
         for key, value in (('ki', args.ki), ('integral_zone', args.integral_zone)):
             if value is not None:
                 base[key] = value
         if args.residual == 'pd':
             base['ki'] = 0.0
-        out = {**record, 'residual': args.residual, 'residual_base': base}
-        check_record(args.out, out)  # the new combination is a valid one
+        # Residual checks the new combination; its meta() is what an actor file records
+        out = {**record, **replace(residual, kind=args.residual, base=base).meta()}
     except (OSError, ValueError) as e:  # PolicyFileError is a ValueError
         print(f'swap_residual_base: {e}', file=sys.stderr)
         return 2
