@@ -3,6 +3,7 @@ smoothness terms in the actor loss."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -10,13 +11,14 @@ import pytest
 import torch
 from train_helpers import tiny
 
+from omni_ddpg_agent import suite
 from omni_ddpg_agent.control import Tracker, actor_tracker, batched
 from omni_ddpg_agent.controllers import WorldPID
 from omni_ddpg_agent.ddpg import Actor, Agent, AgentConfig, ReplayBuffer
 from omni_ddpg_agent.evaluate import evaluate
 from omni_ddpg_agent.policy import ActorPolicy, PolicyFileError, export_actor
 from omni_ddpg_agent.residual import Residual, ResidualVecEnv
-from omni_ddpg_agent.rollout import rollout
+from omni_ddpg_agent.rollout import PolicyController, rollout
 from omni_ddpg_agent.settings import TrainSettings
 from omni_ddpg_agent.train import Trainer
 from omni_ddpg_agent.train import main as train_main
@@ -241,6 +243,67 @@ def test_the_integral_zone_keeps_a_start_offset_out_of_the_integral():
         TrainSettings(residual='pd', residual_integral_zone=0.05)
     with pytest.raises(ValueError, match='>= 0'):
         Residual('pid', 0.25, {**pid.base, 'integral_zone': -1.0})
+
+def test_the_robot_frame_integral_cancels_an_offset_that_turns_with_the_robot():
+    """On the suite's fast circle (heading along the tangent) a constant residual, a steady
+    push fixed in the robot frame, leaves the 'pd' base a steady offset; a world-frame
+    integral (ki 20) only shrinks it, since the offset turns once a lap in the world; the
+    robot-frame one (ki_body 20) cancels it."""
+    task = dataclasses.replace(
+        next(e for e in suite.entries() if e.name == 'circle_fast').config(), episode_length=12.0)
+    push = np.array([0.02, -0.02, 0.0])  # zero mean over the wheels: a pure translation
+    final = {}
+    for name, gains in (('pd', {'ki': 0.0}), ('world', {'ki': 20.0, 'integral_zone': 0.01}),
+                        ('body', {'ki': 0.0, 'ki_body': 20.0, 'integral_zone': 0.01})):
+        controller = PolicyController(lambda obs: push, 40.0, base=WorldPID(**gains),
+                                      residual_scale=0.25)
+        final[name] = rollout(controller, task, settle=6.0)['metrics']['final_error_m']
+    assert final['pd'] > 5e-4  # the push is felt: about a millimetre
+    assert final['world'] > 0.1 * final['pd']
+    assert final['body'] < 1e-3 * final['pd']
+
+
+def test_the_robot_frame_integral_integrates_the_rotated_error_and_is_recorded():
+    """ki_body integrates R(phi)^T e per robot, is cleared per robot, is restored from a
+    state dict (one from before it: 0) and reads from an actor record (older: 0); 'pd'
+    and 'feedforward' refuse it, and omni-train's settings keep it for 'pid' only."""
+    pid = WorldPID(ki=0.0, ki_body=2.0, integral_zone=0.05)
+    state = np.array([[0.0, 0.0, np.pi / 2, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]])
+    pose = np.array([[0.01, 0.0, np.pi / 2], [0.01, 0.0, 0.0]])
+    out = pid(state, pose, np.zeros((2, 3)))
+    # 1 cm along world x is, in the frame of a robot facing +y, 1 cm to its right (-y)
+    np.testing.assert_allclose(pid._integral_body, [[0.0, -0.01 * 0.02], [0.01 * 0.02, 0.0]],
+                               atol=1e-15)
+    body = [[4.0 * 0.0 + 2.0 * 0.0, 4.0 * -0.01 + 2.0 * -0.01 * 0.02, 0.0],
+            [4.0 * 0.01 + 2.0 * 0.01 * 0.02, 0.0, 0.0]]
+    np.testing.assert_allclose(out, np.array(body) @ pid._J.T, rtol=1e-12, atol=1e-15)
+    saved = pid.state_dict()
+    pid.reset(np.array([True, False]))
+    np.testing.assert_allclose(pid._integral_body, [[0.0, 0.0], [0.01 * 0.02, 0.0]], atol=1e-15)
+    pid.load_state_dict(saved)
+    np.testing.assert_allclose(pid._integral_body[0], [0.0, -0.01 * 0.02], atol=1e-15)
+    pid.load_state_dict({k: v for k, v in saved.items() if k != 'integral_body'})
+    assert not np.any(pid._integral_body)
+    kb = Residual.for_robot('pid', 0.25, 0.02, 40.0, integral_zone=0.01, ki=0.0, ki_body=20.0)
+    assert kb.base['ki'] == 0.0 and kb.base['ki_body'] == 20.0
+    assert Residual.from_meta({**kb.meta(), **META}).make_base().ki_body == 20.0
+    old = {k: v for k, v in Residual.for_robot('pid', 0.25, 0.02, 40.0).base.items()
+           if k != 'ki_body'}
+    assert Residual('pid', 0.25, old).base['ki_body'] == 0.0
+    with pytest.raises(ValueError, match='no integral'):
+        Residual('pd', 0.25, {**kb.base, 'ki': 0.0})
+    with pytest.raises(ValueError, match='no feedback'):
+        Residual('feedforward', 0.25, {**kb.base, 'kp': 0.0, 'kp_phi': 0.0})
+    with pytest.raises(ValueError, match="'pid' base's"):
+        Residual.for_robot('pd', 0.25, 0.02, 40.0, ki_body=20.0)
+    with pytest.raises(ValueError, match="residual_ki_body is the 'pid' base's"):
+        TrainSettings(residual='pd', residual_ki_body=20.0)
+    with pytest.raises(ValueError, match="residual_ki is the 'pid' base's"):
+        TrainSettings(residual='pd', residual_ki=0.0)
+    s = TrainSettings(residual='pid', residual_ki=0.0, residual_ki_body=20.0)
+    assert TrainSettings.from_dict(s.to_dict()) == s
+    assert {'residual_ki', 'residual_ki_body'}.isdisjoint(TrainSettings(residual='pid').to_dict())
+
 
 def test_a_residual_run_with_caps_resumes_exactly(tmp_path):
     kw = dict(residual='pid', caps_temporal=0.1, caps_spatial=0.1, noise='ou')

@@ -156,6 +156,31 @@ def test_suite_cli_errors_are_clear(tmp_path):
     assert 'Traceback' not in proc.stderr
 
 
+def test_base_only_runs_the_residual_actors_base_alone(tmp_path):
+    """omni-eval --base-only: the shipped general tracker's base with the gains its file
+    records and no actor, which is the WorldPID rollout of those gains (not the tracker's
+    figure); marked in the record and the table; refused, with the reason, for a
+    classical controller and for an actor that is the whole command."""
+    from omni_ddpg_agent.policy import ActorPolicy
+    general = POLICIES / 'general_ddpg.pt'
+    proc = _eval_cli('--suite', '--policy', 'general', '--base-only', '--entries', 'circle',
+                     '--out', str(tmp_path / 'base'))
+    assert proc.returncode == 0, proc.stderr
+    record = json.loads((tmp_path / 'base' / 'suite.json').read_text())
+    assert record['base_only'] is True
+    assert 'its base controller alone' in (tmp_path / 'base' / 'suite.md').read_text()
+    base = WorldPID(**ActorPolicy(general).residual.base)
+    expected = rollout(base, suite.entries(['circle'])[0].config())['metrics']['rmse_m']
+    assert record['entries'][0]['nominal']['rmse_m'] == pytest.approx(expected, rel=1e-12)
+    tracker = evaluate(str(general), TaskConfig(task='circle'))['nominal']['rmse_m']
+    assert abs(tracker - expected) > 1e-4
+    assert 'base_only' not in suite.run_suite('pid', ['point'])
+    for policy, why in (('pid', "needs a residual actor file, not 'pid'"),
+                        (str(POLICIES / 'circle_ddpg.pt'), "residual 'none'")):
+        bad = _eval_cli('--policy', policy, '--base-only', '--task', 'point')
+        assert bad.returncode == 2 and why in bad.stderr and 'Traceback' not in bad.stderr
+
+
 def test_an_actor_of_another_observation_is_a_marked_row(tmp_path):
     from omni_ddpg_agent.ddpg import Actor
     from omni_ddpg_agent.policy import export_actor
@@ -209,6 +234,16 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
     assert run.returncode == 0, run.stderr
     copy = ActorPolicy(out)
     assert copy.residual.kind == 'pid' and copy.residual.base['ki'] == 1.0
+    body = subprocess.run([sys.executable, str(tool), str(src), str(tmp_path / 'body.pt'),
+                           '--residual', 'pid', '--ki', '0', '--ki-body', '20',
+                           '--integral-zone', '0.01'], capture_output=True, text=True)
+    assert body.returncode == 0, body.stderr
+    assert ActorPolicy(tmp_path / 'body.pt').residual.base['ki_body'] == 20.0
+    back = subprocess.run([sys.executable, str(tool), str(tmp_path / 'body.pt'),
+                           str(tmp_path / 'pd.pt'), '--residual', 'pd', '--integral-zone', '0'],
+                          capture_output=True, text=True)
+    assert back.returncode == 0, back.stderr
+    assert ActorPolicy(tmp_path / 'pd.pt').residual == ActorPolicy(src).residual
     task = TaskConfig(task='circle', episode_length=8.0)
     figures = [evaluate(str(p), task)['nominal']['rmse_m'] for p in (src, out)]
     assert figures[0] != figures[1]

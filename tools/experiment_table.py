@@ -7,6 +7,13 @@ given, then PID and computed torque from the shipped suite records:
 
     python tools/experiment_table.py NAME [NAME ...]
 
+A folder ``NAME-base`` with only a ``suite.json`` (``omni-eval --suite --robust
+--base-only`` of experiment NAME's actor) is the row of NAME's base controller alone,
+without the learned residual. A folder with a ``swap.json`` beside its ``suite.json`` is
+an evaluation-only row: experiment ``actor_of``'s actor on the residual base that
+``base`` gives (omni-train's ``residual*`` settings; made by
+``tools/swap_residual_base.py``, whose command is ``command``).
+
 Columns: learner (and its learning-rate schedule when not constant), residual base, CAPS
 weights, the tracking reward's weights that are not the defaults, the best validation RMSE
 during training (median over the 5 validation references) and its step, the suite's
@@ -59,15 +66,27 @@ def rows(names: list[str]) -> list[str]:
     out = [HEAD, '|---' * (HEAD.count('|') - 1) + '|']
     for name in names:
         folder = RECORDS / name
-        st = json.loads((folder / 'settings.json').read_text())
-        sm = json.loads((folder / 'summary.json').read_text())
+        base_only = name.endswith('-base') and not (folder / 'settings.json').exists()
+        swap = json.loads((folder / 'swap.json').read_text()) \
+            if (folder / 'swap.json').exists() else None
+        # NAME-base: the base controller of experiment NAME alone (omni-eval --base-only);
+        # a folder with swap.json: experiment actor_of's actor on another base
+        run = RECORDS / name[:-len('-base')] if base_only else folder
+        if swap:
+            run = RECORDS / swap['actor_of']
+        st = json.loads((run / 'settings.json').read_text())
+        if swap:
+            st.update(swap['base'])
         entries = sa._entries(folder / 'suite.json')
         met = sum(b['passed'] for b in sa.check(entries, pid, ct))
-        best = sm['best_eval']
         caps = f"{st['caps_temporal']:g} / {st['caps_spatial']:g}"
         if st['caps_spatial']:
             caps += f" (sigma {st['caps_sigma']:g})"
         residual = st.get('residual', 'none')
+        if 'residual_ki' in st:  # recorded only when not the 'pid' controller's 1
+            residual += f", ki {st['residual_ki']:g}"
+        if st.get('residual_ki_body'):
+            residual += f", robot-frame ki {st['residual_ki_body']:g}"
         if st.get('residual_integral_zone'):
             residual += f", integral within {100 * st['residual_integral_zone']:g} cm"
         if residual != 'none' and st.get('residual_scale', 0.25) != 0.25:
@@ -82,9 +101,18 @@ def rows(names: list[str]) -> list[str]:
         reward = ', '.join(f'{f.name} {getattr(weights, f.name):g}' for f in fields(weights)
                            if getattr(weights, f.name) != getattr(DEFAULT_WEIGHTS, f.name))
         reward = reward or 'defaults'
-        cells = [f'`{name}`', learner, residual, caps, reward,
-                 f"{100 * best['rmse_m']:.2f} at {best['step'] // 1000}k", *_figures(entries),
-                 f'{met}/6', f"{sm['wall_time_s'] / 60:.0f}"]
+        if base_only:
+            cells = [f'`{name}`', 'none: the base alone', residual, '', '', '',
+                     *_figures(entries), f'{met}/6', '']
+        elif swap:
+            cells = [f'`{name}`', f"{learner}: `{swap['actor_of']}`'s actor, not retrained",
+                     residual, caps, reward, '', *_figures(entries), f'{met}/6', '']
+        else:
+            sm = json.loads((folder / 'summary.json').read_text())
+            best = sm['best_eval']
+            cells = [f'`{name}`', learner, residual, caps, reward,
+                     f"{100 * best['rmse_m']:.2f} at {best['step'] // 1000}k",
+                     *_figures(entries), f'{met}/6', f"{sm['wall_time_s'] / 60:.0f}"]
         out.append('| ' + ' | '.join(cells) + ' |')
     for label, entries in (('PID', pid), ('computed torque', ct)):
         met = sum(b['passed'] for b in sa.check(entries, pid, ct))

@@ -76,12 +76,13 @@ def check(learned: dict, pid: dict, ct: dict) -> list[dict[str, Any]]:
     return bars
 
 
-def unseen(policy: str, median: float, n: int) -> dict[str, Any]:
-    """``policy`` on ``n`` unseen random references: each RMSE, and how many are within
-    1.5x of ``median`` (the suite's nominal median RMSE, m)."""
+def unseen(policy: str, median: float, n: int, base_only: bool = False) -> dict[str, Any]:
+    """``policy`` (with ``base_only``, its base controller alone) on ``n`` unseen random
+    references: each RMSE, and how many are within 1.5x of ``median`` (the suite's nominal
+    median RMSE, m)."""
     from omni_ddpg_agent import suite
     chosen = [suite.random_entry(UNSEEN_SEED_START + i) for i in range(n)]
-    result = suite.run_suite(policy, chosen)
+    result = suite.run_suite(policy, chosen, base_only=base_only)
     rmse = {e['name']: e['nominal']['rmse_m'] for e in result['entries'] if e['status'] == 'ok'}
     within = [k for k, v in rmse.items() if v <= 1.5 * median]
     return {'bar': 'unseen random references within 1.5x of the suite median',
@@ -102,9 +103,10 @@ def main(argv: list[str] | None = None) -> int:
         learned = _entries(args.record)
         bars = check(learned, _entries(args.pid), _entries(args.ct))
         if args.unseen > 0:
-            policy = json.loads(args.record.read_text())['policy']
+            record = json.loads(args.record.read_text())
             median = statistics.median(e['nominal']['rmse_m'] for e in learned.values())
-            extra = unseen(policy, median, args.unseen)
+            extra = unseen(record['policy'], median, args.unseen,
+                           record.get('base_only', False))
     except (OSError, ValueError, KeyError) as err:
         print(f'suite_acceptance: error: {err}', file=sys.stderr)
         return 2

@@ -24,9 +24,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('actor', type=Path, help='a residual actor, .pt')
     ap.add_argument('out', type=Path, help='the copy, .pt')
     ap.add_argument('--residual', choices=('pid', 'pd'), required=True,
-                    help="the new base ('pd': the integral gain is 0)")
+                    help="the new base ('pd': the integral gains are 0)")
     ap.add_argument('--ki', type=float, help="integral gain of 'pid', 1/s^2 (default: "
                     'unchanged)')
+    ap.add_argument('--ki-body', type=float, help="robot-frame integral gain of 'pid', "
+                    '1/s^2 (default: unchanged)')
     ap.add_argument('--integral-zone', type=float, help='m (default: unchanged)')
     args = ap.parse_args(argv)
     try:
@@ -35,11 +37,12 @@ def main(argv: list[str] | None = None) -> int:
         if residual.kind == 'none':
             raise ValueError(f'{args.actor}: not a residual actor')
         base = dict(residual.base)
-        for key, value in (('ki', args.ki), ('integral_zone', args.integral_zone)):
+        for key, value in (('ki', args.ki), ('ki_body', args.ki_body),
+                           ('integral_zone', args.integral_zone)):
             if value is not None:
                 base[key] = value
         if args.residual == 'pd':
-            base['ki'] = 0.0
+            base['ki'] = base['ki_body'] = 0.0
         # Residual checks the new combination; its meta() is what an actor file records
         out = {**record, **replace(residual, kind=args.residual, base=base).meta()}
     except (OSError, ValueError) as e:  # PolicyFileError is a ValueError

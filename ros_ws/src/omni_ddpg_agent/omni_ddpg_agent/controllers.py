@@ -29,7 +29,8 @@ class WorldPID:
     """World-frame PID on position with velocity feedforward, then inverse kinematics.
 
     ``v_world = v_ref + kp e + ki int(e) + kd de/dt``, ``omega = omega_ref + kp_phi e_phi``,
-    rotated into the robot frame and turned into wheel speeds with eqs. 13-15, then
+    rotated into the robot frame (plus ``ki_body int(R^T e)``, an integral in the robot
+    frame, 0 by default) and turned into wheel speeds with eqs. 13-15, then
     clipped to ``wheel_speed_max``: what a ROS user would put in front of the robot.
 
     One robot (``state`` of shape (6,)) or N at once (``(N, 6)``, the references
@@ -42,9 +43,15 @@ class WorldPID:
         gain (on the error), dimensionless. :param kp_phi: heading gain, 1/s.
     :param dt: control period, s (for the integral and derivative).
     :param wheel_speed_max: command bound, rad/s.
-    :param integral_zone: m; the integral grows only while the position error is at most
-        this (conditional integration: a large start offset does not wind it up); 0:
+    :param integral_zone: m; the integrals grow only while the position error is at most
+        this (conditional integration: a large start offset does not wind them up); 0:
         always.
+    :param ki_body: integral gain in the robot frame, 1/s^2: the error rotated into the
+        robot's frame by its measured heading is integrated, and ``ki_body`` times that
+        integral is added to the robot-frame velocity. It cancels a steady offset that
+        turns with the robot (on a circle driven with the heading along its tangent, a
+        lag is fixed in the robot frame and turns in the world), which the world-frame
+        ``ki`` integrates to zero over each lap instead of cancelling.
     """
 
     kp: float = 4.0
@@ -54,6 +61,7 @@ class WorldPID:
     dt: float = 0.02
     wheel_speed_max: float = 40.0
     integral_zone: float = 0.0
+    ki_body: float = 0.0
     params: RobotParams = field(default_factory=RobotParams)
 
     drive_mode = 'velocity'
@@ -72,22 +80,29 @@ class WorldPID:
         those where the boolean ``mask`` ``(N,)`` is true."""
         if mask is None:
             self._integral: np.ndarray | float = 0.0
+            self._integral_body: np.ndarray | float = 0.0
             self._prev_error: np.ndarray | None = None
             return
         if self._prev_error is None:  # no step since the last reset: nothing to clear
             return
         self._integral = np.array(self._integral, dtype=float)
         self._integral[mask] = 0.0
+        self._integral_body = np.array(self._integral_body, dtype=float)
+        self._integral_body[mask] = 0.0
         self._prev_error[mask] = np.nan  # no previous error: no derivative on the next step
 
     def state_dict(self) -> dict[str, np.ndarray | float | None]:
         """The controller's memory (a resumed training run continues it exactly)."""
         return {'integral': np.copy(self._integral),
+                'integral_body': np.copy(self._integral_body),
                 'prev_error': None if self._prev_error is None else self._prev_error.copy()}
 
     def load_state_dict(self, state: dict) -> None:
-        integral = np.asarray(state['integral'], dtype=float)
-        self._integral = float(integral) if integral.ndim == 0 else integral.copy()
+        """What `state_dict` gave (one from before ``ki_body``, without ``integral_body``:
+        that integral at 0)."""
+        for key in ('integral', 'integral_body'):
+            value = np.asarray(state.get(key, 0.0), dtype=float)
+            setattr(self, '_' + key, float(value) if value.ndim == 0 else value.copy())
         prev = state['prev_error']
         self._prev_error = None if prev is None else np.array(prev, dtype=float)
 
@@ -99,11 +114,17 @@ class WorldPID:
         state = np.asarray(state, dtype=float)
         e = np.asarray(ref_pose, dtype=float)[..., :2] - state[..., :2]
         ephi = wrap_angle(np.asarray(ref_pose)[..., 2] - state[..., 2])
+        phi = state[..., 2]
+        c, s = np.cos(phi), np.sin(phi)
+        e_body = np.stack([c * e[..., 0] + s * e[..., 1], -s * e[..., 0] + c * e[..., 1]],
+                          axis=-1)
         if self.integral_zone > 0.0:
-            inside = np.hypot(e[..., 0], e[..., 1]) <= self.integral_zone
-            self._integral = self._integral + np.where(inside[..., None], e, 0.0) * self.dt
+            inside = (np.hypot(e[..., 0], e[..., 1]) <= self.integral_zone)[..., None]
+            self._integral = self._integral + np.where(inside, e, 0.0) * self.dt
+            self._integral_body = self._integral_body + np.where(inside, e_body, 0.0) * self.dt
         else:
             self._integral = self._integral + e * self.dt
+            self._integral_body = self._integral_body + e_body * self.dt
         if self._prev_error is None:
             de = np.zeros_like(e)
         else:  # NaN: a robot reset since (reset(mask))
@@ -113,10 +134,9 @@ class WorldPID:
         v = np.asarray(ref_vel, dtype=float)[..., :2] + self.kp * e + self.ki * self._integral \
             + self.kd * de
         om = np.asarray(ref_vel, dtype=float)[..., 2] + self.kp_phi * ephi
-        phi = state[..., 2]
-        c, s = np.cos(phi), np.sin(phi)
-        body = np.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1], om],
-                        axis=-1)
+        body_integral = self.ki_body * self._integral_body
+        body = np.stack([c * v[..., 0] + s * v[..., 1] + body_integral[..., 0],
+                         -s * v[..., 0] + c * v[..., 1] + body_integral[..., 1], om], axis=-1)
         return np.clip(body @ self._J.T, -self.wheel_speed_max, self.wheel_speed_max)
 
 

@@ -6,6 +6,7 @@
     omni-eval --policy computed-torque --task circle --robust
     omni-eval --policy circle_ddpg_voltage.pt --drive voltage   (refused for another drive)
     omni-eval --suite --policy pid --robust --out runs/suite-pid [--entries circle,figure8]
+    omni-eval --suite --policy general --base-only --robust   (the residual's base alone)
 
 Metrics (after ``--settle`` s): position RMSE, maximum and final error, heading RMSE,
 control effort (RMS and maximum command, in the drive's units: rad/s for wheel speeds,
@@ -24,6 +25,10 @@ kernels on every x86-64 CPU and the figures are the same everywhere; the shipped
 ``--suite`` runs the evaluation suite (`omni_ddpg_agent.suite`: the paper's two tasks and
 the references a user tests a tracker on) instead of one task, and writes ``suite.md``,
 ``suite.json`` and ``suite.png`` into ``--out`` (a folder there).
+
+``--base-only`` evaluates a residual actor's base controller alone, with the gains its file
+records and the actor's action taken as 0: the ablation that says what the learned part
+adds to the classical controller it corrects.
 """
 
 from __future__ import annotations
@@ -48,14 +53,23 @@ from .rollout import Plant, rollout
 from .shipped import resolve
 
 
-def make_controller(policy: str, task: TaskConfig) -> tuple[Any, str, TaskConfig]:
+def make_controller(policy: str, task: TaskConfig,
+                    base_only: bool = False) -> tuple[Any, str, TaskConfig]:
     """(controller, drive mode, task) for a policy name or an actor file (only a ``.pt``
-    actor imports torch; a ``.onnx`` one runs on onnxruntime)."""
+    actor imports torch; a ``.onnx`` one runs on onnxruntime); with ``base_only``, a
+    residual actor's base controller alone (`PolicyFileError` for any other policy)."""
     if policy in CLASSICAL:
+        if base_only:
+            raise PolicyFileError(f'--base-only needs a residual actor file, not {policy!r}')
         ctrl = make_classical(policy)
         return ctrl, ctrl.drive_mode, task
     actor = load_actor(policy)
     task = dataclasses.replace(task, observation=actor.observation)
+    if base_only:
+        if actor.residual.kind == 'none':
+            raise PolicyFileError(f'{policy}: --base-only needs a residual actor, but this '
+                                  "one's action is the whole command (residual 'none')")
+        return actor.residual.make_base(), actor.meta.get('drive_mode', 'velocity'), task
     return actor.controller(), actor.meta.get('drive_mode', 'velocity'), task
 
 
@@ -81,33 +95,38 @@ def check_drive(policy: str, drive: str | None) -> str:
 
 def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = False,
              perturb: float = 0.2, odom_noise: float = 0.002, runs: int = 5,
-             seed: int = 0) -> dict[str, Any]:
-    """Deterministic rollouts of ``policy`` (nominal, and perturbed plants if ``robust``).
+             seed: int = 0, base_only: bool = False) -> dict[str, Any]:
+    """Deterministic rollouts of ``policy`` (nominal, and perturbed plants if ``robust``;
+    with ``base_only`` of a residual actor's base controller alone).
 
     The actor runs on one torch thread (an ONNX actor on one onnxruntime thread), as in
     omni-train's evaluations: with more, the matrix products may sum in another order,
     and a closed loop at millimetre errors carries that into the last digits of the
     figures, so they would depend on the machine's core count."""
     if policy in CLASSICAL or is_onnx(policy):  # no torch (onnxruntime runs on one thread)
-        return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed)
+        return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed,
+                         base_only)
     import torch
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed)
+        return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed,
+                         base_only)
     finally:
         torch.set_num_threads(threads)
 
 
 def _evaluate(policy: str, task: TaskConfig, settle: float, robust: bool, perturb: float,
-              odom_noise: float, runs: int, seed: int) -> dict[str, Any]:
-    controller, drive_mode, task = make_controller(policy, task)
+              odom_noise: float, runs: int, seed: int, base_only: bool) -> dict[str, Any]:
+    controller, drive_mode, task = make_controller(policy, task, base_only)
     sim_config = SimConfig(drive_mode=drive_mode)
     nominal = rollout(controller, task, Plant(sim_config=sim_config), settle)
     out: dict[str, Any] = {'policy': policy, 'task': task.task, 'drive_mode': drive_mode,
                            'settle_s': settle, 'mkl_cbwr': os.environ.get('MKL_CBWR'),
                            'nominal': nominal['metrics'],
                            '_trajectory': nominal}
+    if base_only:  # recorded only when set, so the records of actors read as before
+        out['base_only'] = True
     if robust:
         per_run = []
         for k in range(runs):
@@ -181,6 +200,9 @@ def main(argv: list[str] | None = None) -> int:
                     help='run the evaluation suite instead of --task (omni_ddpg_agent.suite)')
     ap.add_argument('--entries', default=None,
                     help='with --suite: comma-separated entry names (default: all)')
+    ap.add_argument('--base-only', action='store_true',
+                    help="a residual actor's base controller alone (the actor's action 0), "
+                         'with the gains its file records')
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     if not 0 <= args.perturb < 1:
         ap.error('--perturb must be in [0, 1)')
@@ -190,6 +212,10 @@ def main(argv: list[str] | None = None) -> int:
         args.policy = resolve(args.policy)
     except FileNotFoundError as err:
         print(f'omni-eval: error: {err}', file=sys.stderr)
+        return 2
+    if args.base_only and args.policy in CLASSICAL:
+        print(f'omni-eval: error: --base-only needs a residual actor file, not '
+              f'{args.policy!r}', file=sys.stderr)
         return 2
     try:
         check_drive(args.policy, args.drive)
@@ -203,11 +229,12 @@ def main(argv: list[str] | None = None) -> int:
         file_errors = (PolicyFileError,)
     try:
         result = evaluate(args.policy, TaskConfig(task=args.task), args.settle, args.robust,
-                          args.perturb, args.odom_noise, args.robust_runs, args.seed)
+                          args.perturb, args.odom_noise, args.robust_runs, args.seed,
+                          args.base_only)
     except file_errors as err:
         print(f'omni-eval: error: {err}', file=sys.stderr)
         return 2
-    name = Path(args.policy).stem if args.policy not in CLASSICAL else args.policy
+    name = _name(args)
     png = args.png or Path(f'eval-{name}-{args.task}.png')
     plot_trajectory(result, png, f'{name} on {args.task}')
     if args.out:
@@ -238,12 +265,13 @@ def _main_suite(args: argparse.Namespace, argv: list[str]) -> int:
     try:
         result = suite.run_suite(args.policy, names, args.settle, args.robust, args.perturb,
                                  args.odom_noise, args.robust_runs, args.seed,
-                                 progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+                                 progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+                                 base_only=args.base_only)
     except file_errors as err:
         print(f'omni-eval: error: {err}', file=sys.stderr)
         return 2
     result['mkl_cbwr'] = os.environ.get('MKL_CBWR')
-    name = Path(args.policy).stem if args.policy not in CLASSICAL else args.policy
+    name = _name(args)
     out = args.out or Path(f'suite-{name}')
     files = suite.write_outputs(result, out, ' '.join(['omni-eval', *argv]))
     skipped = [e['name'] for e in result['entries'] if e['status'] != 'ok']
@@ -255,6 +283,12 @@ def _main_suite(args: argparse.Namespace, argv: list[str]) -> int:
         print(suite.markdown(result), end='')
     print('wrote ' + ', '.join(map(str, files)), file=sys.stderr if args.json else sys.stdout)
     return 0
+
+
+def _name(args: argparse.Namespace) -> str:
+    """The policy's short name in file names and tables (a base alone: ``<name>-base``)."""
+    name = Path(args.policy).stem if args.policy not in CLASSICAL else args.policy
+    return f'{name}-base' if args.base_only else name
 
 
 if __name__ == '__main__':

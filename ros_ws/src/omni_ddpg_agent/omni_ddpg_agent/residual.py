@@ -10,7 +10,9 @@ with ``a`` in [-1, 1]^3 the actor's output, ``action_scale`` the wheel-speed bou
 (40 rad/s) and ``base`` one of:
 
 * ``'pid'``: `omni_ddpg_agent.controllers.WorldPID` with its default gains (what
-  ``omni-eval --policy pid`` runs);
+  ``omni-eval --policy pid`` runs), or with the integral gains and zone of
+  ``--residual-ki``, ``--residual-ki-body`` (the integral in the robot frame) and
+  ``--residual-integral-zone``;
 * ``'pd'``: the same with the integral gain 0: the reference feedforward and proportional
   feedback, no memory. A PID's integral is state the actor does not observe: after a
   large start offset it winds up and the actor cannot tell how much of the command is
@@ -53,8 +55,8 @@ SATURATIONS = ('clip', 'scale')
 #: the WorldPID fields an actor file records for its base (all but the robot's params).
 BASE_FIELDS = tuple(f.name for f in fields(WorldPID) if f.name != 'params')
 #: base fields added since actors were first shipped, and the value an older record means.
-OPTIONAL_BASE = {'integral_zone': 0.0}
-_FEEDBACK_GAINS = ('kp', 'ki', 'kd', 'kp_phi')
+OPTIONAL_BASE = {'integral_zone': 0.0, 'ki_body': 0.0}
+_FEEDBACK_GAINS = ('kp', 'ki', 'kd', 'kp_phi', 'ki_body')
 
 
 @dataclass(frozen=True)
@@ -104,8 +106,9 @@ class Residual:
         if base['integral_zone'] < 0.0:
             raise ValueError(f"residual base integral_zone must be >= 0 m, got "
                              f"{base['integral_zone']}")
-        if self.kind == 'pd' and base['ki'] != 0.0:
-            raise ValueError(f"residual 'pd' has no integral, but its gain ki is {base['ki']}")
+        if self.kind == 'pd' and (base['ki'] != 0.0 or base['ki_body'] != 0.0):
+            raise ValueError(f"residual 'pd' has no integral, but its gains ki, ki_body are "
+                             f"{base['ki']}, {base['ki_body']}")
         feedback = any(base[g] != 0.0 for g in _FEEDBACK_GAINS)
         if self.kind == 'feedforward' and feedback:
             raise ValueError(f"residual 'feedforward' has no feedback, but its gains are "
@@ -113,18 +116,24 @@ class Residual:
 
     @classmethod
     def for_robot(cls, kind: str, scale: float, control_dt: float, wheel_speed_max: float,
-                  integral_zone: float = 0.0, saturation: str = 'clip') -> Residual:
+                  integral_zone: float = 0.0, saturation: str = 'clip', ki: float | None = None,
+                  ki_body: float = 0.0) -> Residual:
         """The setting ``kind`` with the base's default gains for a robot commanded every
         ``control_dt`` s with wheel speeds bounded by ``wheel_speed_max`` rad/s (and, for
-        ``'pid'``, the integral's zone in m)."""
+        ``'pid'``, the integrals' zone in m, the world-frame integral gain ``ki``, None:
+        `WorldPID`'s, and the robot-frame one ``ki_body``, both 1/s^2)."""
         if kind == 'none':
             return cls('none', scale, saturation=saturation)
-        if integral_zone and kind != 'pid':
-            raise ValueError(f"residual_integral_zone is the 'pid' base's, not {kind!r}'s")
+        for name, value in (('residual_integral_zone', integral_zone),
+                            ('residual_ki', ki), ('residual_ki_body', ki_body)):
+            if value and kind != 'pid':
+                raise ValueError(f"{name} is the 'pid' base's, not {kind!r}'s")
         defaults = WorldPID()
         base = {name: float(getattr(defaults, name)) for name in BASE_FIELDS}
         base.update(dt=float(control_dt), wheel_speed_max=float(wheel_speed_max),
-                    integral_zone=float(integral_zone))
+                    integral_zone=float(integral_zone), ki_body=float(ki_body))
+        if ki is not None:
+            base['ki'] = float(ki)
         if kind == 'feedforward':
             base.update({g: 0.0 for g in _FEEDBACK_GAINS})
         elif kind == 'pd':

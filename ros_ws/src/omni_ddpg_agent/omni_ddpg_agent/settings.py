@@ -118,9 +118,16 @@ class TrainSettings(AgentConfig):
     which turns the body twist) or divided, all three wheels by one factor ('scale', which
     keeps the twist's direction)."""
     residual_integral_zone: float = 0.0
-    """residual 'pid': the base's integral grows only while the position error is at
-    most this (m; conditional integration, so a start offset does not wind it up; 0:
+    """residual 'pid': the base's integrals grow only while the position error is at
+    most this (m; conditional integration, so a start offset does not wind them up; 0:
     always)."""
+    residual_ki: float = 1.0
+    """residual 'pid': the base's integral gain on the world-frame error (1/s^2; 1: the
+    'pid' controller's)."""
+    residual_ki_body: float = 0.0
+    """residual 'pid': the base's integral gain on the error in the robot frame (1/s^2;
+    it cancels a steady offset that turns with the robot, see
+    controllers.WorldPID.ki_body)."""
     episode_length: float = 0.0
     """s per episode (0: the task's default)."""
     init_pose_noise: float = 0.05
@@ -191,6 +198,12 @@ class TrainSettings(AgentConfig):
             (self.residual_integral_zone >= 0, 'residual_integral_zone must be >= 0 m'),
             (self.residual_integral_zone == 0 or self.residual == 'pid',
              "residual_integral_zone is the 'pid' base's (residual pid)"),
+            (self.residual_ki == 1.0 or self.residual == 'pid',
+             "residual_ki is the 'pid' base's (residual pid)"),
+            (self.residual_ki_body == 0.0 or self.residual == 'pid',
+             "residual_ki_body is the 'pid' base's (residual pid)"),
+            (math.isfinite(self.residual_ki) and math.isfinite(self.residual_ki_body),
+             'residual_ki and residual_ki_body must be finite'),
             (self.residual_saturation == 'clip' or self.residual != 'none',
              'residual_saturation needs a residual base (residual pid, pd or feedforward)'),
             (self.drive in DRIVE_MODES, f'drive must be one of {DRIVE_MODES}, got {self.drive!r}'),
@@ -234,9 +247,10 @@ class TrainSettings(AgentConfig):
 
     def to_dict(self) -> dict[str, Any]:
         """All fields; ``trajectory`` only when given, the residual's and the CAPS terms'
-        settings only when they are on (the residual's saturation and integral zone, and the
-        learning-rate schedule, only when not their defaults), ``resample`` only with task
-        'random', ``domain_randomization`` only when on and ``drive`` only when 'voltage',
+        settings only when they are on (the residual's saturation, integral zone and
+        integral gains, and the learning-rate schedule, only when not their defaults),
+        ``resample`` only with task 'random', ``domain_randomization`` only when on and
+        ``drive`` only when 'voltage',
         so that the settings of a run without them read as they did before those fields
         existed."""
         d = dataclasses.asdict(self)
@@ -247,6 +261,7 @@ class TrainSettings(AgentConfig):
         if self.residual == 'none':
             del d['residual'], d['residual_scale']
         for key, default in (('residual_saturation', 'clip'), ('residual_integral_zone', 0.0),
+                             ('residual_ki', 1.0), ('residual_ki_body', 0.0),
                              ('lr_schedule', 'constant')):
             if d[key] == default:
                 del d[key]

@@ -159,9 +159,11 @@ def _task_record(task: TaskConfig) -> dict[str, Any]:
 def run_suite(policy: str, names: Sequence[str | SuiteEntry] | None = None, settle: float = 5.0,
               robust: bool = False, perturb: float = 0.2, odom_noise: float = 0.002,
               runs: int = 5, seed: int = 0,
-              progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Evaluate ``policy`` (a `CLASSICAL` name or an actor file) on the suite's entries
-    called ``names`` (all for None; a `SuiteEntry` is taken as it is).
+              progress: Callable[[str], None] | None = None,
+              base_only: bool = False) -> dict[str, Any]:
+    """Evaluate ``policy`` (a `CLASSICAL` name or an actor file; with ``base_only``, a
+    residual actor's base controller alone) on the suite's entries called ``names`` (all
+    for None; a `SuiteEntry` is taken as it is).
 
     An entry the controller cannot drive (its reference is infeasible for the controller's
     drive, or the actor's observation does not fit the task) is kept as a row with
@@ -180,6 +182,8 @@ def run_suite(policy: str, names: Sequence[str | SuiteEntry] | None = None, sett
         'robust': {'runs': runs, 'perturb_fraction': perturb, 'odom_noise': odom_noise,
                    'seed': seed} if robust else None,
         'entries': []}
+    if base_only:  # recorded only when set, so the records of actors read as before
+        out['base_only'] = True
     chosen = [n if isinstance(n, SuiteEntry) else entries([n])[0] for n in names] \
         if names else list(SUITE)
     for i, entry in enumerate(chosen, 1):
@@ -188,7 +192,8 @@ def run_suite(policy: str, names: Sequence[str | SuiteEntry] | None = None, sett
         try:
             task = check_entry(entry, drive_mode)
             row['task'] = _task_record(task)
-            result = evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed)
+            result = evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed,
+                              base_only)
         except ValueError as err:
             if type(err).__name__ == 'PolicyFileError':
                 raise
@@ -237,7 +242,10 @@ def tv_unit(drive_mode: str) -> str:
 def markdown(result: dict[str, Any], command: str = '') -> str:
     """``suite.md``: the nominal table, and the perturbed one (mean / worst) if run."""
     unit = tv_unit(result['drive_mode'])
-    lines = [f"# Evaluation suite: {result['policy']}", '']
+    title = f"# Evaluation suite: {result['policy']}"
+    if result.get('base_only'):
+        title += " (its base controller alone, the actor's action 0)"
+    lines = [title, '']
     if command:
         lines += [f'`{command}`', '']
     lines += [f"Drive: {result['drive_mode']}; figures after {result['settle_s']:g} s of "

@@ -18,7 +18,8 @@
 #   bash ros_ws/src/omni_ddpg_agent/policies/reproduce.sh --suite
 # rebuilds only the evaluation-suite records suite/<controller>/ (omni-eval --suite --robust:
 # suite.md, suite.json, suite.png) of the PID and computed-torque controllers, the shipped
-# circle actor and the general tracker, and the README's table of them; a run with no NAME
+# circle actor, the general tracker and its base controller alone (--base-only), and the
+# README's table of them; a run with no NAME
 # rebuilds them too, after the policies. general_ddpg (trained on random references, 1.5M
 # steps, about 12 minutes on one core) is recorded on the paper's circle in its eval.json.
 # The evaluation runs under MKL_CBWR=COMPATIBLE (MKL's kernels for every x86-64 CPU), so
@@ -48,7 +49,14 @@ declare -A CMD=(
   [point_ddpg_voltage_paper_obs_reward]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --seed 0 --steps 300000 --max-minutes 8'
   [circle_ddpg_voltage_paper_full]='--task circle --drive voltage --observation paper --reward r2 --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_voltage_paper_full]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
-  [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --seed 0 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
+  [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --seed 2 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
+)
+# The deployment step of a policy trained on one residual base and shipped on another
+# (tools/swap_residual_base.py, the actor itself unchanged): general_ddpg is trained on the
+# 'pd' base and shipped with the robot-frame integral added to it (ki_body 20 1/s^2 within
+# 1 cm; trained with that integral in the loop, the actor was worse: README, exp-p).
+declare -A DEPLOY=(
+  [general_ddpg]='--residual pid --ki 0 --ki-body 20 --integral-zone 0.01'
 )
 eval_only=0 suite=0
 if [ "${1:-}" = --eval-only ]; then eval_only=1; shift; fi
@@ -73,15 +81,24 @@ for name in "${names[@]+"${names[@]}"}"; do
     echo "== $name: omni-train $args"
     # shellcheck disable=SC2086
     "$bin/omni-train" $args --out "$out" --no-progress
-    cp "$out/actor.pt" "$here/$name.pt"
-    cp "$out/actor.onnx" "$here/$name.onnx"
-    "$bin/python" - "$name" "$args" "$out" "$here" <<'PY'
+    deploy=${DEPLOY[$name]:-}
+    if [ -n "$deploy" ]; then
+      # shellcheck disable=SC2086
+      "$bin/python" tools/swap_residual_base.py "$out/actor.pt" "$here/$name.pt" $deploy
+      "$bin/omni-export" "$here/$name.pt" --out "$here/$name.onnx"
+    else
+      cp "$out/actor.pt" "$here/$name.pt"
+      cp "$out/actor.onnx" "$here/$name.onnx"
+    fi
+    "$bin/python" - "$name" "$args" "$out" "$here" "$deploy" <<'PY'
 import json, sys
-name, args, out, here = sys.argv[1:]
+name, args, out, here, deploy = sys.argv[1:]
 summary = json.load(open(f'{out}/summary.json'))
 settings = json.load(open(f'{out}/settings.json'))
-json.dump({'command': f'omni-train {args}', 'settings': settings, 'summary': summary},
-          open(f'{here}/{name}.train.json', 'w'), indent=2)
+record = {'command': f'omni-train {args}', 'settings': settings, 'summary': summary}
+if deploy:  # the base the shipped actor runs on, set after training
+    record['deploy'] = f'python tools/swap_residual_base.py {out}/actor.pt {here}/{name}.pt {deploy}'
+json.dump(record, open(f'{here}/{name}.train.json', 'w'), indent=2)
 PY
   fi
   MKL_CBWR=COMPATIBLE "$bin/omni-eval" --policy "$here/$name.pt" --task "$task" --robust --json \
@@ -95,9 +112,13 @@ if [ $suite = 1 ]; then
     MKL_CBWR=COMPATIBLE "$bin/omni-eval" --suite --policy "$policy" --robust \
       --out "$here/suite/$name" > /dev/null
   done
+  echo "== suite: general_ddpg-base (the general tracker's base controller alone)"
+  MKL_CBWR=COMPATIBLE "$bin/omni-eval" --suite --policy "$here/general_ddpg.pt" --base-only \
+    --robust --out "$here/suite/general_ddpg-base" > /dev/null
   "$bin/python" -m omni_ddpg_agent.suite --readme README.md "PID=$here/suite/pid/suite.json" \
     "computed torque=$here/suite/computed-torque/suite.json" \
     "DDPG circle actor=$here/suite/circle_ddpg/suite.json" \
-    "general tracker=$here/suite/general_ddpg/suite.json" > /dev/null
+    "general tracker=$here/suite/general_ddpg/suite.json" \
+    "its base alone=$here/suite/general_ddpg-base/suite.json" > /dev/null
   echo "   README.md: the suite table rebuilt"
 fi
