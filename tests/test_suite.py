@@ -221,10 +221,10 @@ def test_the_acceptance_check_reads_suite_records_and_names_the_misses(capsys):
 
 
 def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
-    """tools/swap_residual_base.py: the copy of the shipped general tracker (base 'pd') on a
-    'pid' base loads as a 'pid' residual with the given integral and runs it (the circle's
-    1 m start offset winds the integral up, so the copy tracks differently); a plain actor
-    is refused."""
+    """tools/swap_residual_base.py: the copy of the shipped general tracker on a 'pid'
+    base with a world-frame integral everywhere loads as a 'pid' residual with that
+    integral and runs it (the circle's 1 m start offset winds the integral up, so the copy
+    tracks differently); back on 'pd', both integrals are 0; a plain actor is refused."""
     from omni_ddpg_agent.policy import ActorPolicy
     from omni_ddpg_agent.shipped import shipped_policy
     tool = Path(__file__).resolve().parents[1] / 'tools' / 'swap_residual_base.py'
@@ -243,7 +243,9 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
                            str(tmp_path / 'pd.pt'), '--residual', 'pd', '--integral-zone', '0'],
                           capture_output=True, text=True)
     assert back.returncode == 0, back.stderr
-    assert ActorPolicy(tmp_path / 'pd.pt').residual == ActorPolicy(src).residual
+    pd, shipped = ActorPolicy(tmp_path / 'pd.pt').residual, ActorPolicy(src).residual
+    assert pd.kind == 'pd' and pd.scale == shipped.scale
+    assert pd.base == {**shipped.base, 'ki': 0.0, 'ki_body': 0.0, 'integral_zone': 0.0}
     task = TaskConfig(task='circle', episode_length=8.0)
     figures = [evaluate(str(p), task)['nominal']['rmse_m'] for p in (src, out)]
     assert figures[0] != figures[1]
