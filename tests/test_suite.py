@@ -259,3 +259,26 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
                          capture_output=True, text=True)
     assert bad.returncode == 2 and 'integral_zone' in bad.stderr and 'Traceback' not in \
         bad.stderr
+
+
+def test_the_experiment_table_has_rows_for_a_base_alone_and_an_actor_on_another_base():
+    """tools/experiment_table.py on the recorded experiments: a ``-base`` folder is the base
+    of its run alone (its residual from the run's settings, no learner), a folder with a
+    ``swap.json`` the run's actor on the base swap.json names; both with their figures."""
+    import importlib.util
+    tools = Path(__file__).resolve().parents[1] / 'tools'
+    spec = importlib.util.spec_from_file_location('experiment_table',
+                                                  tools / 'experiment_table.py')
+    table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(table)
+    rows = table.rows(['exp-r-pd-scale0.05', 'exp-k-pd-heading-light-base',
+                       'exp-r-eval-body-integral-kb20'])
+    cells = [[c.strip() for c in row.strip('|').split('|')] for row in rows[2:5]]
+    trained, base, swapped = cells
+    assert trained[2] == 'pd, at most 0.05 of the bound' and trained[5].endswith('k')
+    assert base[1] == 'none: the base alone' and base[2] == 'pd' and base[5] == ''
+    assert swapped[1] == "DDPG: `exp-r-pd-scale0.05`'s actor, not retrained"
+    assert swapped[2] == ('pid, ki 0, robot-frame ki 20, integral within 1 cm, at most 0.05 '
+                          'of the bound')
+    # the figures are each record's own: the integral changes the suite median
+    assert swapped[6] != trained[6] and base[6] != trained[6]
