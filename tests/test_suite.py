@@ -19,6 +19,7 @@ from omni_sim.params import SimConfig
 from omni_sim.tracking import TaskConfig
 
 POLICIES = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
+TOOLS = Path(__file__).resolve().parents[1] / 'tools'
 
 
 # --- smoothness metrics ----------------------------------------------------------------------
@@ -122,6 +123,15 @@ def test_an_entry_the_controller_cannot_drive_is_a_marked_row(tmp_path):
     assert json.loads(files[1].read_text())['entries'][0]['reason'] == bad['reason']
 
 
+def _tool(name: str):
+    """The script ``tools/<name>.py`` as a module."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(name, TOOLS / f'{name}.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def _eval_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, '-m', 'omni_ddpg_agent.evaluate', *args],
                           capture_output=True, text=True, timeout=120)
@@ -197,12 +207,7 @@ def test_the_acceptance_check_reads_suite_records_and_names_the_misses(capsys):
     """tools/suite_acceptance.py on the recorded suites: PID meets its own per-entry bar
     and misses the 1 cm paper-circle bar (its 1 m start offset), the circle-only actor
     misses the median bar; a bad record exits 2."""
-    import importlib.util
-    tools = Path(__file__).resolve().parents[1] / 'tools'
-    spec = importlib.util.spec_from_file_location('suite_acceptance',
-                                                  tools / 'suite_acceptance.py')
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
+    tool = _tool('suite_acceptance')
     suite = tool.SUITE
     pid, ct = tool._entries(suite / 'pid' / 'suite.json'), \
         tool._entries(suite / 'computed-torque' / 'suite.json')
@@ -227,7 +232,7 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
     tracks differently); back on 'pd', both integrals are 0; a plain actor is refused."""
     from omni_ddpg_agent.policy import ActorPolicy
     from omni_ddpg_agent.shipped import shipped_policy
-    tool = Path(__file__).resolve().parents[1] / 'tools' / 'swap_residual_base.py'
+    tool = TOOLS / 'swap_residual_base.py'
     src, out = shipped_policy('general_ddpg'), tmp_path / 'pid.pt'
     run = subprocess.run([sys.executable, str(tool), str(src), str(out), '--residual', 'pid',
                           '--ki', '1', '--integral-zone', '0'], capture_output=True, text=True)
@@ -265,12 +270,7 @@ def test_the_experiment_table_has_rows_for_a_base_alone_and_an_actor_on_another_
     """tools/experiment_table.py on the recorded experiments: a ``-base`` folder is the base
     of its run alone (its residual from the run's settings, no learner), a folder with a
     ``swap.json`` the run's actor on the base swap.json names; both with their figures."""
-    import importlib.util
-    tools = Path(__file__).resolve().parents[1] / 'tools'
-    spec = importlib.util.spec_from_file_location('experiment_table',
-                                                  tools / 'experiment_table.py')
-    table = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(table)
+    table = _tool('experiment_table')
     rows = table.rows(['exp-r-pd-scale0.05', 'exp-k-pd-heading-light-base',
                        'exp-r-eval-body-integral-kb20'])
     cells = [[c.strip() for c in row.strip('|').split('|')] for row in rows[2:5]]

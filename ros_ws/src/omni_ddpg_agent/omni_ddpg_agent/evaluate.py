@@ -213,10 +213,6 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as err:
         print(f'omni-eval: error: {err}', file=sys.stderr)
         return 2
-    if args.base_only and args.policy in CLASSICAL:
-        print(f'omni-eval: error: --base-only needs a residual actor file, not '
-              f'{args.policy!r}', file=sys.stderr)
-        return 2
     try:
         check_drive(args.policy, args.drive)
     except PolicyFileError as err:
@@ -225,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.suite:
         return _main_suite(args, sys.argv[1:] if argv is None else argv)
     file_errors: tuple[type[Exception], ...] = ()  # a classical controller reads no file
-    if args.policy not in CLASSICAL:
+    if args.policy not in CLASSICAL or args.base_only:  # (--base-only refuses one)
         file_errors = (PolicyFileError,)
     try:
         result = evaluate(args.policy, TaskConfig(task=args.task), args.settle, args.robust,
@@ -260,7 +256,7 @@ def _main_suite(args: argparse.Namespace, argv: list[str]) -> int:
         print(f'omni-eval: error: {err}', file=sys.stderr)
         return 2
     file_errors: tuple[type[Exception], ...] = ()
-    if args.policy not in CLASSICAL:
+    if args.policy not in CLASSICAL or args.base_only:
         file_errors = (PolicyFileError,)
     try:
         result = suite.run_suite(args.policy, names, args.settle, args.robust, args.perturb,
