@@ -102,16 +102,19 @@ def _spans(module):
 
 
 @pytest.mark.parametrize('algo,clip,method,wd,caps', [
-    ('ddpg', 0.0, 'l2norm', 0.0, (0.0, 0.0)), ('ddpg', 0.05, 'l2norm', 1e-3, (0.0, 0.0)),
-    ('td3', 0.05, 'global-l2norm', 1e-2, (0.0, 0.0)), ('td3', 0.0, 'l2norm', 0.0, (0.0, 0.0)),
-    ('ddpg', 0.0, 'l2norm', 0.0, (0.3, 0.0)), ('ddpg', 0.05, 'l2norm', 1e-3, (0.0, 0.5)),
-    ('td3', 0.0, 'l2norm', 0.0, (0.3, 0.5)), ('ddpg', 0.0, 'global-l2norm', 0.0, (2.0, 1.0))])
+    ('ddpg', 0.0, 'l2norm', 0.0, (0.0, 0.0, 0.0)), ('ddpg', 0.05, 'l2norm', 1e-3, (0.0, 0.0, 0.0)),
+    ('td3', 0.05, 'global-l2norm', 1e-2, (0.0, 0.0, 0.0)),
+    ('td3', 0.0, 'l2norm', 0.0, (0.0, 0.0, 0.0)), ('ddpg', 0.0, 'l2norm', 0.0, (0.3, 0.0, 0.0)),
+    ('ddpg', 0.05, 'l2norm', 1e-3, (0.0, 0.5, 0.0)), ('td3', 0.0, 'l2norm', 0.0, (0.3, 0.5, 0.0)),
+    ('ddpg', 0.0, 'global-l2norm', 0.0, (2.0, 1.0, 0.0)),
+    ('ddpg', 0.0, 'l2norm', 0.0, (0.0, 0.0, 0.5)), ('td3', 0.05, 'l2norm', 0.0, (0.3, 0.5, 2.0))])
 @pytest.mark.parametrize('fused', [True, False], ids=['fused-adam', 'adam-in-seven-calls'])
 def test_update_matches_the_autograd_update(algo, clip, method, wd, caps, fused):
     """The written-out forward/backward passes, flat Adam (the fused kernel and the
     fallback) and flat soft update give what autograd and torch.optim.Adam give
     (`omni_ddpg_agent.reference`), to float64 rounding, over several updates; also with
-    the CAPS smoothness terms (temporal, spatial weights ``caps``) in the actor loss."""
+    the CAPS smoothness terms and the action penalty (temporal, spatial and penalty weights
+    ``caps``) in the actor loss."""
     from omni_ddpg_agent.ddpg import FlatAdam
     from omni_ddpg_agent.reference import ReferenceLearner
     old = torch.get_default_dtype()
@@ -119,7 +122,7 @@ def test_update_matches_the_autograd_update(algo, clip, method, wd, caps, fused)
     try:
         cfg = AgentConfig(algo=algo, hidden=(16, 8), tau=0.1, weight_decay=wd, grad_clip=clip,
                           grad_clip_method=method, caps_temporal=caps[0],
-                          caps_spatial=caps[1], caps_sigma=0.3)
+                          caps_spatial=caps[1], caps_sigma=0.3, action_penalty=caps[2])
         assert cfg.resolved_policy_delay == (2 if algo == 'td3' else 1)
         agent = Agent(5, 3, cfg, seed=0)
         assert agent.critic_optimizer.fused == (kernels.fused_adam_ is not None)
@@ -138,9 +141,11 @@ def test_update_matches_the_autograd_update(algo, clip, method, wd, caps, fused)
             batch = tuple(torch.as_tensor(v) for v in (
                 rng.normal(size=(32, 5)), rng.uniform(-1, 1, (32, 3)), rng.normal(size=32),
                 rng.normal(size=(32, 5)), (rng.random(32) < 0.2).astype(float)))
-            ref_loss = ref.update(batch)['qf_loss']
+            ref_out = ref.update(batch)
             out = agent.update(batch)
-            assert out['qf_loss'] == pytest.approx(ref_loss, rel=1e-12)
+            assert out['qf_loss'] == pytest.approx(ref_out['qf_loss'], rel=1e-12)
+            if 'actor_loss' in ref_out:  # the actor's step, with its smoothness and penalty
+                assert out['actor_loss'] == pytest.approx(ref_out['actor_loss'], rel=1e-9)
             for mine, theirs in pairs():
                 for a, b in zip(mine.parameters(), theirs.parameters()):
                     assert a.dtype == torch.float64

@@ -167,6 +167,11 @@ def test_residual_settings_are_flags_and_recorded_only_when_on():
     s = TrainSettings(residual='feedforward', residual_scale=0.5, caps_spatial=0.2)
     assert TrainSettings.from_dict(s.to_dict()) == s
     assert s.to_dict()['caps_sigma'] == 0.05
+    assert 'action_penalty' not in s.to_dict()
+    s = TrainSettings(residual='pd', action_penalty=0.3)
+    assert s.to_dict()['action_penalty'] == 0.3 and TrainSettings.from_dict(s.to_dict()) == s
+    with pytest.raises(ValueError, match='action_penalty must be >= 0'):
+        AgentConfig(action_penalty=-0.1)
     with pytest.raises(ValueError, match='residual must be one of'):
         TrainSettings(residual='lqr')
     with pytest.raises(ValueError, match='caps_sigma'):
@@ -294,10 +299,18 @@ def test_the_robot_frame_integral_integrates_the_rotated_error_and_is_recorded()
         Residual('pd', 0.25, {**kb.base, 'ki': 0.0})
     with pytest.raises(ValueError, match='no feedback'):
         Residual('feedforward', 0.25, {**kb.base, 'kp': 0.0, 'kp_phi': 0.0})
+    for gain in ('kp', 'ki', 'kd', 'kp_phi', 'ki_body'):  # a record's gains: none negative
+        with pytest.raises(ValueError, match=f"must be >= 0, got {{'{gain}': -1.0}}"):
+            Residual('pid', 0.25, {**kb.base, gain: -1.0})
+    for key in ('dt', 'wheel_speed_max'):
+        with pytest.raises(ValueError, match='dt and wheel_speed_max must be positive'):
+            Residual('pid', 0.25, {**kb.base, key: 0.0})
     with pytest.raises(ValueError, match="'pid' base's"):
         Residual.for_robot('pd', 0.25, 0.02, 40.0, ki_body=20.0)
     with pytest.raises(ValueError, match="residual_ki_body is the 'pid' base's"):
         TrainSettings(residual='pd', residual_ki_body=20.0)
+    with pytest.raises(ValueError, match='residual_ki and residual_ki_body must be >= 0'):
+        TrainSettings(residual='pid', residual_ki_body=-1.0)
     with pytest.raises(ValueError, match="residual_ki is the 'pid' base's"):
         TrainSettings(residual='pd', residual_ki=0.0)
     s = TrainSettings(residual='pid', residual_ki=0.0, residual_ki_body=20.0)
@@ -376,3 +389,95 @@ def test_the_caps_terms_make_the_policy_smoother():
         results[name] = variation(agent)
     assert results['temporal'][0] < 0.5 * results['none'][0], results
     assert results['spatial'][1] < 0.5 * results['none'][1], results
+
+
+def test_an_observed_integral_is_what_the_base_holds_in_training_and_deployment(tmp_path):
+    """With observe_integral the actor sees two more values, the base's robot-frame
+    integral term over VEL_SCALE: 0 at an episode's start, the integral before the step
+    otherwise, the finished episode's own in final_obs; deployment hands the policy the
+    same values as the training env does for the same commands."""
+    from omni_sim.tracking import VEL_SCALE
+    residual = Residual.for_robot('pid', 0.05, 0.02, 40.0, ki=0.0, ki_body=20.0,
+                                  observe_integral=True)
+    assert residual.extra_obs == 2 and residual.meta()['residual_observe_integral'] is True
+    assert Residual.from_meta({**residual.meta(), **META}) == residual
+    task = TaskConfig(task='circle', episode_length=1.0, init_pose_noise=0.01)
+    env = ResidualVecEnv(TrackingVecEnv(2, task, seed=3), residual)
+    assert env.obs_size == TrackingVecEnv(1, task).obs_size + 2
+    obs = env.reset(seed=3)
+    assert obs.shape == (2, env.obs_size) and not obs[:, -2:].any()
+    seen, finals = [obs], []
+    for _ in range(env.max_steps):
+        obs, _, _, _, info = env.step(np.zeros((2, 3)))
+        if 'final_obs' in info:
+            finals.append(info['final_obs'])
+            assert not obs[info['done_idx'], -2:].any()  # the new episode's integral is 0
+        else:
+            np.testing.assert_allclose(obs[:, -2:], env.base.integral_velocity(2) / VEL_SCALE,
+                                       rtol=1e-6)
+            seen.append(obs)
+    assert np.abs(seen[-1][:, -2:]).max() > 1e-4  # the start offset was integrated
+    assert finals and finals[0].shape == (2, env.obs_size) and finals[0][:, -2:].any()
+    # deployment: the policy gets what the training env observes, for the same commands
+    got = []
+    controller = residual.controller(lambda o: got.append(o) or np.zeros(3), 40.0)
+    plain = dataclasses.replace(task, init_pose_noise=0.0)
+    rollout(controller, plain)
+    one = ResidualVecEnv(TrackingVecEnv(1, plain), residual)
+    trained = [one.reset()[0]] + [one.step(np.zeros((1, 3)))[0][0] for _ in got[1:]]
+    assert len(got) > 40 and all(o.shape == (16,) and o.dtype == np.float32 for o in got)
+    np.testing.assert_allclose(np.array(got), np.array(trained), rtol=0, atol=1e-6)
+    assert np.abs(np.array(got)[:, -2:]).max() > 1e-4
+
+
+@pytest.mark.parametrize('bad, why', [
+    (dict(kind='pd'), "observes a 'pid' base's robot-frame integral"),
+    (dict(ki=1.0), 'needs its ki at 0'),
+    (dict(kind='none'), "'none' has no integral to observe"),
+])
+def test_an_observed_integral_needs_a_pid_base_without_the_world_integral(bad, why):
+    kw = dict(kind='pid', ki=0.0)
+    kw.update(bad)
+    with pytest.raises(ValueError, match=why):
+        Residual.for_robot(kw['kind'], 0.05, 0.02, 40.0, ki=kw['ki'] if kw['kind'] == 'pid'
+                           else None, ki_body=20.0 if kw['kind'] == 'pid' else 0.0,
+                           observe_integral=True)
+    with pytest.raises(ValueError, match='residual_observe_integral observes'):
+        TrainSettings(residual='pid', residual_observe_integral=True)  # its ki is 1
+    s = TrainSettings(residual='pid', residual_ki=0.0, residual_ki_body=20.0,
+                      residual_observe_integral=True)
+    assert TrainSettings.from_dict(s.to_dict()) == s
+    assert 'residual_observe_integral' not in TrainSettings(residual='pid').to_dict()
+
+
+def test_an_actor_whose_size_does_not_match_its_observation_is_refused(tmp_path):
+    residual = Residual.for_robot('pid', 0.05, 0.02, 40.0, ki=0.0, ki_body=20.0,
+                                  observe_integral=True)
+    export_actor(tmp_path / 'a.pt', _actor(False), {**META, **residual.meta()})  # 14 inputs
+    with pytest.raises(PolicyFileError, match=r'obs_size 14 does not match .* the base '
+                       r'integral it observes \(16 values\)'):
+        ActorPolicy(tmp_path / 'a.pt')
+    torch.manual_seed(0)
+    export_actor(tmp_path / 'b.pt', Actor(16, 3, (16, 16)), {**META, **residual.meta()})
+    assert ActorPolicy(tmp_path / 'b.pt').residual.observe_integral
+
+
+def test_omni_train_with_the_integral_observed_resumes_and_exports(tmp_path, capsys):
+    """A run with the integral observed: its actor has 16 inputs, resumes exactly, and
+    its ONNX copy acts as the .pt does through the deployment controller."""
+    from omni_ddpg_agent.onnx_policy import OnnxPolicy
+    kw = dict(residual='pid', residual_ki=0.0, residual_ki_body=20.0,
+              residual_integral_zone=0.05, residual_observe_integral=True)
+    straight = Trainer(tiny(**kw), tmp_path / 'straight')
+    straight.run()
+    Trainer(tiny(steps=1000, **kw), tmp_path / 'split').run()
+    resumed = Trainer.resume(tmp_path / 'split', steps=2400)
+    resumed.run()
+    for a, b in zip(straight.agent.actor.parameters(), resumed.agent.actor.parameters()):
+        assert torch.equal(a, b)
+    pt = ActorPolicy(tmp_path / 'straight' / 'actor.pt')
+    onnx = OnnxPolicy(tmp_path / 'straight' / 'actor.onnx')
+    assert pt.obs_size == onnx.obs_size == 16 and onnx.residual.observe_integral
+    task = TaskConfig(task='circle', episode_length=2.0)
+    figures = [rollout(p.controller(), task)['metrics']['rmse_m'] for p in (pt, onnx)]
+    assert figures[0] == pytest.approx(figures[1], rel=1e-3)

@@ -14,13 +14,13 @@ an evaluation-only row: experiment ``actor_of``'s actor on the residual base tha
 ``base`` gives (omni-train's ``residual*`` settings; made by
 ``tools/swap_residual_base.py``, whose command is ``command``).
 
-Columns: learner (and its learning-rate schedule when not constant), residual base, CAPS
-weights, the tracking reward's weights that are not the defaults, the best validation RMSE
-during training (median over the 5 validation references) and its step, the suite's
-nominal median RMSE, the paper circle's RMSE, the point's final error and the waypoint
-path's RMSE (the hardest entry), the nominal median command TV, the perturbed plants'
-median of the mean RMSE and of the TV, the bars of `suite_acceptance.check` met, and the
-training wall time.
+Columns: learner (and its learning-rate schedule when not constant, its action penalty
+when set), residual base, CAPS weights, the tracking reward's weights that are not the
+defaults, the best validation RMSE during training (median over the 5 validation
+references) and its step, the suite's nominal median RMSE, the paper circle's RMSE, the
+point's final error and the waypoint path's RMSE (the hardest entry), the nominal median
+command TV, the perturbed plants' median of the mean RMSE and of the TV, the bars of
+`suite_acceptance.check` met, and the training wall time.
 """
 
 from __future__ import annotations
@@ -89,6 +89,8 @@ def rows(names: list[str]) -> list[str]:
             residual += f", robot-frame ki {st['residual_ki_body']:g}"
         if st.get('residual_integral_zone'):
             residual += f", integral within {100 * st['residual_integral_zone']:g} cm"
+        if st.get('residual_observe_integral'):
+            residual += ', the actor observing it'
         if residual != 'none' and st.get('residual_scale', 0.25) != 0.25:
             residual += f", at most {st['residual_scale']:g} of the bound"
         if st.get('residual_saturation', 'clip') != 'clip':
@@ -96,6 +98,8 @@ def rows(names: list[str]) -> list[str]:
         learner = st['algo'].upper()
         if st.get('lr_schedule', 'constant') != 'constant':
             learner += f", learning rates {st['lr_schedule']}"
+        if st.get('action_penalty'):
+            learner += f", action penalty {st['action_penalty']:g}"
         # the weights as omni-train reads them (JSON or YAML), those not the defaults
         weights = TrainSettings.from_dict(st).tracking_reward()
         reward = ', '.join(f'{f.name} {getattr(weights, f.name):g}' for f in fields(weights)

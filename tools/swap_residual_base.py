@@ -25,6 +25,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('out', type=Path, help='the copy, .pt')
     ap.add_argument('--residual', choices=('pid', 'pd'), required=True,
                     help="the new base ('pd': the integral gains are 0)")
+    ap.add_argument('--kp', type=float, help='position gain, 1/s (default: unchanged)')
+    ap.add_argument('--kp-phi', type=float, help='heading gain, 1/s (default: unchanged)')
     ap.add_argument('--ki', type=float, help="integral gain of 'pid', 1/s^2 (default: "
                     'unchanged)')
     ap.add_argument('--ki-body', type=float, help="robot-frame integral gain of 'pid', "
@@ -37,7 +39,8 @@ def main(argv: list[str] | None = None) -> int:
         if residual.kind == 'none':
             raise ValueError(f'{args.actor}: not a residual actor')
         base = dict(residual.base)
-        for key, value in (('ki', args.ki), ('ki_body', args.ki_body),
+        for key, value in (('kp', args.kp), ('kp_phi', args.kp_phi), ('ki', args.ki),
+                           ('ki_body', args.ki_body),
                            ('integral_zone', args.integral_zone)):
             if value is not None:
                 base[key] = value

@@ -21,6 +21,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from omni_sim.tracking import OBSERVATIONS, observation_size
+
 from .residual import Residual
 
 ACTOR_FORMAT = 'omni-ddpg-actor/1'
@@ -44,8 +46,9 @@ def check_record(path: str | Path, record: Any, expect_observation: str | None =
     """Refuse (`PolicyFileError`, naming ``path``) a record that is not an exported actor's
     (no `ACTOR_FORMAT` tag), lacks one of ``required``, holds sizes that are not whole
     positive numbers or an action scale that is not a positive number (rad/s), was
-    trained on another observation layout than ``expect_observation`` (None: any), or
-    whose residual settings are inconsistent.
+    trained on another observation layout than ``expect_observation`` (None: any), whose
+    residual settings are inconsistent, or that observes its base's integral with an
+    input size that does not fit.
 
     :returns: the record's residual setting (``'none'`` for a file without one).
     """
@@ -76,9 +79,17 @@ def check_record(path: str | Path, record: Any, expect_observation: str | None =
             f"{path}: trained on the '{record['observation']}' observation, but "
             f"'{expect_observation}' was asked for; use the matching observation setting")
     try:
-        return Residual.from_meta(record)
+        residual = Residual.from_meta(record)
     except ValueError as err:
         raise PolicyFileError(f'{path}: inconsistent residual settings: {err}') from None
+    if residual.observe_integral and record['observation'] in OBSERVATIONS:
+        want = observation_size(record['observation']) + residual.extra_obs
+        if record['obs_size'] != want:
+            raise PolicyFileError(
+                f"{path}: obs_size {record['obs_size']} does not match the "
+                f"'{record['observation']}' observation and the base integral it observes "
+                f'({want} values)')
+    return residual
 
 
 def load_actor(path: str | Path, expect_observation: str | None = None) -> Any:

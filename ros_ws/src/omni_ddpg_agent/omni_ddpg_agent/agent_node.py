@@ -110,7 +110,11 @@ class AgentNode(Node):
                               check=non_negative, low=0.0, apply=self._gain_setter(key))
                  for key, default, doc in (('kp', 4.0, 'PID position gain, 1/s'),
                                            ('ki', 1.0, 'PID integral gain, 1/s^2'),
-                                           ('kp_phi', 4.0, 'PID heading gain, 1/s'))}
+                                           ('kp_phi', 4.0, 'PID heading gain, 1/s'),
+                                           ('ki_body', 0.0, 'PID robot-frame integral '
+                                            'gain, 1/s^2'),
+                                           ('integral_zone', 0.0, 'PID integrals grow only '
+                                            'within this position error, m (0: always)'))}
         gains.update(dt=1.0 / rate_hz, wheel_speed_max=wheel_speed_max)
         check_no_unknown_parameters(self, ('use_sim_time',))
         self.trainer, self.learner = None, None

@@ -109,6 +109,14 @@ class WorldPID:
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
         return self(state, ref.pose, ref.velocity, ref.acceleration)
 
+    def integral_velocity(self, n: int | None = None) -> np.ndarray:
+        """What the robot-frame integral adds to the robot-frame velocity on the next step
+        as it stands, ``ki_body * int(R^T e)`` in m/s: ``(2,)`` for one robot (``n`` None),
+        ``(n, 2)`` for ``n``."""
+        shape = (2,) if n is None else (n, 2)
+        return np.broadcast_to(self.ki_body * np.asarray(self._integral_body, dtype=float),
+                               shape).copy()
+
     def __call__(self, state: np.ndarray, ref_pose: np.ndarray, ref_vel: np.ndarray,
                  ref_acc: np.ndarray | None = None) -> np.ndarray:
         state = np.asarray(state, dtype=float)

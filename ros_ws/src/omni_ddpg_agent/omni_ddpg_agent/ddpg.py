@@ -91,6 +91,10 @@ class AgentConfig:
     in the actor loss (0: off)."""
     caps_sigma: float = 0.05
     """CAPS spatial term: std of the observation perturbation, observation units."""
+    action_penalty: float = 0.0
+    """weight lambda_A on mean ||pi(s)||^2 in the actor loss (normalised action units
+    squared; 0: off). With a residual base it pulls the learned correction to 0 wherever
+    the critic sees no gain in it, so that the base acts alone where it is good."""
 
     def __post_init__(self) -> None:
         if isinstance(self.hidden, list):
@@ -119,7 +123,7 @@ class AgentConfig:
             raise ValueError('policy_delay must be >= 0 (0: 1 for DDPG, 2 for TD3)')
         if not self.hidden or any(h < 1 for h in self.hidden):
             raise ValueError(f'hidden must be positive sizes, got {self.hidden}')
-        for name in ('caps_temporal', 'caps_spatial'):
+        for name in ('caps_temporal', 'caps_spatial', 'action_penalty'):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f'{name} must be >= 0, got {getattr(self, name)}')
         if not self.caps_sigma > 0.0:
@@ -563,7 +567,8 @@ class Agent:
         The actor loss is ``-mean Q_1(s, mu(s))`` plus, where their weights are set, the
         CAPS smoothness terms (Mysore et al. 2021) ``caps_temporal * mean ||mu(s) -
         mu(s')||^2`` and ``caps_spatial * mean ||mu(s) - mu(s~)||^2``, s~ = s + N(0,
-        caps_sigma^2) drawn from the learner's generator.
+        caps_sigma^2) drawn from the learner's generator, and ``action_penalty * mean
+        ||mu(s)||^2``.
 
         Returns the critic loss, the first critic's mean value and the last actor loss;
         with ``stats=False`` they are not computed (NaN; the trainer asks for them only on
@@ -617,6 +622,11 @@ class Agent:
             grad_q = torch.full_like(q_acts[-1], -1.0 / n)
             grad_a = _backward(self._qfs[0], q_acts, grad_q, params=False,
                                input_cols=self._act_cols)
+            if c.action_penalty > 0.0:  # d/d mu of w mean ||mu||^2 is 2 w mu / n
+                if stats:
+                    self.last_actor_loss += c.action_penalty * float(
+                        torch.dot(mu.reshape(-1), mu.reshape(-1))) / n
+                grad_a = torch.add(grad_a, mu, alpha=2.0 * c.action_penalty / n)
             if caps:  # d/d mu of w mean ||mu - mu_k||^2 is 2 w (mu - mu_k) / n, -that for mu_k
                 grad_pi = torch.empty_like(pi[-1])
                 grad_pi[:n] = grad_a

@@ -59,8 +59,9 @@ class ReferenceLearner:
 
     def update(self, batch: Batch) -> dict[str, float]:
         """One critic step, and every ``policy_delay`` critic steps one actor step (with
-        the CAPS smoothness terms where their weights are set) and the soft target update;
-        returns the critic loss (summed over the critics)."""
+        the CAPS smoothness terms and the action penalty where their weights are set) and
+        the soft target update; returns the critic loss (summed over the critics) and, on
+        an actor step, the actor loss."""
         c = self.config
         obs, actions, rewards, next_obs, dones = batch
         rewards, dones = rewards.reshape(-1), dones.reshape(-1)
@@ -79,6 +80,7 @@ class ReferenceLearner:
         qf_loss.backward()
         self._step(self.critic_optimizer, list(self.qfs.parameters()))
         self.updates += 1
+        out = {'qf_loss': float(qf_loss.detach())}
         if self.updates % c.resolved_policy_delay == 0:
             mu = self.actor(obs)
             actor_loss = -self.qfs[0](obs, mu).mean()
@@ -91,6 +93,8 @@ class ReferenceLearner:
                 perturbed = obs + c.caps_sigma * noise
                 actor_loss = actor_loss + c.caps_spatial * (
                     (mu - self.actor(perturbed)) ** 2).sum(1).mean()
+            if c.action_penalty > 0.0:
+                actor_loss = actor_loss + c.action_penalty * (mu ** 2).sum(1).mean()
             self.actor_optimizer.zero_grad()
             actor_loss.backward()
             self._step(self.actor_optimizer, list(self.actor.parameters()))
@@ -99,4 +103,5 @@ class ReferenceLearner:
                                     (self.qfs, self.qf_targets)):
                     for p, tp in zip(net.parameters(), target.parameters()):
                         tp.mul_(1.0 - c.tau).add_(c.tau * p)
-        return {'qf_loss': float(qf_loss.detach())}
+            out['actor_loss'] = float(actor_loss.detach())
+        return out

@@ -29,7 +29,12 @@ all three by the same factor, so the robot keeps the direction of the commanded 
 
 The observation is unchanged; its previous action (``prev_a1..3``) is the total command
 sent, over ``action_scale``, in training (the environment's ``prev_action``) as in
-deployment (`omni_ddpg_agent.control.Tracker`, `omni_ddpg_agent.rollout.rollout`).
+deployment (`omni_ddpg_agent.control.Tracker`, `omni_ddpg_agent.rollout.rollout`). With
+``observe_integral`` (``--residual-observe-integral``, a ``'pid'`` base whose world-frame
+``ki`` is 0) two values follow it, `INTEGRAL_OBS_NAMES`: what the base's robot-frame
+integral adds to the robot-frame velocity, ``ki_body int(R^T e)``, over
+``omni_sim.tracking.VEL_SCALE``, as it stands before the step (0 at an episode's start),
+so that the actor can tell how much of the base's command is that memory.
 
 `Residual` is the setting: it builds the base, writes and checks the exported actor's
 metadata (``residual``, ``residual_scale``, ``residual_base``: the base's gains) and wraps
@@ -47,6 +52,8 @@ from typing import Any
 
 import numpy as np
 
+from omni_sim.tracking import VEL_SCALE
+
 from .controllers import WorldPID
 from .rollout import PolicyController, saturate
 
@@ -57,6 +64,13 @@ BASE_FIELDS = tuple(f.name for f in fields(WorldPID) if f.name != 'params')
 #: base fields added since actors were first shipped, and the value an older record means.
 OPTIONAL_BASE = {'integral_zone': 0.0, 'ki_body': 0.0}
 _FEEDBACK_GAINS = ('kp', 'ki', 'kd', 'kp_phi', 'ki_body')
+#: the observation values ``observe_integral`` appends (robot frame, over VEL_SCALE).
+INTEGRAL_OBS_NAMES = ('vx_integral_body', 'vy_integral_body')
+
+
+def integral_observation(base: WorldPID, n: int) -> np.ndarray:
+    """The `INTEGRAL_OBS_NAMES` values of ``base``'s ``n`` robots, float32 ``(n, 2)``."""
+    return (base.integral_velocity(n) / VEL_SCALE).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -69,12 +83,15 @@ class Residual:
     :param base: the base's `WorldPID` fields (gains in 1/s, 1/s^2; ``dt`` in s;
         ``wheel_speed_max`` in rad/s; ``integral_zone`` in m); empty for ``'none'``.
     :param saturation: ``'clip'`` or ``'scale'`` (see the module docstring).
+    :param observe_integral: the actor observes the base's robot-frame integral (see the
+        module docstring; a ``'pid'`` base with ``ki`` 0).
     """
 
     kind: str = 'none'
     scale: float = 1.0
     base: Mapping[str, float] = field(default_factory=dict)
     saturation: str = 'clip'
+    observe_integral: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in RESIDUALS:
@@ -89,12 +106,17 @@ class Residual:
         if self.kind != 'none' and base:
             base = {**OPTIONAL_BASE, **base}
         object.__setattr__(self, 'base', base)
+        if not isinstance(self.observe_integral, bool):
+            raise ValueError(f'residual_observe_integral must be true or false, got '
+                             f'{self.observe_integral!r}')
         if self.kind == 'none':
             if base:
                 raise ValueError("residual 'none' has no base controller, but its gains are "
                                  f'given: {base}')
             if self.saturation != 'clip':
                 raise ValueError("residual 'none' has no total command to saturate")
+            if self.observe_integral:
+                raise ValueError("residual 'none' has no integral to observe")
             return
         unknown = set(base) - set(BASE_FIELDS)
         missing = set(BASE_FIELDS) - set(base)
@@ -106,9 +128,19 @@ class Residual:
         if base['integral_zone'] < 0.0:
             raise ValueError(f"residual base integral_zone must be >= 0 m, got "
                              f"{base['integral_zone']}")
+        negative = {g: base[g] for g in _FEEDBACK_GAINS if base[g] < 0.0}
+        if negative:
+            raise ValueError(f'residual base gains must be >= 0, got {negative}')
+        if not (base['dt'] > 0.0 and base['wheel_speed_max'] > 0.0):
+            raise ValueError(f"residual base dt and wheel_speed_max must be positive, got "
+                             f"{base['dt']}, {base['wheel_speed_max']}")
         if self.kind == 'pd' and (base['ki'] != 0.0 or base['ki_body'] != 0.0):
             raise ValueError(f"residual 'pd' has no integral, but its gains ki, ki_body are "
                              f"{base['ki']}, {base['ki_body']}")
+        if self.observe_integral and (self.kind != 'pid' or base['ki'] != 0.0):
+            raise ValueError("residual_observe_integral observes a 'pid' base's robot-frame "
+                             f"integral, and needs its ki at 0; residual {self.kind!r}, ki "
+                             f"{base['ki']}")
         feedback = any(base[g] != 0.0 for g in _FEEDBACK_GAINS)
         if self.kind == 'feedforward' and feedback:
             raise ValueError(f"residual 'feedforward' has no feedback, but its gains are "
@@ -117,13 +149,14 @@ class Residual:
     @classmethod
     def for_robot(cls, kind: str, scale: float, control_dt: float, wheel_speed_max: float,
                   integral_zone: float = 0.0, saturation: str = 'clip', ki: float | None = None,
-                  ki_body: float = 0.0) -> Residual:
+                  ki_body: float = 0.0, observe_integral: bool = False) -> Residual:
         """The setting ``kind`` with the base's default gains for a robot commanded every
         ``control_dt`` s with wheel speeds bounded by ``wheel_speed_max`` rad/s (and, for
         ``'pid'``, the integrals' zone in m, the world-frame integral gain ``ki``, None:
-        `WorldPID`'s, and the robot-frame one ``ki_body``, both 1/s^2)."""
+        `WorldPID`'s, and the robot-frame one ``ki_body``, both 1/s^2, and whether the
+        actor observes the latter integral)."""
         if kind == 'none':
-            return cls('none', scale, saturation=saturation)
+            return cls('none', scale, saturation=saturation, observe_integral=observe_integral)
         for name, value in (('residual_integral_zone', integral_zone),
                             ('residual_ki', ki), ('residual_ki_body', ki_body)):
             if value and kind != 'pid':
@@ -138,7 +171,7 @@ class Residual:
             base.update({g: 0.0 for g in _FEEDBACK_GAINS})
         elif kind == 'pd':
             base['ki'] = 0.0
-        return cls(kind, scale, base, saturation)
+        return cls(kind, scale, base, saturation, observe_integral)
 
     def make_base(self) -> WorldPID | None:
         """A fresh base controller (None for ``'none'``); one or N robots."""
@@ -152,7 +185,14 @@ class Residual:
                'residual_base': dict(self.base)}
         if self.saturation != 'clip':  # an older reader would take the file for 'clip'
             out['residual_saturation'] = self.saturation
+        if self.observe_integral:
+            out['residual_observe_integral'] = True
         return out
+
+    @property
+    def extra_obs(self) -> int:
+        """How many values the residual appends to the observation (0 or 2)."""
+        return len(INTEGRAL_OBS_NAMES) if self.observe_integral else 0
 
     @classmethod
     def from_meta(cls, meta: Mapping[str, Any]) -> Residual:
@@ -161,9 +201,11 @@ class Residual:
         drive mode, action scale and control period."""
         kind = meta.get('residual', 'none')
         if kind == 'none':
-            if {'residual_scale', 'residual_base', 'residual_saturation'} & set(meta):
+            if {'residual_scale', 'residual_base', 'residual_saturation',
+                    'residual_observe_integral'} & set(meta):
                 raise ValueError("residual 'none' with residual settings recorded "
-                                 '(residual_scale, residual_base, residual_saturation)')
+                                 '(residual_scale, residual_base, residual_saturation, '
+                                 'residual_observe_integral)')
             return cls('none')
         for key in ('residual_scale', 'residual_base'):
             if key not in meta:
@@ -171,7 +213,8 @@ class Residual:
         if not isinstance(meta['residual_base'], Mapping):
             raise ValueError(f"residual_base must be a mapping, got {meta['residual_base']!r}")
         residual = cls(kind, meta['residual_scale'], meta['residual_base'],
-                       meta.get('residual_saturation', 'clip'))
+                       meta.get('residual_saturation', 'clip'),
+                       meta.get('residual_observe_integral', False))
         drive = meta.get('drive_mode', 'velocity')
         if drive != WorldPID.drive_mode:
             raise ValueError(f'residual {kind!r} adds to wheel-speed commands, but the actor '
@@ -190,8 +233,10 @@ class Residual:
         with a fresh base added for a residual."""
         if self.kind == 'none':
             return PolicyController(policy, action_scale)
-        return PolicyController(policy, action_scale, base=self.make_base(),
-                                residual_scale=self.scale, saturation=self.saturation)
+        base = self.make_base()
+        observe = (lambda: integral_observation(base, 1)[0]) if self.observe_integral else None
+        return PolicyController(policy, action_scale, base=base, residual_scale=self.scale,
+                                saturation=self.saturation, observe=observe)
 
 
 class ResidualVecEnv:
@@ -220,6 +265,20 @@ class ResidualVecEnv:
     def __getattr__(self, name: str) -> Any:
         return getattr(self.__dict__['env'], name)
 
+    @property
+    def obs_size(self) -> int:
+        """The env's observation length, and the residual's values (`Residual.extra_obs`)."""
+        return self.env.obs_size + self.residual.extra_obs
+
+    def _observed(self, obs: np.ndarray, integral: np.ndarray | None = None) -> np.ndarray:
+        """``obs`` with the base's integral (`integral_observation`, or ``integral``)
+        appended where the residual observes it."""
+        if not self.residual.observe_integral:
+            return obs
+        if integral is None:
+            integral = integral_observation(self.base, len(obs))
+        return np.concatenate([obs, integral], axis=1)
+
     def command(self, action: np.ndarray) -> np.ndarray:
         """The total command (rad/s, ``(N, 3)``, clipped to the action scale) for residual
         actions ``(N, 3)`` at the current states and references; advances the base's
@@ -235,19 +294,22 @@ class ResidualVecEnv:
     def reset(self, seed: int | None = None) -> np.ndarray:
         obs = self.env.reset(seed=seed)
         self.base.reset()
-        return obs
+        return self._observed(obs)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                 np.ndarray, dict[str, Any]]:
         total = self.command(action)
-        out = self.env.step(total / self.env.action_scale)
-        info = out[4]
+        obs, *rest, info = self.env.step(total / self.env.action_scale)
         info['command'] = total
         if 'done_idx' in info:
+            if 'final_obs' in info:  # a finished episode's last observation: its integral
+                integral = integral_observation(self.base, self.env.num_envs)
+                info['final_obs'] = self._observed(info['final_obs'],
+                                                   integral[info['done_idx']])
             mask = np.zeros(self.env.num_envs, dtype=bool)
             mask[info['done_idx']] = True
             self.base.reset(mask)
-        return out
+        return (self._observed(obs), *rest, info)
 
     def state_dict(self) -> dict[str, Any]:
         return {**self.env.state_dict(), 'residual_base': self.base.state_dict()}

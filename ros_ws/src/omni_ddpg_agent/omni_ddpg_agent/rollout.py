@@ -46,16 +46,21 @@ class PolicyController:
         command is then ``clip(base.act(...) + residual_scale * action_scale * policy(obs),
         -action_scale, action_scale)``; None: ``action_scale * policy(obs)``.
     :param residual_scale: the residual's share of the command range.
+    :param observe: values to append to the observation before the policy sees it (the
+        base's integral, `omni_ddpg_agent.residual.Residual.observe_integral`); None: none.
     """
 
     def __init__(self, policy: Callable[[np.ndarray], np.ndarray], action_scale: float,
                  base: Controller | None = None, residual_scale: float = 1.0,
-                 saturation: str = 'clip') -> None:
+                 saturation: str = 'clip',
+                 observe: Callable[[], np.ndarray] | None = None) -> None:
         self.policy, self.action_scale = policy, action_scale
         self.base, self.residual_scale = base, residual_scale
-        self.saturation = saturation
+        self.saturation, self.observe = saturation, observe
 
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
+        if self.observe is not None:
+            obs = np.concatenate([obs, self.observe()]).astype(np.float32)
         action = np.asarray(self.policy(obs), dtype=np.float64)
         if self.base is None:
             return action * self.action_scale

@@ -128,6 +128,10 @@ class TrainSettings(AgentConfig):
     """residual 'pid': the base's integral gain on the error in the robot frame (1/s^2;
     it cancels a steady offset that turns with the robot, see
     controllers.WorldPID.ki_body)."""
+    residual_observe_integral: bool = False
+    """residual 'pid' with residual_ki 0: the actor observes what the base's robot-frame
+    integral adds to the velocity (two more observation values, see
+    omni_ddpg_agent.residual), so that it can be trained with that integral in the loop."""
     episode_length: float = 0.0
     """s per episode (0: the task's default)."""
     init_pose_noise: float = 0.05
@@ -204,6 +208,12 @@ class TrainSettings(AgentConfig):
              "residual_ki_body is the 'pid' base's (residual pid)"),
             (math.isfinite(self.residual_ki) and math.isfinite(self.residual_ki_body),
              'residual_ki and residual_ki_body must be finite'),
+            (self.residual_ki >= 0 and self.residual_ki_body >= 0,
+             'residual_ki and residual_ki_body must be >= 0, 1/s^2'),
+            (not self.residual_observe_integral
+             or (self.residual == 'pid' and self.residual_ki == 0),
+             "residual_observe_integral observes the robot-frame integral of a 'pid' base "
+             'with residual_ki 0'),
             (self.residual_saturation == 'clip' or self.residual != 'none',
              'residual_saturation needs a residual base (residual pid, pd or feedforward)'),
             (self.drive in DRIVE_MODES, f'drive must be one of {DRIVE_MODES}, got {self.drive!r}'),
@@ -248,7 +258,8 @@ class TrainSettings(AgentConfig):
     def to_dict(self) -> dict[str, Any]:
         """All fields; ``trajectory`` only when given, the residual's and the CAPS terms'
         settings only when they are on (the residual's saturation, integral zone and
-        integral gains, and the learning-rate schedule, only when not their defaults),
+        integral gains and its observation, the learning-rate schedule and the action
+        penalty, only when not their defaults),
         ``resample`` only with task 'random', ``domain_randomization`` only when on and
         ``drive`` only when 'voltage',
         so that the settings of a run without them read as they did before those fields
@@ -262,7 +273,8 @@ class TrainSettings(AgentConfig):
             del d['residual'], d['residual_scale']
         for key, default in (('residual_saturation', 'clip'), ('residual_integral_zone', 0.0),
                              ('residual_ki', 1.0), ('residual_ki_body', 0.0),
-                             ('lr_schedule', 'constant')):
+                             ('lr_schedule', 'constant'), ('action_penalty', 0.0),
+                             ('residual_observe_integral', False)):
             if d[key] == default:
                 del d[key]
         if self.caps_temporal == 0.0 and self.caps_spatial == 0.0:

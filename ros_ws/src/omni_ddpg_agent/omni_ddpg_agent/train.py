@@ -110,7 +110,7 @@ class Trainer:
             settings.residual, settings.residual_scale, self.env.dt, self.env.action_scale,
             settings.residual_integral_zone, settings.residual_saturation,
             settings.residual_ki if settings.residual == 'pid' else None,
-            settings.residual_ki_body)
+            settings.residual_ki_body, settings.residual_observe_integral)
         self.env = wrap(self.env, self.residual)
         self.eval_tasks = eval_tasks(settings)
         self.eval_task = self.eval_tasks[0]
