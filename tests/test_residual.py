@@ -450,7 +450,7 @@ def test_an_observed_integral_needs_a_pid_base_without_the_world_integral(bad, w
     assert 'residual_observe_integral' not in TrainSettings(residual='pid').to_dict()
 
 
-def test_an_actor_whose_size_does_not_match_its_observation_is_refused(tmp_path):
+def test_an_actor_observing_the_integral_needs_16_inputs_and_the_node_path_feeds_them(tmp_path):
     residual = Residual.for_robot('pid', 0.05, 0.02, 40.0, ki=0.0, ki_body=20.0,
                                   observe_integral=True)
     export_actor(tmp_path / 'a.pt', _actor(False), {**META, **residual.meta()})  # 14 inputs
@@ -460,6 +460,21 @@ def test_an_actor_whose_size_does_not_match_its_observation_is_refused(tmp_path)
     torch.manual_seed(0)
     export_actor(tmp_path / 'b.pt', Actor(16, 3, (16, 16)), {**META, **residual.meta()})
     assert ActorPolicy(tmp_path / 'b.pt').residual.observe_integral
+    # the node path (agent_node's Tracker): the actor sees the base's integral as it stands
+    from omni_sim.tracking import VEL_SCALE
+    state = np.array([0.1, -0.05, 0.2, 0.3, 0.0, 0.1])
+    ref = RefSample(np.array([0.2, 0.0, 0.0]), np.array([0.5, 0.2, 0.3]), np.zeros(3))
+    tracker, base = actor_tracker(str(tmp_path / 'b.pt')), WorldPID(**residual.base)
+    tracker.step(state, ref)
+    base(state, ref.pose, ref.velocity)
+    prev = tracker.prev_action.copy()
+    command = tracker.step(state, ref).command
+    obs = np.r_[observe('error', state[None], batched(ref), prev[None])[0],
+                base.integral_velocity() / VEL_SCALE].astype(np.float32)
+    assert np.abs(obs[-2:]).max() > 0.0
+    action = ActorPolicy(tmp_path / 'b.pt')(obs).astype(np.float64)
+    expected = np.clip(base(state, ref.pose, ref.velocity) + 0.05 * 40.0 * action, -40, 40)
+    np.testing.assert_allclose(command, expected, rtol=1e-6)
 
 
 def test_omni_train_with_the_integral_observed_resumes_and_exports(tmp_path, capsys):
