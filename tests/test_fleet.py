@@ -36,9 +36,9 @@ def test_a_trainer_learns_from_two_simulators_at_once(tmp_path, processes):
                          '--seed 0 --steps 1500 --eval-every 100000', 2, processes=processes)
     assert record['steps'] == 1500 and record['robots'] == 2
     # both robots fed the trainer: their commands add up to its steps (plus each
-    # episode's first command, which has no transition yet). Training starts with the
-    # first robot that steps; a simulator process that starts a second or two later gets
-    # fewer of the 1,500 steps (under 300 once, on 2 busy cores)
+    # episode's first command, which has no transition yet). The agents start once every
+    # simulator is up (before that, on 2 busy cores, a simulator process that came up a
+    # few seconds after the first had got none of the 1,500 steps)
     assert all(c >= 100 for c in record['commands_per_robot']), record['commands_per_robot']
     assert sum(record['commands_per_robot']) >= 1500
     assert record['steps_per_s'] > 0 and np.isfinite(record['after']['rmse_m'])

@@ -17,3 +17,5 @@ agent_node:
     pid_kp: 4.0             # 1/s
     pid_ki: 1.0             # 1/s^2
     pid_kp_phi: 4.0         # 1/s
+    pid_ki_body: 0.0        # 1/s^2, the integral of the error in the robot frame
+    pid_integral_zone: 0.0  # m: the integrals grow only within it (0: always)

@@ -27,7 +27,11 @@ import sys
 import time
 from pathlib import Path
 
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from omni_msgs_util import topics
 
 from .runner import Runner
 from .train import report_on_sigusr1
@@ -107,11 +111,21 @@ def train_fleet(out: Path, task: str, train_args: str, robots: int, processes: b
                 Parameter('lockstep', value=True), Parameter('drive_mode', value=drive)]))
         extra.append(lambda c, ns=ns: ReferenceNode(context=c, namespace=ns, parameter_overrides=[
             Parameter('task', value=task)]))
-        extra.append(agent(ns))
     try:
         with Runner(extra=extra) as r:
             t0 = time.monotonic()
             ended = lambda: learner.stopped or any(p.poll() is not None for p in procs)  # noqa: E731
+            # every simulator up before the agents start: a process that comes up after
+            # the first robot started stepping would otherwise feed the training little or
+            # nothing (the first robot can take all of a short run's steps)
+            probe = r.add(Node('fleet_probe', context=r.context))
+            resets = [probe.create_client(Trigger, f'{ns}/{topics.SIM_RESET_DEFAULT}')
+                      for ns in spaces]
+            if not r.spin_until(lambda: ended() or all(c.service_is_ready() for c in resets),
+                                timeout):
+                raise TimeoutError(f'the simulators did not come up in {timeout} s')
+            for ns in spaces:
+                r.add(agent(ns)(r.context))
             with report_on_sigusr1(trainer):
                 # the rate is timed from the moment every robot is stepping
                 r.spin_until(lambda: ended() or all(n.commands >= 20 for n in made), timeout)
