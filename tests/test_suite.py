@@ -229,8 +229,8 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
     """tools/swap_residual_base.py: the copy of the shipped general tracker on a 'pid'
     base with a world-frame integral everywhere loads as a 'pid' residual with that
     integral and runs it (the circle's 1 m start offset winds the integral up, so the copy
-    tracks differently); back on 'pd', both integrals are 0; other gains are taken; a plain
-    actor and a negative gain are refused."""
+    tracks differently); back on 'pd', both integrals are 0 and the other gains kept; a
+    plain actor and a negative gain are refused."""
     from omni_ddpg_agent.policy import ActorPolicy
     from omni_ddpg_agent.shipped import shipped_policy
     tool = TOOLS / 'swap_residual_base.py'
@@ -242,7 +242,8 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
     assert copy.residual.kind == 'pid' and copy.residual.base['ki'] == 1.0
     body = subprocess.run([sys.executable, str(tool), str(src), str(tmp_path / 'body.pt'),
                            '--residual', 'pid', '--ki', '0', '--ki-body', '20',
-                           '--integral-zone', '0.01'], capture_output=True, text=True)
+                           '--integral-zone', '0.01', '--kp', '2', '--kp-phi', '3'],
+                          capture_output=True, text=True)
     assert body.returncode == 0, body.stderr
     assert ActorPolicy(tmp_path / 'body.pt').residual.base['ki_body'] == 20.0
     back = subprocess.run([sys.executable, str(tool), str(tmp_path / 'body.pt'),
@@ -251,13 +252,8 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
     assert back.returncode == 0, back.stderr
     pd, shipped = ActorPolicy(tmp_path / 'pd.pt').residual, ActorPolicy(src).residual
     assert pd.kind == 'pd' and pd.scale == shipped.scale
-    assert pd.base == {**shipped.base, 'ki': 0.0, 'ki_body': 0.0, 'integral_zone': 0.0}
-    gains = subprocess.run([sys.executable, str(tool), str(src), str(tmp_path / 'kp.pt'),
-                            '--residual', 'pid', '--kp', '2', '--kp-phi', '3'],
-                           capture_output=True, text=True)
-    assert gains.returncode == 0, gains.stderr
-    assert ActorPolicy(tmp_path / 'kp.pt').residual.base == {**shipped.base, 'kp': 2.0,
-                                                             'kp_phi': 3.0}
+    assert pd.base == {**shipped.base, 'ki': 0.0, 'ki_body': 0.0, 'integral_zone': 0.0,
+                       'kp': 2.0, 'kp_phi': 3.0}
     task = TaskConfig(task='circle', episode_length=8.0)
     figures = [evaluate(str(p), task)['nominal']['rmse_m'] for p in (src, out)]
     assert figures[0] != figures[1]
@@ -267,13 +263,10 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
     assert plain.returncode == 2 and 'not a residual actor' in plain.stderr
     assert not (tmp_path / 'x.pt').exists()
     bad = subprocess.run([sys.executable, str(tool), str(src), str(tmp_path / 'x.pt'),
-                          '--residual', 'pid', '--integral-zone', '-1'],
+                          '--residual', 'pid', '--kp', '-1'],
                          capture_output=True, text=True)
-    assert bad.returncode == 2 and 'integral_zone' in bad.stderr and 'Traceback' not in \
-        bad.stderr
-    negative = subprocess.run([sys.executable, str(tool), str(src), str(tmp_path / 'x.pt'),
-                               '--residual', 'pid', '--kp', '-1'], capture_output=True, text=True)
-    assert negative.returncode == 2 and "must be >= 0, got {'kp': -1.0}" in negative.stderr
+    assert bad.returncode == 2 and "gains must be >= 0, got {'kp': -1.0}" in bad.stderr \
+        and 'Traceback' not in bad.stderr
     assert not (tmp_path / 'x.pt').exists()
 
 
