@@ -430,18 +430,17 @@ def test_an_observed_integral_is_what_the_base_holds_in_training_and_deployment(
     assert np.abs(np.array(got)[:, -2:]).max() > 1e-4
 
 
-@pytest.mark.parametrize('bad, why', [
-    (dict(kind='pd'), "observes a 'pid' base's robot-frame integral"),
-    (dict(ki=1.0), 'needs its ki at 0'),
-    (dict(kind='none'), "'none' has no integral to observe"),
+@pytest.mark.parametrize('kind, ki, why', [
+    ('pd', 0.0, "observes a 'pid' base's robot-frame integral"),
+    ('pid', 1.0, 'needs its ki at 0'),
+    ('none', None, "'none' has no integral to observe"),
 ])
-def test_an_observed_integral_needs_a_pid_base_without_the_world_integral(bad, why):
-    kw = dict(kind='pid', ki=0.0)
-    kw.update(bad)
+def test_an_observed_integral_needs_a_pid_base_without_the_world_integral(kind, ki, why):
+    base = {} if kind == 'none' else {
+        **Residual.for_robot('pid', 0.05, 0.02, 40.0, ki=0.0, ki_body=20.0).base, 'ki': ki,
+        'ki_body': 20.0 if kind == 'pid' else 0.0}
     with pytest.raises(ValueError, match=why):
-        Residual.for_robot(kw['kind'], 0.05, 0.02, 40.0, ki=kw['ki'] if kw['kind'] == 'pid'
-                           else None, ki_body=20.0 if kw['kind'] == 'pid' else 0.0,
-                           observe_integral=True)
+        Residual(kind, 0.05, base, observe_integral=True)
     with pytest.raises(ValueError, match='residual_observe_integral observes'):
         TrainSettings(residual='pid', residual_observe_integral=True)  # its ki is 1
     s = TrainSettings(residual='pid', residual_ki=0.0, residual_ki_body=20.0,

@@ -220,9 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.suite:
         return _main_suite(args, sys.argv[1:] if argv is None else argv)
-    file_errors: tuple[type[Exception], ...] = ()  # a classical controller reads no file
-    if args.policy not in CLASSICAL or args.base_only:  # (--base-only refuses one)
-        file_errors = (PolicyFileError,)
+    file_errors = _file_errors(args)
     try:
         result = evaluate(args.policy, TaskConfig(task=args.task), args.settle, args.robust,
                           args.perturb, args.odom_noise, args.robust_runs, args.seed,
@@ -255,9 +253,7 @@ def _main_suite(args: argparse.Namespace, argv: list[str]) -> int:
     except ValueError as err:
         print(f'omni-eval: error: {err}', file=sys.stderr)
         return 2
-    file_errors: tuple[type[Exception], ...] = ()
-    if args.policy not in CLASSICAL or args.base_only:
-        file_errors = (PolicyFileError,)
+    file_errors = _file_errors(args)
     try:
         result = suite.run_suite(args.policy, names, args.settle, args.robust, args.perturb,
                                  args.odom_noise, args.robust_runs, args.seed,
@@ -279,6 +275,12 @@ def _main_suite(args: argparse.Namespace, argv: list[str]) -> int:
         print(suite.markdown(result), end='')
     print('wrote ' + ', '.join(map(str, files)), file=sys.stderr if args.json else sys.stdout)
     return 0
+
+
+def _file_errors(args: argparse.Namespace) -> tuple[type[Exception], ...]:
+    """The errors reported as a bad policy (exit 2): none for a classical controller,
+    which reads no file, unless ``--base-only`` refuses it."""
+    return (PolicyFileError,) if args.policy not in CLASSICAL or args.base_only else ()
 
 
 def _name(args: argparse.Namespace) -> str:
