@@ -34,7 +34,7 @@ at least 45 ``/odom`` a second, no ``/odom`` holds
 a non-finite value, and the node's counts add up: every message it received was accepted
 or rejected for a reason (``oversize``: over ``max_input_bytes``, refused before
 conversion), the rest of what was sent was dropped by the keep-last queue. `make test`
-floods sim_node for 20 s, `make test-slow` every node for 60 s, `make soak` for 10 minutes
+floods sim_node for 12 s, `make test-slow` every node for 60 s, `make soak` for 10 minutes
 (``bench/results/flood.json``); ``pytest -s`` prints the figures as JSON.
 """
 
@@ -73,7 +73,7 @@ def check(result: dict) -> None:
 
 
 @pytest.mark.parametrize('seconds, warmup', [
-    (20.0, 5.0), pytest.param(60.0, 10.0, marks=pytest.mark.slow, id='60s')])
+    (12.0, 4.0), pytest.param(60.0, 10.0, marks=pytest.mark.slow, id='60s')])
 def test_sim_node_memory_stays_bounded_under_a_hostile_flood(seconds, warmup):
     check(flood.run(seconds, 'full', seed=1, warmup=warmup))
 

@@ -188,8 +188,13 @@ def test_without_ray_omni_sweep_names_requirements_scale(tmp_path):
 # --- sweeps on a local Ray ------------------------------------------------------------------
 
 @needs_ray
-def test_a_four_trial_sweep_writes_its_table_figure_and_best_actor(tmp_path):
-    sweep_file = write_sweep(tmp_path / 'four.yaml', space={'actor_lr': {'grid': [1e-3, 3e-4]}})
+def test_a_sweep_writes_its_table_figure_and_best_actor_and_its_failed_trials_fail(tmp_path):
+    # one Ray session (a few seconds of its start-up each) for six trials: two that finish,
+    # three with an invalid setting and one whose loss turns NaN
+    settings = {k: v for k, v in TINY.items() if k != 'batch_size'}
+    sweep_file = write_sweep(tmp_path / 'six.yaml', seeds=[0], settings=settings,
+                             space={'critic_lr': {'grid': [1e-3, 3e-4, 1e30]},
+                                    'batch_size': {'grid': [32, -1]}})
     out = tmp_path / 'sweep'
     proc = start(sweep_file, out)
     seen: set[str] = set()
@@ -200,27 +205,35 @@ def test_a_four_trial_sweep_writes_its_table_figure_and_best_actor(tmp_path):
     stdout, stderr = finish(proc)
     assert proc.returncode == 0, stderr[-3000:]
     assert seen and seen <= LOOPBACK, seen
-    rows = read_csv(out / 'results.csv')
-    assert len(rows) == 4
-    assert {r['status'] for r in rows} == {'done'}
-    assert sorted((float(r['actor_lr']), int(r['seed'])) for r in rows) == \
-        [(3e-4, 0), (3e-4, 1), (1e-3, 0), (1e-3, 1)]
-    for r in rows:  # each trial an ordinary omni-train run folder
+    rows = {(float(r['critic_lr']), int(r['batch_size'])): r
+            for r in read_csv(out / 'results.csv')}
+    assert sorted(rows) == [(3e-4, -1), (3e-4, 32), (1e-3, -1), (1e-3, 32), (1e30, -1),
+                            (1e30, 32)]
+    for lr in (3e-4, 1e-3, 1e30):  # an invalid setting
+        assert rows[lr, -1]['status'] == 'failed'
+        assert rows[lr, -1]['error'] == 'ValueError: batch_size must be positive'
+        assert rows[lr, -1]['best_rmse_m'] == ''
+    nan = rows[1e30, 32]  # a NaN stop
+    assert nan['status'] == 'failed' and nan['error'].startswith('TrainingDiverged: loss')
+    good = [rows[1e-3, 32], rows[3e-4, 32]]
+    for r in good:  # each trial an ordinary omni-train run folder
+        assert r['status'] == 'done' and not r['error']
         run = out / 'runs' / r['trial']
         evals = [json.loads(line) for line in (run / 'eval.jsonl').read_text().splitlines()]
         assert [e['step'] for e in evals] == [800, 1600, 2400]
-        assert float(r['best_rmse_m']) == min(e['rmse_m'] for e in evals)
+        assert float(r['best_rmse_m']) == min(e['rmse_m'] for e in evals) > 0
         assert int(r['steps']) == 2400
         settings = json.loads((run / 'settings.json').read_text())
-        assert settings['actor_lr'] == float(r['actor_lr']) and settings['seed'] == int(r['seed'])
+        assert settings['critic_lr'] == float(r['critic_lr']) and settings['seed'] == 0
         assert settings['threads'] == 1 and settings['out'] == str(run)
         for f in ('checkpoint.pt', 'actor.pt', 'actor.onnx', 'scalars.csv', 'summary.json'):
             assert (run / f).is_file(), f
         assert list((run / 'tb').iterdir())
     table = (out / 'results.md').read_text()
-    assert table.count('| done |') == 4
+    assert table.count('| done |') == 2 and '4 failed' in table
+    assert json.loads(stdout.splitlines()[-1])['failed'] == 4
     assert (out / 'curves.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
-    best = min(rows, key=lambda r: float(r['best_rmse_m']))
+    best = min(good, key=lambda r: float(r['best_rmse_m']))
     info = json.loads((out / 'best' / 'trial.json').read_text())
     assert info['trial_id'] == best['trial'] and info['value'] == float(best['best_rmse_m'])
     run = out / 'runs' / best['trial']
@@ -229,35 +242,9 @@ def test_a_four_trial_sweep_writes_its_table_figure_and_best_actor(tmp_path):
     from omni_ddpg_agent.actor_file import load_actor
     for f in ('actor.pt', 'actor.onnx'):
         actor = load_actor(out / 'best' / f)
-        assert int(actor.meta['seed']) == int(best['seed'])
+        assert int(actor.meta['seed']) == 0
         assert actor(np.zeros((2, actor.obs_size), np.float32)).shape == (2, 3)
     assert json.loads(stdout.splitlines()[-1])['best']['trial'] == best['trial']
-
-
-@needs_ray
-def test_a_trial_with_a_bad_setting_or_a_nan_stop_fails_and_the_others_finish(tmp_path):
-    settings = {k: v for k, v in TINY.items() if k != 'batch_size'}
-    sweep_file = write_sweep(tmp_path / 'bad.yaml', seeds=[0], settings=settings,
-                             space={'critic_lr': {'grid': [1e-3, 1e30]},
-                                    'batch_size': {'grid': [32, -1]}})
-    out = tmp_path / 'sweep'
-    proc = start(sweep_file, out)
-    stdout, stderr = finish(proc)
-    assert proc.returncode == 0, stderr[-3000:]
-    rows = {(float(r['critic_lr']), int(r['batch_size'])): r
-            for r in read_csv(out / 'results.csv')}
-    assert len(rows) == 4
-    good = rows[1e-3, 32]
-    assert good['status'] == 'done' and float(good['best_rmse_m']) > 0 and not good['error']
-    for lr in (1e-3, 1e30):  # an invalid setting
-        assert rows[lr, -1]['status'] == 'failed'
-        assert rows[lr, -1]['error'] == 'ValueError: batch_size must be positive'
-        assert rows[lr, -1]['best_rmse_m'] == ''
-    nan = rows[1e30, 32]  # a NaN stop
-    assert nan['status'] == 'failed' and nan['error'].startswith('TrainingDiverged: loss')
-    assert json.loads((out / 'best' / 'trial.json').read_text())['trial_id'] == good['trial']
-    assert '3 failed' in (out / 'results.md').read_text()
-    assert json.loads(stdout.splitlines()[-1])['failed'] == 3
 
 
 @pytest.mark.slow  # two Ray sessions and a kill: 35 s (make test runs a whole sweep)
