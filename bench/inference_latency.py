@@ -4,7 +4,9 @@ in one process, for the actor's .pt (torch) and its .onnx (onnxruntime); the PID
 the same run is the baseline (what the node costs with a trivial policy); the three take
 turns (``--rounds``), so that a busy spell of the machine falls on all. Then the actor
 alone: one forward pass on one observation (p50, p99) with torch and with onnxruntime,
-each on one thread as agent_node runs them, alternating blocks of calls in one process.
+each on one thread as agent_node runs them, alternating blocks of calls in one process;
+the same for the general tracker, an ensemble of three actors in one network of three times
+the width (``forward_general``), against the one actor in the same run.
 
     python bench/inference_latency.py [--quick] [--seconds 20] [--rounds 6] [--calls 20000]
 """
@@ -32,6 +34,7 @@ from omni_ddpg_agent.runner import Runner  # noqa: E402
 ACTOR = (Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
          / 'circle_ddpg.pt')
 ONNX = ACTOR.with_suffix('.onnx')
+GENERAL = ACTOR.with_name('general_ddpg.pt')
 
 
 def latencies_us(policy: str, seconds: float) -> np.ndarray:
@@ -61,12 +64,12 @@ def measure(policies: dict[str, str], seconds: float, rounds: int) -> dict[str, 
     return out
 
 
-def forward_latency(calls: int, block: int = 500) -> dict:
-    """One observation at a time through the torch actor and the ONNX actor (the same
-    observations, alternating blocks of ``block`` calls), us per call."""
+def forward_latency(calls: int, block: int = 500, actor: Path = ACTOR) -> dict:
+    """One observation at a time through the torch actor and the ONNX actor of ``actor``
+    (the same observations, alternating blocks of ``block`` calls), us per call."""
     import torch
     torch.set_num_threads(1)  # as agent_node runs an actor (control.actor_tracker)
-    actors = {'torch': ActorPolicy(ACTOR), 'onnxruntime': OnnxPolicy(ONNX)}
+    actors = {'torch': ActorPolicy(actor), 'onnxruntime': OnnxPolicy(actor.with_suffix('.onnx'))}
     obs = np.random.default_rng(0).normal(size=(block, 14)).astype(np.float32)
     samples: dict[str, list[int]] = {name: [] for name in actors}
     for actor in actors.values():  # warm up
@@ -112,6 +115,9 @@ def main() -> None:
         'actor_minus_pid_p50_us': actor['p50_us'] - pid['p50_us'],
         'onnx_minus_pid_p50_us': onnx_actor['p50_us'] - pid['p50_us'],
         'forward': forward_latency(calls),
+        'forward_general': {'policy_file': GENERAL.name,
+                            'hidden': ActorPolicy(GENERAL).meta['hidden'],
+                            **forward_latency(calls, actor=GENERAL)},
     }, args.quick)
 
 

@@ -133,6 +133,13 @@ def table() -> str:
                         f"{t['p50_us']:.1f} / {t['p99_us']:.1f} us (torch) | "
                         f"{il['forward']['torch_to_onnxruntime_p50']:.1f}x "
                         '(torch / onnxruntime) | |')
+        if 'forward_general' in il:
+            g, f = il['forward_general']['onnxruntime'], il['forward']['onnxruntime']
+            width = ' x '.join(str(h) for h in il['forward_general']['hidden'])
+            rows.append(f"| the general tracker's ensemble (three actors, {width}), forward pass, "
+                        f"one observation | p50 / p99 | {g['p50_us']:.1f} / {g['p99_us']:.1f} us "
+                        f"(onnxruntime) | {f['p50_us']:.1f} / {f['p99_us']:.1f} us (one actor) | "
+                        f"{g['p50_us'] / f['p50_us']:.1f}x | |")
     variants = sorted(p.stem for p in (HERE / 'results').glob('time_to_track.*.json')
                       if not p.stem.endswith('.quick'))
     for tt in filter(None, map(load, ['time_to_track', *variants])):

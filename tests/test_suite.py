@@ -273,12 +273,16 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
 def test_the_experiment_table_has_rows_for_a_base_alone_and_an_actor_on_another_base():
     """tools/experiment_table.py on the recorded experiments: a ``-base`` folder is the base
     of its run alone (its residual from the run's settings, no learner), a folder with a
-    ``swap.json`` the run's actor on the base swap.json names; both with their figures."""
+    ``swap.json`` the run's actor on the base swap.json names, one with an
+    ``ensemble.json`` the mean of its members' actors on theirs; each with its figures."""
     table = _tool('experiment_table')
     rows = table.rows(['exp-r-pd-scale0.05', 'exp-k-pd-heading-light-base',
-                       'exp-r-eval-body-integral-kb20'])
-    cells = [[c.strip() for c in row.strip('|').split('|')] for row in rows[2:5]]
-    trained, base, swapped = cells
+                       'exp-r-eval-body-integral-kb20', 'exp-u-ensemble'])
+    cells = [[c.strip() for c in row.strip('|').split('|')] for row in rows[2:6]]
+    trained, base, swapped, ensemble = cells
+    assert ensemble[1] == ('DDPG: the mean of the actors of `exp-r-pd-scale0.05`, '
+                           '`exp-r-pd-scale0.05-s1`, `exp-r-pd-scale0.05-s2`, not retrained')
+    assert ensemble[2] == swapped[2] and ensemble[6] not in (swapped[6], trained[6])
     assert trained[2] == 'pd, at most 0.05 of the bound' and trained[5].endswith('k')
     assert base[1] == 'none: the base alone' and base[2] == 'pd' and base[5] == ''
     assert swapped[1] == "DDPG: `exp-r-pd-scale0.05`'s actor, not retrained"

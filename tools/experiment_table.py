@@ -12,7 +12,9 @@ A folder ``NAME-base`` with only a ``suite.json`` (``omni-eval --suite --robust
 without the learned residual. A folder with a ``swap.json`` beside its ``suite.json`` is
 an evaluation-only row: experiment ``actor_of``'s actor on the residual base that
 ``base`` gives (omni-train's ``residual*`` settings; made by
-``tools/swap_residual_base.py``, whose command is ``command``).
+``tools/swap_residual_base.py``, whose command is ``command``). A folder with an
+``ensemble.json`` is one too: the mean of the actors of the experiments ``members_of``, each
+on the base that ``base`` gives (``tools/ensemble_actors.py``; ``command`` makes it).
 
 Columns: learner (and its learning-rate schedule when not constant, its action penalty
 when set), residual base, CAPS weights, the tracking reward's weights that are not the
@@ -69,6 +71,10 @@ def rows(names: list[str]) -> list[str]:
         base_only = name.endswith('-base') and not (folder / 'settings.json').exists()
         swap = json.loads((folder / 'swap.json').read_text()) \
             if (folder / 'swap.json').exists() else None
+        ensemble = json.loads((folder / 'ensemble.json').read_text()) \
+            if (folder / 'ensemble.json').exists() else None
+        if ensemble:  # the members' recipe (they differ in their seed only)
+            swap = {'actor_of': ensemble['members_of'][0], 'base': ensemble['base']}
         # NAME-base: the base controller of experiment NAME alone (omni-eval --base-only);
         # a folder with swap.json: experiment actor_of's actor on another base
         run = RECORDS / name[:-len('-base')] if base_only else folder
@@ -108,6 +114,11 @@ def rows(names: list[str]) -> list[str]:
         if base_only:
             cells = [f'`{name}`', 'none: the base alone', residual, '', '', '',
                      *_figures(entries), f'{met}/6', '']
+        elif ensemble:
+            names = ', '.join(f'`{m}`' for m in ensemble['members_of'])
+            cells = [f'`{name}`', f'{learner}: the mean of the actors of {names}, not '
+                     'retrained', residual, caps, reward, '', *_figures(entries), f'{met}/6',
+                     '']
         elif swap:
             cells = [f'`{name}`', f"{learner}: `{swap['actor_of']}`'s actor, not retrained",
                      residual, caps, reward, '', *_figures(entries), f'{met}/6', '']

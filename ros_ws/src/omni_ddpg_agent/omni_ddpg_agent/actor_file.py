@@ -7,7 +7,8 @@ onnxruntime, no torch); ``omni-export`` writes the ``.onnx`` of an existing ``.p
 carry the same record: the format tag `ACTOR_FORMAT`, the network sizes (``obs_size``,
 ``act_size``, ``hidden``), the observation layout, the action scale (rad/s per unit of
 action), the drive mode and control period, the residual settings
-(`omni_ddpg_agent.residual`) and what the training run adds (task, settings...).
+(`omni_ddpg_agent.residual`) and what the training run adds (task, settings...); an
+ensemble of actors (`omni_ddpg_agent.ensemble`) lists its members under ``ensemble``.
 `check_record` refuses a record that is not an actor's or does not fit; `load_actor` picks
 the loader by the file's suffix, so a ``.onnx`` policy never imports torch.
 """
@@ -64,6 +65,11 @@ def check_record(path: str | Path, record: Any, expect_observation: str | None =
         return isinstance(v, int) and not isinstance(v, bool) and v > 0
 
     hidden = record['hidden']
+    group = record.get('ensemble')
+    if group is not None and not (isinstance(group, (list, tuple)) and len(group) >= 2
+                                  and all(isinstance(m, Mapping) for m in group)):
+        raise PolicyFileError(f'{path}: ensemble must list two or more members, got '
+                              f'{str(group)[:80]!r}')
     if not (whole(record['obs_size']) and whole(record['act_size'])
             and isinstance(hidden, (list, tuple)) and all(whole(h) for h in hidden)):
         raise PolicyFileError(f"{path}: network sizes must be whole positive numbers, got "
@@ -90,6 +96,21 @@ def check_record(path: str | Path, record: Any, expect_observation: str | None =
                 f"'{record['observation']}' observation and the base integral it observes "
                 f'({want} values)')
     return residual
+
+
+def members(record: Mapping[str, Any]) -> int:
+    """How many actors the record's network averages: the length of its ``ensemble`` list
+    (`omni_ddpg_agent.ensemble`), 1 for an actor trained as it is."""
+    return len(record.get('ensemble') or ()) or 1
+
+
+def network_sizes(record: Mapping[str, Any]) -> list[int]:
+    """The widths of the record's linear layers, input first: ``[obs_size, *hidden,
+    act_size]``, and for an ensemble of N ``[obs_size, *hidden, N * act_size, act_size]``
+    (the members' actions, ``tanh`` of the one before, then their mean)."""
+    n, act = members(record), int(record['act_size'])
+    return [int(record['obs_size']), *(int(h) for h in record['hidden'])] + \
+        ([n * act, act] if n > 1 else [act])
 
 
 def load_actor(path: str | Path, expect_observation: str | None = None) -> Any:

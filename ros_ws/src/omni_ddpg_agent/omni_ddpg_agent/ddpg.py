@@ -194,12 +194,23 @@ def mlp(sizes: list[int], out_act: nn.Module | None = None) -> nn.Sequential:
 
 
 class Actor(nn.Module):
-    """Deterministic policy: observation -> action in [-1, 1]."""
+    """Deterministic policy: observation -> action in [-1, 1].
 
-    def __init__(self, obs_size: int, act_size: int, hidden: tuple[int, ...]) -> None:
+    ``members`` > 1: an ensemble of that many actors folded into one network
+    (`omni_ddpg_agent.ensemble`): the last hidden layer gives each member's action
+    (``members * act_size`` values after the ``tanh``), and a last linear layer their mean.
+    """
+
+    def __init__(self, obs_size: int, act_size: int, hidden: tuple[int, ...],
+                 members: int = 1) -> None:
         super().__init__()
         self.obs_size, self.act_size, self.hidden = obs_size, act_size, tuple(hidden)
-        self.net = mlp([obs_size, *hidden, act_size], nn.Tanh())
+        self.members = members
+        if members == 1:
+            self.net = mlp([obs_size, *hidden, act_size], nn.Tanh())
+        else:
+            self.net = nn.Sequential(*mlp([obs_size, *hidden, members * act_size], nn.Tanh()),
+                                     nn.Linear(members * act_size, act_size))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(obs)

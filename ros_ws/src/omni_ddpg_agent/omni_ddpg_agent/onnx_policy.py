@@ -30,7 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import onnxruntime as ort
 
-from .actor_file import PolicyFileError, check_record
+from .actor_file import PolicyFileError, check_record, network_sizes
 
 #: metadata_props key of the actor's record (JSON).
 RECORD_KEY = 'omni_ddpg_actor'
@@ -198,7 +198,7 @@ class OnnxPolicy:
         self.observation: str = record['observation']
         self.action_scale = float(record['action_scale'])
         self.obs_size, self.act_size = int(record['obs_size']), int(record['act_size'])
-        sizes = [self.obs_size, *record['hidden'], self.act_size]
+        sizes = network_sizes(record)
         found = [dims for _, dims in parts.initializers]
         if found != layer_shapes(sizes):
             raise PolicyFileError(f'{path}: weights do not fit the stated network sizes: the '

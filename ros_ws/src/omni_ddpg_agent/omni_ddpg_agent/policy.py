@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .actor_file import ACTOR_FORMAT, RECORD_KEYS, PolicyFileError, check_record
+from .actor_file import ACTOR_FORMAT, RECORD_KEYS, PolicyFileError, check_record, members
 from .ddpg import Actor
 
 __all__ = ['ACTOR_FORMAT', 'ActorPolicy', 'PolicyFileError', 'atomic_save', 'export_actor',
@@ -108,7 +108,8 @@ class ActorPolicy:
         self.meta = {k: v for k, v in d.items() if k != 'state_dict'}
         self.observation: str = d['observation']
         self.action_scale = float(d['action_scale'])
-        self.actor = Actor(int(d['obs_size']), int(d['act_size']), tuple(d['hidden']))
+        self.actor = Actor(int(d['obs_size']), int(d['act_size']), tuple(d['hidden']),
+                           members(d))
         try:
             self.actor.load_state_dict(without_subnormals(d['state_dict']))
         except (RuntimeError, AttributeError, TypeError) as err:

@@ -20,8 +20,9 @@
 # suite.md, suite.json, suite.png) of the PID and computed-torque controllers, the shipped
 # circle actor, the general tracker and its base controller alone (--base-only), and the
 # README's table of them; a run with no NAME
-# rebuilds them too, after the policies. general_ddpg (trained on random references, 1.5M
-# steps, about 12 minutes on one core) is recorded on the paper's circle in its eval.json.
+# rebuilds them too, after the policies. general_ddpg (trained on random references, three
+# seeds of 1M steps side by side, about 15 minutes on 2 cores) is recorded on the paper's
+# circle in its eval.json.
 # The evaluation runs under MKL_CBWR=COMPATIBLE (MKL's kernels for every x86-64 CPU), so
 # NAME.eval.json holds the same figures on any CPU and the shipped-policy test can check
 # them anywhere; training keeps MKL's native kernels (a retrain on another CPU kind gives
@@ -49,7 +50,7 @@ declare -A CMD=(
   [point_ddpg_voltage_paper_obs_reward]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --seed 0 --steps 300000 --max-minutes 8'
   [circle_ddpg_voltage_paper_full]='--task circle --drive voltage --observation paper --reward r2 --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_voltage_paper_full]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
-  [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --seed 2 --steps 1500000 --eval-every 50000 --checkpoint-every 100000'
+  [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --steps 1000000 --eval-every 50000 --checkpoint-every 100000'
 )
 # The deployment step of a policy trained on one residual base and shipped on another
 # (tools/swap_residual_base.py, the actor itself unchanged): general_ddpg is trained on the
@@ -57,6 +58,13 @@ declare -A CMD=(
 # 1 cm; trained with that integral in the loop, the actor was worse: README, exp-p).
 declare -A DEPLOY=(
   [general_ddpg]='--residual pid --ki 0 --ki-body 20 --integral-zone 0.01'
+)
+# An ensemble policy (tools/ensemble_actors.py): the command above runs once per seed, the
+# runs side by side (runs/policies/NAME-sSEED), and the shipped actor is the mean of the
+# seeds' best actors, each on the deployment base: general_ddpg averages seeds 0, 1 and 2
+# (one seed's actor leaves an error of its own that the others' partly cancel: README).
+declare -A SEEDS=(
+  [general_ddpg]='0 1 2'
 )
 eval_only=0 suite=0
 if [ "${1:-}" = --eval-only ]; then eval_only=1; shift; fi
@@ -75,7 +83,48 @@ for name in "${names[@]+"${names[@]}"}"; do
   args=${CMD[$name]:?unknown policy $name}
   task=$(sed -E 's/.*--task ([a-z]+).*/\1/' <<< "$args")
   if [ "$task" = random ]; then task=circle; fi  # a general tracker's record: the paper's circle
-  if [ $eval_only = 0 ]; then
+  seeds=${SEEDS[$name]:-}
+  if [ $eval_only = 0 ] && [ -n "$seeds" ]; then
+    deploy=${DEPLOY[$name]:-}
+    members=() pids=()
+    for seed in $seeds; do
+      out=runs/policies/$name-s$seed
+      rm -rf "$out"
+      echo "== $name, seed $seed: omni-train $args --seed $seed (log: $out.log)"
+      # shellcheck disable=SC2086
+      "$bin/omni-train" $args --seed "$seed" --out "$out" --no-progress > "$out.log" 2>&1 &
+      pids+=($!)
+      members+=("$out/member.pt")
+    done
+    for pid in "${pids[@]}"; do wait "$pid"; done  # set -e: a failed run stops here
+    for seed in $seeds; do
+      out=runs/policies/$name-s$seed
+      if [ -n "$deploy" ]; then
+        # shellcheck disable=SC2086
+        "$bin/python" tools/swap_residual_base.py "$out/actor.pt" "$out/member.pt" $deploy
+      else
+        cp "$out/actor.pt" "$out/member.pt"
+      fi
+    done
+    "$bin/python" tools/ensemble_actors.py "$here/$name.pt" "${members[@]}"
+    "$bin/omni-export" "$here/$name.pt" --out "$here/$name.onnx"
+    "$bin/python" - "$name" "$args" "$here" "$deploy" $seeds <<'PY'
+import json, sys
+name, args, here, deploy, *seeds = sys.argv[1:]
+runs = [f'runs/policies/{name}-s{seed}' for seed in seeds]
+members = [{'seed': int(seed), 'out': run,
+            'settings': json.load(open(f'{run}/settings.json')),
+            'summary': json.load(open(f'{run}/summary.json'))} for seed, run in zip(seeds, runs)]
+record = {'command': f'omni-train {args} --seed SEED', 'seeds': [int(s) for s in seeds],
+          # the recipe (seed {seeds[0]}'s; the members differ in seed and out only)
+          'settings': members[0]['settings'], 'members': members,
+          'ensemble': f"python tools/ensemble_actors.py {here}/{name}.pt "
+                      + ' '.join(f'{run}/member.pt' for run in runs)}
+if deploy:  # the base each member runs on, set after training
+    record['deploy'] = f'python tools/swap_residual_base.py RUN/actor.pt RUN/member.pt {deploy}'
+json.dump(record, open(f'{here}/{name}.train.json', 'w'), indent=2)
+PY
+  elif [ $eval_only = 0 ]; then
     out=runs/policies/$name
     rm -rf "$out"
     echo "== $name: omni-train $args"
