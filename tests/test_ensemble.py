@@ -4,6 +4,7 @@ loader and deployment path, and members that do not deploy alike are refused."""
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -36,8 +37,19 @@ def _member(path: Path, seed: int, hidden=(16, 16), residual: Residual | None = 
 
 
 def _tool(*args) -> subprocess.CompletedProcess:
+    """The tool as a user runs it, in a process of its own."""
     return subprocess.run([sys.executable, str(TOOL), *map(str, args)], capture_output=True,
                           text=True, timeout=120)
+
+
+def _main(capsys, *args) -> tuple[int, str]:
+    """The tool's main() in this process (no interpreter and torch start for each call):
+    its exit status and what it wrote to stderr."""
+    spec = importlib.util.spec_from_file_location('ensemble_actors', TOOL)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rc = module.main([str(a) for a in args])
+    return rc, capsys.readouterr().err
 
 
 def test_the_folded_network_is_the_mean_of_its_members_actions():
@@ -96,33 +108,37 @@ def test_an_ensemble_file_acts_as_its_members_mean_as_pt_as_onnx_and_in_a_rollou
     (dict(meta={'observation': 'lookahead'}), 'observation is'),
     (dict(residual=Residual.for_robot('pd', 0.25, 0.02, 40.0)), 'give the members one base'),
 ])
-def test_members_that_do_not_deploy_alike_are_refused(tmp_path, change, message):
+def test_members_that_do_not_deploy_alike_are_refused(tmp_path, capsys, change, message):
     first = _member(tmp_path / 'a.pt', 0)
     other = _member(tmp_path / 'b.pt', 1, **{k: v for k, v in change.items() if k != 'meta'},
                     **change.get('meta', {}))
-    proc = _tool(tmp_path / 'ens.pt', first, other)
-    assert proc.returncode == 2 and message in proc.stderr, proc.stderr
-    assert proc.stderr.startswith('ensemble_actors: ') and 'Traceback' not in proc.stderr
+    rc, err = _main(capsys, tmp_path / 'ens.pt', first, other)
+    assert rc == 2 and message in err and err.startswith('ensemble_actors: '), err
     assert not (tmp_path / 'ens.pt').exists()
 
 
-def test_one_member_an_ensemble_as_a_member_and_a_file_that_is_no_actor_are_refused(tmp_path):
+def test_one_member_an_ensemble_as_a_member_and_a_file_that_is_no_actor_are_refused(
+        tmp_path, capsys):
     a, b = _member(tmp_path / 'a.pt', 0), _member(tmp_path / 'b.pt', 1)
-    assert 'two or more' in _tool(tmp_path / 'e.pt', a).stderr
-    assert _tool(tmp_path / 'e.pt', a, b).returncode == 0
-    again = _tool(tmp_path / 'e2.pt', tmp_path / 'e.pt', a)
-    assert again.returncode == 2 and 'an ensemble already' in again.stderr
+    assert 'two or more' in _main(capsys, tmp_path / 'e.pt', a)[1]
+    assert _main(capsys, tmp_path / 'e.pt', a, b)[0] == 0
+    rc, err = _main(capsys, tmp_path / 'e2.pt', tmp_path / 'e.pt', a)
+    assert rc == 2 and 'an ensemble already' in err
     junk = tmp_path / 'junk.pt'
     torch.save({'format': 'something else'}, junk)
-    assert 'not an exported actor' in _tool(tmp_path / 'e3.pt', a, junk).stderr
-    assert 'no such file' in _tool(tmp_path / 'e3.pt', a, tmp_path / 'none.pt').stderr
+    assert 'not an exported actor' in _main(capsys, tmp_path / 'e3.pt', a, junk)[1]
+    assert 'no such file' in _main(capsys, tmp_path / 'e3.pt', a, tmp_path / 'none.pt')[1]
     with pytest.raises(PolicyFileError, match='an ensemble already'):
         fold_files([tmp_path / 'e.pt', b])
+    # as a user runs it: the reason on stderr, no traceback, exit status 2
+    proc = _tool(tmp_path / 'e4.pt', a)
+    assert proc.returncode == 2 and proc.stderr.startswith('ensemble_actors: ')
+    assert 'Traceback' not in proc.stderr
 
 
-def test_a_damaged_ensemble_record_is_refused_on_loading(tmp_path):
+def test_a_damaged_ensemble_record_is_refused_on_loading(tmp_path, capsys):
     paths = [_member(tmp_path / f's{s}.pt', s) for s in range(2)]
-    assert _tool(tmp_path / 'ens.pt', *paths).returncode == 0
+    assert _main(capsys, tmp_path / 'ens.pt', *paths)[0] == 0
     record = safe_load(tmp_path / 'ens.pt')
     one = {**record, 'ensemble': record['ensemble'][:1]}  # one member is no ensemble
     atomic_save(one, tmp_path / 'one.pt')
