@@ -96,7 +96,13 @@ for name in "${names[@]+"${names[@]}"}"; do
       pids+=($!)
       members+=("$out/member.pt")
     done
-    for pid in "${pids[@]}"; do wait "$pid"; done  # set -e: a failed run stops here
+    for _ in "${pids[@]}"; do
+      if ! wait -n; then  # the first run to fail stops the others; nothing is shipped
+        kill "${pids[@]}" 2> /dev/null || true
+        echo "reproduce.sh: a training run of $name failed; see runs/policies/$name-s*.log" >&2
+        exit 1
+      fi
+    done
     for seed in $seeds; do
       out=runs/policies/$name-s$seed
       if [ -n "$deploy" ]; then
