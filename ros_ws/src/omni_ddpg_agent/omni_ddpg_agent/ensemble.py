@@ -72,10 +72,13 @@ def fold(state_dicts: Sequence[Mapping[str, torch.Tensor]]) -> dict[str, torch.T
 
 def fold_records(records: Sequence[Mapping[str, Any]],
                  names: Sequence[str]) -> dict[str, Any]:
-    """The actor record of the ensemble of ``records`` (loaded actor files, checked), named
-    ``names`` in its ``ensemble`` list. Raises ValueError when they do not fit together."""
+    """The actor record of the ensemble of ``records`` (loaded actor files), named ``names``
+    in its ``ensemble`` list. Raises PolicyFileError for a record that is not an actor's
+    (`check_record`), ValueError when they do not fit together."""
     if len(records) < 2:
         raise ValueError('an ensemble needs two or more actors')
+    residuals = [check_record(name, rec, required=REQUIRED).meta()
+                 for name, rec in zip(names, records)]
     for name, rec in zip(names, records):
         if rec.get('ensemble'):  # its members would not count alike in the mean
             raise ValueError(f'{name} is an ensemble already; fold its members with the '
@@ -86,8 +89,6 @@ def fold_records(records: Sequence[Mapping[str, Any]],
             if rec.get(key) != first.get(key):
                 raise ValueError(f'{name}: {key} is {rec.get(key)!r}, but {names[0]} has '
                                  f"{first.get(key)!r}; an ensemble's members deploy alike")
-    residuals = [check_record(name, rec, required=REQUIRED).meta()
-                 for name, rec in zip(names, records)]
     for name, res in zip(names[1:], residuals[1:]):
         if res != residuals[0]:
             raise ValueError(f'{name}: residual {res}, but {names[0]} has {residuals[0]}; '
@@ -103,12 +104,8 @@ def fold_records(records: Sequence[Mapping[str, Any]],
 
 def fold_files(paths: Sequence[str | Path]) -> dict[str, Any]:
     """The ensemble record of the actor files ``paths`` (``.pt``); PolicyFileError for a file
-    that is not an actor, ValueError for members that do not fit together."""
-    records = []
-    for path in paths:
-        rec = safe_load(path)
-        check_record(path, rec, required=REQUIRED)
-        records.append(rec)
+    that is not an actor and for members that do not fit together."""
+    records = [safe_load(path) for path in paths]
     try:
         return fold_records(records, [str(p) for p in paths])
     except ValueError as err:
