@@ -38,6 +38,7 @@ import dataclasses
 import json
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -95,9 +96,12 @@ def check_drive(policy: str, drive: str | None) -> str:
 
 def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = False,
              perturb: float = 0.2, odom_noise: float = 0.002, runs: int = 5,
-             seed: int = 0, base_only: bool = False) -> dict[str, Any]:
+             seed: int = 0, base_only: bool = False,
+             wrap: Callable[[Any, TaskConfig], Any] | None = None) -> dict[str, Any]:
     """Deterministic rollouts of ``policy`` (nominal, and perturbed plants if ``robust``;
-    with ``base_only`` of a residual actor's base controller alone).
+    with ``base_only`` of a residual actor's base controller alone). ``wrap``, given,
+    maps (controller, task: with the observation its actor reads) to the controller that
+    runs instead (a study's state estimator in front of it, ``tools/odom_filter_study.py``).
 
     The actor runs on one torch thread (an ONNX actor on one onnxruntime thread), as in
     omni-train's evaluations: with more, the matrix products may sum in another order,
@@ -105,20 +109,23 @@ def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = 
     figures, so they would depend on the machine's core count."""
     if policy in CLASSICAL or is_onnx(policy):  # no torch (onnxruntime runs on one thread)
         return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed,
-                         base_only)
+                         base_only, wrap)
     import torch
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed,
-                         base_only)
+                         base_only, wrap)
     finally:
         torch.set_num_threads(threads)
 
 
 def _evaluate(policy: str, task: TaskConfig, settle: float, robust: bool, perturb: float,
-              odom_noise: float, runs: int, seed: int, base_only: bool) -> dict[str, Any]:
+              odom_noise: float, runs: int, seed: int, base_only: bool,
+              wrap: Callable[[Any, TaskConfig], Any] | None = None) -> dict[str, Any]:
     controller, drive_mode, task = make_controller(policy, task, base_only)
+    if wrap is not None:
+        controller = wrap(controller, task)
     sim_config = SimConfig(drive_mode=drive_mode)
     nominal = rollout(controller, task, Plant(sim_config=sim_config), settle)
     out: dict[str, Any] = {'policy': policy, 'task': task.task, 'drive_mode': drive_mode,
