@@ -3,7 +3,8 @@ here: `make bench` measures them). The two longest, time_to_track and soak, run 
 still in `make test` (a 1 s training budget with the three runs at once, a 6 s soak) and
 in their whole quick form in `make test-slow`; sweep_overhead (two Ray sessions, about 30 s
 whatever the trials' length) runs only there, tests/test_sweep.py starting Ray in
-`make test`."""
+`make test`, as do recorder_rate and inference_latency (13-16 s each, their code paths the
+recorder's and agent_node's, which `make test` tests on their own)"""
 
 from __future__ import annotations
 
@@ -36,12 +37,13 @@ def _libraries_own(name: str) -> bool:
     _case('sim_throughput', ('figures', 'targets')),
     _case('ros_loop', ('figures', 'target')),
     _case('fixed_rate', ('jitter_ms', 'missed_ticks')),
-    _case('recorder_rate', ('runs', 'max_lossless_rate_hz')),
+    _case('recorder_rate', ('runs', 'max_lossless_rate_hz'), slow=True),  # 16 s
     _case('update_throughput', ('figures', 'target')),
     _case('update_flops', ('figures', 'peak_gflop_per_s')),
     _case('denormals', ('figures', 'ratio_on_to_off')),
     _case('memory', ('ratio_to_raw', 'target')),
-    _case('inference_latency', ('actor', 'onnx_actor', 'pid_baseline', 'forward')),
+    _case('inference_latency', ('actor', 'onnx_actor', 'pid_baseline', 'forward'),
+          slow=True),  # 13 s
     _case('time_to_track', ('figures', 'target'), '--budget', '1', '--jobs', '3'),
     _case('time_to_track', ('figures', 'target'), slow=True),
     _case('time_to_track', ('figures', 'target'), '--task', 'random', '--budget', '1', '--jobs',

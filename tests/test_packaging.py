@@ -408,15 +408,28 @@ def test_core_modules_import_no_optional_package():
     assert proc.stdout.split() == []
 
 
-@pytest.mark.parametrize('module', core_modules())
-def test_core_module_imports_no_ros(module):
-    """Each core module, imported alone in a fresh interpreter, pulls in no rclpy and no
-    message, service or interface package."""
-    code = (f'import sys, {module}\n'
+def _ros_imported_by(modules: list[str]) -> list[str]:
+    """The rclpy, message, service and interface packages that importing ``modules`` in a
+    fresh interpreter pulls in."""
+    code = (f'import sys, {", ".join(modules)}\n'
             'top = {m.split(".")[0] for m in sys.modules}\n'
             "print(*sorted(m for m in top if m in ('rclpy', 'rosidl_runtime_py')\n"
             "             or m.endswith(('_msgs', '_srvs', '_interfaces'))))\n")
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == [], f'{module} imports {proc.stdout.split()}'
+    return proc.stdout.split()
+
+
+def test_core_modules_import_no_ros():
+    """The core modules pull in no rclpy and no message, service or interface package.
+
+    What a set of modules imports is the union of what each imports, so one interpreter
+    importing them all answers for every one; where it finds some, each module is imported
+    alone in a fresh interpreter to name the ones that pull it in."""
+    # the check sees them where they are: a ROS-facing module brings its messages
+    assert 'nav_msgs' in _ros_imported_by(['omni_msgs_util.conversions'])
+    found = _ros_imported_by(core_modules())
+    if found:
+        culprits = {m: r for m in core_modules() if (r := _ros_imported_by([m]))}
+        pytest.fail(f'core modules import ROS packages: {culprits or found}')

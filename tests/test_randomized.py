@@ -151,7 +151,7 @@ def test_same_seed_gives_the_same_run_and_a_resumed_env_continues_exactly(random
         np.testing.assert_array_equal(x, y)
 
 
-@pytest.mark.parametrize('residual', ['none', 'pid'])
+@pytest.mark.parametrize('residual', [pytest.param('none', marks=pytest.mark.slow), 'pid'])
 def test_a_resumed_random_task_run_continues_exactly(tmp_path, residual):
     # with a residual the base acts on the noisy observed state, which resumes too
     kw = dict(task='random', domain_randomization=True, settle=0.2, noise='ou',

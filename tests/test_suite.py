@@ -225,31 +225,27 @@ def test_the_acceptance_check_reads_suite_records_and_names_the_misses(capsys):
     assert not tool.unseen('pid', 1e-5, 1)['passed']
 
 
-def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
+def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path, capsys):
     """tools/swap_residual_base.py: the copy of the shipped general tracker on a 'pid'
     base with a world-frame integral everywhere loads as a 'pid' residual with that
     integral and runs it (the circle's 1 m start offset winds the integral up, so the copy
     tracks differently); back on 'pd', both integrals are 0 and the other gains kept; a
-    plain actor and a negative gain are refused."""
+    plain actor and a negative gain are refused (the tool's main in this process; the
+    last refusal as a command, for its exit status and message)."""
     from omni_ddpg_agent.policy import ActorPolicy
     from omni_ddpg_agent.shipped import shipped_policy
-    tool = TOOLS / 'swap_residual_base.py'
+    tool = _tool('swap_residual_base')
     src, out = shipped_policy('general_ddpg'), tmp_path / 'pid.pt'
-    run = subprocess.run([sys.executable, str(tool), str(src), str(out), '--residual', 'pid',
-                          '--ki', '1', '--integral-zone', '0'], capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
+    assert tool.main([str(src), str(out), '--residual', 'pid', '--ki', '1',
+                      '--integral-zone', '0']) == 0
     copy = ActorPolicy(out)
     assert copy.residual.kind == 'pid' and copy.residual.base['ki'] == 1.0
-    body = subprocess.run([sys.executable, str(tool), str(src), str(tmp_path / 'body.pt'),
-                           '--residual', 'pid', '--ki', '0', '--ki-body', '20',
-                           '--integral-zone', '0.01', '--kp', '2', '--kp-phi', '3'],
-                          capture_output=True, text=True)
-    assert body.returncode == 0, body.stderr
+    assert tool.main([str(src), str(tmp_path / 'body.pt'), '--residual', 'pid', '--ki', '0',
+                      '--ki-body', '20', '--integral-zone', '0.01', '--kp', '2',
+                      '--kp-phi', '3']) == 0
     assert ActorPolicy(tmp_path / 'body.pt').residual.base['ki_body'] == 20.0
-    back = subprocess.run([sys.executable, str(tool), str(tmp_path / 'body.pt'),
-                           str(tmp_path / 'pd.pt'), '--residual', 'pd', '--integral-zone', '0'],
-                          capture_output=True, text=True)
-    assert back.returncode == 0, back.stderr
+    assert tool.main([str(tmp_path / 'body.pt'), str(tmp_path / 'pd.pt'), '--residual', 'pd',
+                      '--integral-zone', '0']) == 0
     pd, shipped = ActorPolicy(tmp_path / 'pd.pt').residual, ActorPolicy(src).residual
     assert pd.kind == 'pd' and pd.scale == shipped.scale
     assert pd.base == {**shipped.base, 'ki': 0.0, 'ki_body': 0.0, 'integral_zone': 0.0,
@@ -257,13 +253,13 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path):
     task = TaskConfig(task='circle', episode_length=8.0)
     figures = [evaluate(str(p), task)['nominal']['rmse_m'] for p in (src, out)]
     assert figures[0] != figures[1]
-    plain = subprocess.run([sys.executable, str(tool), str(shipped_policy('circle_ddpg')),
-                            str(tmp_path / 'x.pt'), '--residual', 'pid'],
-                           capture_output=True, text=True)
-    assert plain.returncode == 2 and 'not a residual actor' in plain.stderr
+    capsys.readouterr()
+    assert tool.main([str(shipped_policy('circle_ddpg')), str(tmp_path / 'x.pt'),
+                      '--residual', 'pid']) == 2
+    assert 'not a residual actor' in capsys.readouterr().err
     assert not (tmp_path / 'x.pt').exists()
-    bad = subprocess.run([sys.executable, str(tool), str(src), str(tmp_path / 'x.pt'),
-                          '--residual', 'pid', '--kp', '-1'],
+    bad = subprocess.run([sys.executable, str(TOOLS / 'swap_residual_base.py'), str(src),
+                          str(tmp_path / 'x.pt'), '--residual', 'pid', '--kp', '-1'],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "gains must be >= 0, got {'kp': -1.0}" in bad.stderr \
         and 'Traceback' not in bad.stderr
