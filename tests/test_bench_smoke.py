@@ -3,8 +3,8 @@ here: `make bench` measures them). The two longest, time_to_track and soak, run 
 still in `make test` (a 1 s training budget with the three runs at once, a 6 s soak) and
 in their whole quick form in `make test-slow`; sweep_overhead (two Ray sessions, about 30 s
 whatever the trials' length) runs only there, tests/test_sweep.py starting Ray in
-`make test`, as do recorder_rate and inference_latency (13-16 s each, their code paths the
-recorder's and agent_node's, which `make test` tests on their own)"""
+`make test`. So do the smoke runs of recorder_rate and inference_latency (13-16 s each):
+`make test` tests the recorder and agent_node they time on their own."""
 
 from __future__ import annotations
 
