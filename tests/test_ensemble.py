@@ -4,7 +4,6 @@ loader and deployment path, and members that do not deploy alike are refused."""
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from tool_helpers import TOOLS, tool_module
 
 from omni_ddpg_agent.actor_file import PolicyFileError, load_actor, members, network_sizes
 from omni_ddpg_agent.ddpg import Actor
@@ -22,7 +22,7 @@ from omni_ddpg_agent.residual import Residual
 from omni_ddpg_agent.rollout import rollout
 from omni_sim.tracking import TaskConfig
 
-TOOL = Path(__file__).resolve().parents[1] / 'tools' / 'ensemble_actors.py'
+TOOL = TOOLS / 'ensemble_actors.py'
 META = {'observation': 'error', 'action_scale': 40.0, 'drive_mode': 'velocity',
         'control_dt': 0.02}
 
@@ -45,10 +45,7 @@ def _tool(*args) -> subprocess.CompletedProcess:
 def _main(capsys, *args) -> tuple[int, str]:
     """The tool's main() in this process (no interpreter and torch start for each call):
     its exit status and what it wrote to stderr."""
-    spec = importlib.util.spec_from_file_location('ensemble_actors', TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    rc = module.main([str(a) for a in args])
+    rc = tool_module('ensemble_actors').main([str(a) for a in args])
     return rc, capsys.readouterr().err
 
 

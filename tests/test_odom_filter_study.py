@@ -2,20 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from tool_helpers import tool_module
 
 from omni_ddpg_agent.evaluate import evaluate
 from omni_ddpg_agent.suite import check_entry, entries
 
-TOOL = Path(__file__).resolve().parents[1] / 'tools' / 'odom_filter_study.py'
-spec = importlib.util.spec_from_file_location('odom_filter_study', TOOL)
-study = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(study)
+study = tool_module('odom_filter_study')
 
 
 def test_filter_follows_noise_free_motion_exactly():

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tool_helpers import TOOLS, tool_module
 
 from omni_ddpg_agent import suite
 from omni_ddpg_agent.controllers import CLASSICAL, WorldPID
@@ -19,7 +20,6 @@ from omni_sim.params import SimConfig
 from omni_sim.tracking import TaskConfig
 
 POLICIES = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'omni_ddpg_agent' / 'policies'
-TOOLS = Path(__file__).resolve().parents[1] / 'tools'
 
 
 # --- smoothness metrics ----------------------------------------------------------------------
@@ -123,15 +123,6 @@ def test_an_entry_the_controller_cannot_drive_is_a_marked_row(tmp_path):
     assert json.loads(files[1].read_text())['entries'][0]['reason'] == bad['reason']
 
 
-def _tool(name: str):
-    """The script ``tools/<name>.py`` as a module."""
-    import importlib.util
-    spec = importlib.util.spec_from_file_location(name, TOOLS / f'{name}.py')
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def _eval_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, '-m', 'omni_ddpg_agent.evaluate', *args],
                           capture_output=True, text=True, timeout=120)
@@ -207,7 +198,7 @@ def test_the_acceptance_check_reads_suite_records_and_names_the_misses(capsys):
     """tools/suite_acceptance.py on the recorded suites: PID meets its own per-entry bar
     and misses the 1 cm paper-circle bar (its 1 m start offset), the circle-only actor
     misses the median bar; a bad record exits 2."""
-    tool = _tool('suite_acceptance')
+    tool = tool_module('suite_acceptance')
     suite = tool.SUITE
     pid, ct = tool._entries(suite / 'pid' / 'suite.json'), \
         tool._entries(suite / 'computed-torque' / 'suite.json')
@@ -234,7 +225,7 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path, caps
     last refusal as a command, for its exit status and message)."""
     from omni_ddpg_agent.policy import ActorPolicy
     from omni_ddpg_agent.shipped import shipped_policy
-    tool = _tool('swap_residual_base')
+    tool = tool_module('swap_residual_base')
     src, out = shipped_policy('general_ddpg'), tmp_path / 'pid.pt'
     assert tool.main([str(src), str(out), '--residual', 'pid', '--ki', '1',
                       '--integral-zone', '0']) == 0
@@ -271,7 +262,7 @@ def test_the_experiment_table_has_rows_for_a_base_alone_and_an_actor_on_another_
     of its run alone (its residual from the run's settings, no learner), a folder with a
     ``swap.json`` the run's actor on the base swap.json names, one with an
     ``ensemble.json`` the mean of its members' actors on theirs; each with its figures."""
-    table = _tool('experiment_table')
+    table = tool_module('experiment_table')
     rows = table.rows(['exp-r-pd-scale0.05', 'exp-k-pd-heading-light-base',
                        'exp-r-eval-body-integral-kb20', 'exp-u-ensemble'])
     cells = [[c.strip() for c in row.strip('|').split('|')] for row in rows[2:6]]

@@ -1,6 +1,6 @@
 """One actor file from several actors of one recipe (their seeds): the ensemble's action is
-tanh of the mean of the members' outputs before tanh (`omni_ddpg_agent.ensemble`), written
-as an ordinary actor file that every deployment path runs:
+the mean of the members' actions, each after its own tanh (`omni_ddpg_agent.ensemble`),
+written as an ordinary actor file that every deployment path runs:
 
     python tools/ensemble_actors.py runs/ens.pt runs/s0/actor.pt runs/s1/actor.pt \\
         runs/s2/actor.pt

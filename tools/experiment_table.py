@@ -115,8 +115,8 @@ def rows(names: list[str]) -> list[str]:
             cells = [f'`{name}`', 'none: the base alone', residual, '', '', '',
                      *_figures(entries), f'{met}/6', '']
         elif ensemble:
-            names = ', '.join(f'`{m}`' for m in ensemble['members_of'])
-            cells = [f'`{name}`', f'{learner}: the mean of the actors of {names}, not '
+            of = ', '.join(f'`{m}`' for m in ensemble['members_of'])
+            cells = [f'`{name}`', f'{learner}: the mean of the actors of {of}, not '
                      'retrained', residual, caps, reward, '', *_figures(entries), f'{met}/6',
                      '']
         elif swap:

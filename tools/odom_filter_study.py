@@ -36,7 +36,7 @@ import numpy as np
 from omni_ddpg_agent.evaluate import evaluate, recorded_drive
 from omni_ddpg_agent.shipped import resolve
 from omni_ddpg_agent.suite import check_entry, entries
-from omni_sim.kinematics import wrap_angle
+from omni_sim.kinematics import body_to_world, wrap_angle
 from omni_sim.params import SimConfig
 from omni_sim.tracking import TaskConfig, observe
 from omni_sim.trajectories import RefSample
@@ -67,8 +67,7 @@ class OdomFilter:
     @staticmethod
     def world_twist(state: np.ndarray) -> np.ndarray:
         """(dx/dt, dy/dt, dphi/dt) of ``state`` ``[x, y, phi, vx, vy, omega]``."""
-        c, s = np.cos(state[2]), np.sin(state[2])
-        return np.array([c * state[3] - s * state[4], s * state[3] + c * state[4], state[5]])
+        return np.append(body_to_world(state[3:5], state[2]), state[5])
 
     def __call__(self, measured: np.ndarray) -> np.ndarray:
         """The estimate of the state (6,) after the measurement ``measured`` (6,)."""

@@ -14,10 +14,11 @@ cancels part of them. `fold` writes the members into one network, exactly:
 
 The result is an actor file (hidden ``[N*h1, N*h2, ...]``; its record lists the members
 under ``ensemble``, `omni_ddpg_agent.actor_file.members`), and every deployment path runs
-it as any actor: `rollout`, ``omni-eval``, agent_node, ``omni-export`` (ONNX). `fold_files`
-refuses members that do not fit together: other network sizes, another observation,
-action scale, drive, control period or residual base, and a file that is itself an
-ensemble (its members would not count alike in the mean).
+it as any actor: `rollout`, ``omni-eval``, agent_node, ``omni-export`` (ONNX).
+`fold_records` (and `fold_files`, which loads them) refuses members that do not fit
+together: other network sizes, another observation, action scale, drive, control period
+or residual base, and a file that is itself an ensemble (its members would not count
+alike in the mean).
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def fold(state_dicts: Sequence[Mapping[str, torch.Tensor]]) -> dict[str, torch.T
     for j in range(depth):
         weights = [m[j][0] for m in layers]
         w = torch.cat(weights, 0) if j == 0 else torch.block_diag(*weights)
-        out[f'net.{2 * j}.weight'] = w.to(dtype).clone()
+        out[f'net.{2 * j}.weight'] = w.to(dtype)
         out[f'net.{2 * j}.bias'] = torch.cat([m[j][1] for m in layers]).to(dtype)
     act = layers[0][-1][0].shape[0]
     out[f'net.{2 * depth}.weight'] = torch.cat([torch.eye(act, dtype=dtype)] * n, 1) / n
@@ -108,7 +109,7 @@ def fold_files(paths: Sequence[str | Path]) -> dict[str, Any]:
     records = [safe_load(path) for path in paths]
     try:
         return fold_records(records, [str(p) for p in paths])
+    except PolicyFileError:
+        raise
     except ValueError as err:
-        if isinstance(err, PolicyFileError):
-            raise
         raise PolicyFileError(str(err)) from None
