@@ -495,3 +495,120 @@ def test_omni_train_with_the_integral_observed_resumes_and_exports(tmp_path, cap
     task = TaskConfig(task='circle', episode_length=2.0)
     figures = [rollout(p.controller(), task)['metrics']['rmse_m'] for p in (pt, onnx)]
     assert figures[0] == pytest.approx(figures[1], rel=1e-3)
+
+
+# --- the standstill mode of the base ---------------------------------------------------
+
+def _still(vel=(0.0, 0.0, 0.0), acc=(0.0, 0.0, 0.0)):
+    return np.array(vel, dtype=float), np.array(acc, dtype=float)
+
+
+def test_the_standstill_mode_starts_after_its_time_and_ends_when_the_reference_moves():
+    """After more than ``standstill_after`` s of a reference at rest the integrals are 0
+    and the feedback is scaled; the first moving reference ends it."""
+    pid = WorldPID(kp=4.0, ki=1.0, kp_phi=3.0, ki_body=2.0, standstill_after=0.1,
+                   standstill_gain=0.5)
+    plain = WorldPID(kp=4.0, ki=1.0, kp_phi=3.0, ki_body=2.0)
+    assert pid.standstill_steps == 5 and plain.standstill_steps is None
+    state, pose = np.zeros(6), np.array([0.01, -0.02, 0.1])
+    vel, acc = _still()
+    for _ in range(5):  # 5 periods at rest: not yet
+        np.testing.assert_array_equal(pid(state, pose, vel, acc), plain(state, pose, vel, acc))
+        assert not pid.at_standstill
+    out = pid(state, pose, vel, acc)
+    assert pid.at_standstill and pid._integral.tolist() == [0.0, 0.0]
+    assert not pid.integral_velocity().any()
+    # the command is the feedforward (0) and half the proportional feedback, no integrals
+    half = WorldPID(kp=2.0, ki=0.0, kp_phi=1.5)
+    np.testing.assert_allclose(out, half(state, pose, vel, acc), rtol=1e-14)
+    # a moving reference (its acceleration alone is enough) ends it; the integrals restart
+    moving = pid(state, pose, vel, np.array([0.0, 0.1, 0.0]))
+    assert not pid.at_standstill
+    np.testing.assert_allclose(pid._integral, pose[:2] * pid.dt, rtol=1e-14)
+    assert np.abs(moving).sum() > np.abs(out).sum()
+
+
+def test_the_standstill_mode_per_robot_resets_and_resumes():
+    rng = np.random.default_rng(1)
+    many = WorldPID(ki=1.0, standstill_after=0.04, standstill_gain=0.25)
+    single = [WorldPID(ki=1.0, standstill_after=0.04, standstill_gain=0.25) for _ in range(3)]
+    for k in range(14):
+        if k == 6:  # robot 1 restarts: its count of periods at rest too
+            many.reset(np.array([False, True, False]))
+            single[1].reset()
+        if k == 9:  # the state and the count resume exactly
+            copy = WorldPID(ki=1.0, standstill_after=0.04, standstill_gain=0.25)
+            copy.load_state_dict(many.state_dict())
+            many = copy
+        state, pose = rng.normal(size=(3, 6)), rng.normal(size=(3, 3))
+        vel = np.zeros((3, 3))
+        if k % 5 == 0 or k == 13:  # robot 0's reference moves at times, the last step too
+            vel[0] = rng.normal(size=3)
+        out = many(state, pose, vel, np.zeros((3, 3)))
+        for i in range(3):
+            np.testing.assert_allclose(out[i], single[i](state[i], pose[i], vel[i], np.zeros(3)),
+                                       rtol=1e-13, atol=1e-12)
+        assert many.at_standstill.tolist() == [s.at_standstill for s in single]
+    assert many.at_standstill.tolist() == [False, True, True]
+    # a state from before the mode (no count) loads as 0 periods at rest
+    old = {k: v for k, v in many.state_dict().items() if k != 'still'}
+    many.load_state_dict(old)
+    assert not np.any(many.at_standstill)
+
+
+@pytest.mark.parametrize('field, value', [('standstill_after', -1.0),
+                                          ('standstill_gain', 0.0),
+                                          ('standstill_after', float('nan'))])
+def test_bad_standstill_settings_are_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        WorldPID(**{field: value})
+    base = {**Residual.for_robot('pid', 0.05, 0.02, 40.0).base, field: value}
+    with pytest.raises(ValueError, match='standstill'):
+        Residual('pid', 0.05, base)
+
+
+def test_at_standstill_the_residual_tracker_runs_its_base_alone(tmp_path):
+    """The actor is not run at standstill, in deployment and in the training env alike;
+    a record from before the mode reads as without it."""
+    calls = []
+
+    def policy(obs):
+        calls.append(obs)
+        return np.full(3, 0.5)
+
+    residual = Residual.for_robot('pid', 0.05, 0.02, 40.0)
+    assert residual.base['standstill_after'] == 0.0
+    old = {**residual.meta(), **META}
+    old['residual_base'] = {k: v for k, v in old['residual_base'].items()
+                            if not k.startswith('standstill')}
+    assert Residual.from_meta(old) == residual
+    held = dataclasses.replace(residual, base={**residual.base, 'standstill_after': 0.5,
+                                               'standstill_gain': 0.5})
+    assert Residual.from_meta({**held.meta(), **META}) == held
+    ctrl = held.controller(policy, 40.0)
+    base = WorldPID(**held.base)
+    state, ref = np.zeros(6), RefSample(np.array([0.001, 0.0, 0.0]), *_still())
+    obs = np.zeros(14, dtype=np.float32)
+    for k in range(40):
+        cmd = ctrl.act(obs, state, ref)
+        expected = base.act(obs, state, ref)
+        if k < 25:  # for 25 periods at rest (0.5 s) the actor's action is added, then not
+            expected = np.clip(expected + 0.05 * 40.0 * 0.5, -40.0, 40.0)
+        np.testing.assert_allclose(cmd, expected, rtol=1e-14)
+    assert len(calls) == 25
+    # the training env, 2 robots on the point task: the full action is added while the
+    # reference moves, and nothing of it once the reference has stood still (from 3 s)
+    env = ResidualVecEnv(TrackingVecEnv(2, TaskConfig(task='point', episode_length=6.0)),
+                         held)
+    env.reset()
+    for _ in range(250):
+        saved, check = env.base.state_dict(), WorldPID(**held.base)
+        check.load_state_dict(saved)
+        ref = env.reference()
+        alone = check(env.seen_state, ref.pose, ref.velocity, ref.acceleration)
+        total = env.command(np.ones((2, 3)))
+        added = 0.0 if np.asarray(check.at_standstill).all() else 0.05 * 40.0
+        np.testing.assert_allclose(total, np.clip(alone + added, -40.0, 40.0), rtol=1e-13)
+        env.base.load_state_dict(saved)  # command() advanced the base: back, then the step
+        env.step(np.ones((2, 3)))
+    assert np.asarray(env.base.at_standstill).all()

@@ -235,6 +235,13 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path, caps
                       '--ki-body', '20', '--integral-zone', '0.01', '--kp', '2',
                       '--kp-phi', '3']) == 0
     assert ActorPolicy(tmp_path / 'body.pt').residual.base['ki_body'] == 20.0
+    assert tool.main([str(src), str(tmp_path / 'still.pt'), '--residual', 'pid',
+                      '--standstill-after', '0.5', '--standstill-gain', '0.25']) == 0
+    still = ActorPolicy(tmp_path / 'still.pt').residual.base
+    assert (still['standstill_after'], still['standstill_gain']) == (0.5, 0.25)
+    assert tool.main([str(src), str(tmp_path / 'x.pt'), '--residual', 'pid',
+                      '--standstill-gain', '0']) == 2
+    assert 'standstill_gain > 0' in capsys.readouterr().err
     assert tool.main([str(tmp_path / 'body.pt'), str(tmp_path / 'pd.pt'), '--residual', 'pd',
                       '--integral-zone', '0']) == 0
     pd, shipped = ActorPolicy(tmp_path / 'pd.pt').residual, ActorPolicy(src).residual

@@ -24,7 +24,6 @@ for like: ``study.md`` has each controller's perturbed RMSE without it and with 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -32,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from study_output import progress, write_study
 
 from omni_ddpg_agent.evaluate import evaluate, recorded_drive
 from omni_ddpg_agent.shipped import resolve
@@ -163,10 +163,6 @@ def markdown(result: dict[str, Any], command: str) -> str:
     return '\n'.join(lines) + '\n'
 
 
-def _progress(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--out', type=Path, required=True, help='folder for study.json, study.md')
@@ -187,17 +183,11 @@ def main(argv: list[str] | None = None) -> int:
         names = args.entries.split(',') if args.entries else None
         result = {'policies': args.policy, 'alphas': args.alpha, 'runs': args.runs,
                   'mkl_cbwr': os.environ.get('MKL_CBWR'),
-                  'entries': study(args.policy, args.alpha, names, args.runs, _progress)}
+                  'entries': study(args.policy, args.alpha, names, args.runs, progress)}
     except (OSError, ValueError) as e:
         print(f'odom_filter_study: {e}', file=sys.stderr)
         return 2
-    command = 'python tools/odom_filter_study.py ' + ' '.join(argv if argv is not None
-                                                               else sys.argv[1:])
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / 'study.json').write_text(json.dumps({**result, 'command': command}, indent=1)
-                                         + '\n')
-    (args.out / 'study.md').write_text(markdown(result, command))
-    print(f'wrote {args.out / "study.json"}, {args.out / "study.md"}')
+    write_study(args.out, 'study', 'odom_filter_study', argv, result, markdown)
     return 0
 
 

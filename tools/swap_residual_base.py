@@ -32,6 +32,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--ki-body', type=float, help="robot-frame integral gain of 'pid', "
                     '1/s^2 (default: unchanged)')
     ap.add_argument('--integral-zone', type=float, help='m (default: unchanged)')
+    ap.add_argument('--standstill-after', type=float, help='s the reference stands still '
+                    'before the standstill gains apply, 0: never (default: unchanged)')
+    ap.add_argument('--standstill-gain', type=float, help="the feedback gains' factor at "
+                    'standstill (default: unchanged)')
     args = ap.parse_args(argv)
     try:
         record = safe_load(args.actor)
@@ -41,7 +45,9 @@ def main(argv: list[str] | None = None) -> int:
         base = dict(residual.base)
         for key, value in (('kp', args.kp), ('kp_phi', args.kp_phi), ('ki', args.ki),
                            ('ki_body', args.ki_body),
-                           ('integral_zone', args.integral_zone)):
+                           ('integral_zone', args.integral_zone),
+                           ('standstill_after', args.standstill_after),
+                           ('standstill_gain', args.standstill_gain)):
             if value is not None:
                 base[key] = value
         if args.residual == 'pd':

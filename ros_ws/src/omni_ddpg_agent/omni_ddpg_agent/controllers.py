@@ -14,6 +14,7 @@ drive of the simulator it needs. Nothing here imports torch.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -52,6 +53,16 @@ class WorldPID:
         turns with the robot (on a circle driven with the heading along its tangent, a
         lag is fixed in the robot frame and turns in the world), which the world-frame
         ``ki`` integrates to zero over each lap instead of cancelling.
+    :param standstill_after: s; 0: off. Once the reference has stood still (its velocity
+        and acceleration exactly 0) for more than this (rounded to control periods), the
+        robot is at standstill (`at_standstill`): the integrals are cleared and stay at
+        0, and ``kp``, ``kd`` and ``kp_phi`` are scaled by ``standstill_gain``, until the
+        reference moves again. At rest the controller's only input is odometry noise, and
+        a weaker feedback passes less of it (``tools/noise_floor.py``: about ``sigma
+        sqrt(h (kp + ki / kp))`` of position error for noise ``sigma`` every ``h`` s).
+        A residual actor on this base adds nothing at standstill
+        (`omni_ddpg_agent.rollout.PolicyController`).
+    :param standstill_gain: the feedback gains' factor at standstill, > 0.
     """
 
     kp: float = 4.0
@@ -62,13 +73,36 @@ class WorldPID:
     wheel_speed_max: float = 40.0
     integral_zone: float = 0.0
     ki_body: float = 0.0
+    standstill_after: float = 0.0
+    standstill_gain: float = 1.0
     params: RobotParams = field(default_factory=RobotParams)
 
     drive_mode = 'velocity'
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.standstill_after) and self.standstill_after >= 0.0):
+            raise ValueError(f'standstill_after must be >= 0 s, got {self.standstill_after!r}')
+        if not (math.isfinite(self.standstill_gain) and self.standstill_gain > 0.0):
+            raise ValueError(f'standstill_gain must be > 0, got {self.standstill_gain!r}')
         self._J = wheel_matrix(self.params.r, self.params.L)
         self.reset()
+
+    @property
+    def standstill_steps(self) -> int | None:
+        """Control periods the reference must stand still before the standstill gains
+        apply (more than this many); None: no standstill mode."""
+        if self.standstill_after == 0.0:
+            return None
+        return round(self.standstill_after / self.dt)
+
+    @property
+    def at_standstill(self) -> np.ndarray | bool:
+        """Whether the last step ran at standstill: one bool, or ``(N,)`` for N robots."""
+        steps = self.standstill_steps
+        if steps is None:
+            return False
+        still = self._still > steps
+        return bool(still) if np.ndim(still) == 0 else still
 
     @property
     def command_bound(self) -> float:
@@ -82,6 +116,7 @@ class WorldPID:
             self._integral: np.ndarray | float = 0.0
             self._integral_body: np.ndarray | float = 0.0
             self._prev_error: np.ndarray | None = None
+            self._still: np.ndarray | int = 0  # control periods the reference stood still
             return
         if self._prev_error is None:  # no step since the last reset: nothing to clear
             return
@@ -90,21 +125,26 @@ class WorldPID:
         self._integral_body = np.array(self._integral_body, dtype=float)
         self._integral_body[mask] = 0.0
         self._prev_error[mask] = np.nan  # no previous error: no derivative on the next step
+        self._still = np.array(np.broadcast_to(self._still, mask.shape), dtype=int)
+        self._still[mask] = 0
 
     def state_dict(self) -> dict[str, np.ndarray | float | None]:
         """The controller's memory (a resumed training run continues it exactly)."""
         return {'integral': np.copy(self._integral),
                 'integral_body': np.copy(self._integral_body),
-                'prev_error': None if self._prev_error is None else self._prev_error.copy()}
+                'prev_error': None if self._prev_error is None else self._prev_error.copy(),
+                'still': np.copy(self._still)}
 
     def load_state_dict(self, state: dict) -> None:
         """What `state_dict` gave (one from before ``ki_body``, without ``integral_body``:
-        that integral at 0)."""
+        that integral at 0; from before the standstill mode, without ``still``: 0)."""
         for key in ('integral', 'integral_body'):
             value = np.asarray(state.get(key, 0.0), dtype=float)
             setattr(self, '_' + key, float(value) if value.ndim == 0 else value.copy())
         prev = state['prev_error']
         self._prev_error = None if prev is None else np.array(prev, dtype=float)
+        still = np.asarray(state.get('still', 0), dtype=int)
+        self._still = int(still) if still.ndim == 0 else still.copy()
 
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
         return self(state, ref.pose, ref.velocity, ref.acceleration)
@@ -139,9 +179,21 @@ class WorldPID:
             de = (e - self._prev_error) / self.dt
             de[np.isnan(self._prev_error)] = 0.0
         self._prev_error = e
-        v = np.asarray(ref_vel, dtype=float)[..., :2] + self.kp * e + self.ki * self._integral \
-            + self.kd * de
-        om = np.asarray(ref_vel, dtype=float)[..., 2] + self.kp_phi * ephi
+        kp, kd, kp_phi = self.kp, self.kd, self.kp_phi
+        steps = self.standstill_steps
+        if steps is not None:  # (else the arithmetic is as it was before the mode existed)
+            still = ~np.any(np.asarray(ref_vel) != 0.0, axis=-1)
+            if ref_acc is not None:
+                still &= ~np.any(np.asarray(ref_acc) != 0.0, axis=-1)
+            self._still = np.where(still, self._still + 1, 0)
+            standing = self._still > steps
+            self._integral = np.where(standing[..., None], 0.0, self._integral)
+            self._integral_body = np.where(standing[..., None], 0.0, self._integral_body)
+            g = np.where(standing, self.standstill_gain, 1.0)
+            kp, kd, kp_phi = kp * g[..., None], kd * g[..., None], kp_phi * g
+        v = np.asarray(ref_vel, dtype=float)[..., :2] + kp * e + self.ki * self._integral \
+            + kd * de
+        om = np.asarray(ref_vel, dtype=float)[..., 2] + kp_phi * ephi
         body_integral = self.ki_body * self._integral_body
         body = np.stack([c * v[..., 0] + s * v[..., 1] + body_integral[..., 0],
                          -s * v[..., 0] + c * v[..., 1] + body_integral[..., 1], om], axis=-1)

@@ -22,6 +22,11 @@ with ``a`` in [-1, 1]^3 the actor's output, ``action_scale`` the wheel-speed bou
   kinematics, no error feedback;
 * ``'none'``: no base, the actor's action is the command (``residual_scale`` unused).
 
+A base with a standstill mode (`WorldPID`'s ``standstill_after``, set after training by
+``tools/swap_residual_base.py --standstill-after S --standstill-gain G``) holds the pose
+alone once the reference has stood still that long: the actor's action is not added then,
+in deployment as in `ResidualVecEnv`.
+
 ``saturation`` says how a total past the bound is brought back: ``'clip'`` (default)
 clips each wheel, which turns the body twist the three wheels make; ``'scale'`` divides
 all three by the same factor, so the robot keeps the direction of the commanded twist
@@ -62,7 +67,8 @@ SATURATIONS = ('clip', 'scale')
 #: the WorldPID fields an actor file records for its base (all but the robot's params).
 BASE_FIELDS = tuple(f.name for f in fields(WorldPID) if f.name != 'params')
 #: base fields added since actors were first shipped, and the value an older record means.
-OPTIONAL_BASE = {'integral_zone': 0.0, 'ki_body': 0.0}
+OPTIONAL_BASE = {'integral_zone': 0.0, 'ki_body': 0.0, 'standstill_after': 0.0,
+                 'standstill_gain': 1.0}
 _FEEDBACK_GAINS = ('kp', 'ki', 'kd', 'kp_phi', 'ki_body')
 #: the observation values ``observe_integral`` appends (robot frame, over VEL_SCALE).
 INTEGRAL_OBS_NAMES = ('vx_integral_body', 'vy_integral_body')
@@ -128,6 +134,10 @@ class Residual:
         if base['integral_zone'] < 0.0:
             raise ValueError(f"residual base integral_zone must be >= 0 m, got "
                              f"{base['integral_zone']}")
+        if base['standstill_after'] < 0.0 or base['standstill_gain'] <= 0.0:
+            raise ValueError(f"residual base standstill_after must be >= 0 s and "
+                             f"standstill_gain > 0, got {base['standstill_after']}, "
+                             f"{base['standstill_gain']}")
         negative = {g: base[g] for g in _FEEDBACK_GAINS if base[g] < 0.0}
         if negative:
             raise ValueError(f'residual base gains must be >= 0, got {negative}')
@@ -288,6 +298,8 @@ class ResidualVecEnv:
         # the base sees what the policy observes (with odometry noise under randomisation)
         base = self.base(env.seen_state, ref.pose, ref.velocity, ref.acceleration)
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(env.num_envs, 3), -1.0, 1.0)
+        if self.base.standstill_steps is not None:  # at standstill the base alone, as deployed
+            a = np.where(np.asarray(self.base.at_standstill)[:, None], 0.0, a)
         scale = env.action_scale
         return saturate(base + self.residual.scale * scale * a, scale, self.residual.saturation)
 

@@ -44,7 +44,10 @@ class PolicyController:
     :param policy: the policy. :param action_scale: command per unit of action (rad/s).
     :param base: a residual policy's base controller (`omni_ddpg_agent.residual`): the
         command is then ``clip(base.act(...) + residual_scale * action_scale * policy(obs),
-        -action_scale, action_scale)``; None: ``action_scale * policy(obs)``.
+        -action_scale, action_scale)``, and the base's alone while the base is at
+        standstill (`omni_ddpg_agent.controllers.WorldPID.at_standstill`: the reference
+        has stood still for its ``standstill_after``; the policy is not run then); None:
+        ``action_scale * policy(obs)``.
     :param residual_scale: the residual's share of the command range.
     :param observe: values to append to the observation before the policy sees it (the
         base's integral, `omni_ddpg_agent.residual.Residual.observe_integral`); None: none.
@@ -61,11 +64,13 @@ class PolicyController:
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
         if self.observe is not None:
             obs = np.concatenate([obs, self.observe()]).astype(np.float32)
-        action = np.asarray(self.policy(obs), dtype=np.float64)
         if self.base is None:
-            return action * self.action_scale
-        a = np.clip(action, -1.0, 1.0)
-        cmd = self.base.act(obs, state, ref) + self.residual_scale * self.action_scale * a
+            return np.asarray(self.policy(obs), dtype=np.float64) * self.action_scale
+        base = self.base.act(obs, state, ref)
+        if getattr(self.base, 'at_standstill', False):
+            return saturate(base, self.action_scale, self.saturation)
+        a = np.clip(np.asarray(self.policy(obs), dtype=np.float64), -1.0, 1.0)
+        cmd = base + self.residual_scale * self.action_scale * a
         return saturate(cmd, self.action_scale, self.saturation)
 
     def reset(self) -> None:

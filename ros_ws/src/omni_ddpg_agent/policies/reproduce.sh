@@ -55,9 +55,11 @@ declare -A CMD=(
 # The deployment step of a policy trained on one residual base and shipped on another
 # (tools/swap_residual_base.py, the actor itself unchanged): general_ddpg is trained on the
 # 'pd' base and shipped with the robot-frame integral added to it (ki_body 20 1/s^2 within
-# 1 cm; trained with that integral in the loop, the actor was worse: README, exp-p).
+# 1 cm; trained with that integral in the loop, the actor was worse: README, exp-p), and
+# the standstill mode (1 s after the reference stops: half the gains, no integral, no
+# actor; README, "The standstill mode").
 declare -A DEPLOY=(
-  [general_ddpg]='--residual pid --ki 0 --ki-body 20 --integral-zone 0.01'
+  [general_ddpg]='--residual pid --ki 0 --ki-body 20 --integral-zone 0.01 --standstill-after 1 --standstill-gain 0.5'
 )
 # An ensemble policy (tools/ensemble_actors.py): the command above runs once per seed, the
 # runs side by side (runs/policies/NAME-sSEED), and the shipped actor is the mean of the
