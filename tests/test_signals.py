@@ -109,8 +109,10 @@ class Flood(Node):
 
 
 def record_until_signal(runner, flood: Flood, out, sig: int) -> tuple[int, str]:
-    """``recorder_node`` in its own process, stopped by ``sig`` once 5,000 more messages
-    of the flood have gone out; its exit status and stderr."""
+    """``recorder_node`` in its own process, stopped by ``sig`` once its bag on disk holds
+    more than 100 of the flood's messages (it is receiving, not only matched: on a loaded
+    machine the first takes a while) and 5,000 more have gone out; its exit status and
+    stderr."""
     proc = subprocess.Popen(
         [sys.executable, '-m', 'omni_msgs_util.recorder_node', '--ros-args',
          '-p', f'output:={out}', '-p', f'topics:=[{TOPIC}]', '-p', 'compression:=none'],
@@ -118,6 +120,9 @@ def record_until_signal(runner, flood: Flood, out, sig: int) -> tuple[int, str]:
     try:
         assert spin_until(runner.executor, lambda: flood.pub.get_subscription_count() > 0,
                           30.0)
+        # each message is over 200 bytes; the recorder flushes its chunk every second
+        assert spin_until(runner.executor,
+                          lambda: out.exists() and out.stat().st_size > 100 * 200, 30.0)
         start = flood.sent
         assert spin_until(runner.executor, lambda: flood.sent > start + 5000, 30.0)
         proc.send_signal(sig)
