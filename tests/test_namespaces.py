@@ -53,8 +53,13 @@ def test_set_up_of_several_robots():
 def test_four_robots_in_one_process_track_without_crosstalk(tmp_path):
     bag = tmp_path / 'fleet.mcap'
     with Runner('run_policy', {'robots': str(ROBOTS), 'bag': str(bag)}) as r:
-        assert r.spin_until(lambda: all(r.node(f'robot{i}/sim_node').tick >= 600
-                                        for i in range(1, ROBOTS + 1)), 60.0)
+        # 12 s at 50 Hz, and more than 500 commands taken from each agent (on busy cores an
+        # agent of the one process can miss a few pairs of the first 600)
+        assert r.spin_until(lambda: all(
+            r.node(f'robot{i}/sim_node').tick >= 600
+            and r.node(f'robot{i}/agent_node').commands > 500
+            and r.node(f'robot{i}/sim_node').filter.accepted > 500
+            for i in range(1, ROBOTS + 1)), 90.0)
         sims = [r.node(f'robot{i}/sim_node') for i in range(1, ROBOTS + 1)]
         agents = [r.node(f'robot{i}/agent_node') for i in range(1, ROBOTS + 1)]
         graph = r.nodes[0]

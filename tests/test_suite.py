@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -15,6 +16,7 @@ from omni_ddpg_agent import suite
 from omni_ddpg_agent.controllers import CLASSICAL, WorldPID
 from omni_ddpg_agent.evaluate import evaluate
 from omni_ddpg_agent.rollout import rollout
+from omni_ddpg_agent.shipped import shipped_policy
 from omni_msgs_util.metrics import command_smoothness, tracking_metrics
 from omni_sim.params import SimConfig
 from omni_sim.tracking import TaskConfig
@@ -216,6 +218,35 @@ def test_the_acceptance_check_reads_suite_records_and_names_the_misses(capsys):
     assert not tool.unseen('pid', 1e-5, 1)['passed']
 
 
+def test_the_shipped_general_tracker_meets_every_suite_bar_and_its_point_reproduces():
+    """The general tracker's suite record meets the six suite bars of its issue against
+    the PID and computed-torque records (the unseen references: ``--unseen``, in its
+    ``acceptance.txt``); its perturbed point, where its standstill mode decides the bar,
+    comes out of a fresh evaluation as recorded, and under computed torque's."""
+    tool = tool_module('suite_acceptance')
+    records = tool.SUITE
+    pid, ct = tool._entries(records / 'pid' / 'suite.json'), \
+        tool._entries(records / 'computed-torque' / 'suite.json')
+    general = tool._entries(records / 'general_ddpg' / 'suite.json')
+    bars = tool.check(general, pid, ct)
+    assert len(bars) == 6 and all(b['passed'] for b in bars), bars
+    task = suite.check_entry(suite.entries(['point'])[0], 'velocity')
+    general_file = str(shipped_policy('general_ddpg'))
+    fresh = evaluate(general_file, task, robust=True)['perturbed']['mean']['rmse_m']
+    recorded = general['point']['perturbed']['mean']['rmse_m']
+    # the actor runs until the mode sets in: MKL's kernels may move the last digits
+    assert fresh == pytest.approx(recorded, rel=1e-3)
+    assert fresh < ct['point']['perturbed']['mean']['rmse_m']
+    # the same base without the mode misses that bar
+    off = evaluate(general_file, task, robust=True, wrap=_mode_off)['perturbed']['mean']
+    assert off['rmse_m'] > ct['point']['perturbed']['mean']['rmse_m']
+
+
+def _mode_off(ctrl, task):
+    ctrl.base = dataclasses.replace(ctrl.base, standstill_after=0.0)
+    return ctrl
+
+
 def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path, capsys):
     """tools/swap_residual_base.py: the copy of the shipped general tracker on a 'pid'
     base with a world-frame integral everywhere loads as a 'pid' residual with that
@@ -224,7 +255,6 @@ def test_a_residual_actor_copied_onto_another_base_runs_that_base(tmp_path, caps
     plain actor and a negative gain are refused (the tool's main in this process; the
     last refusal as a command, for its exit status and message)."""
     from omni_ddpg_agent.policy import ActorPolicy
-    from omni_ddpg_agent.shipped import shipped_policy
     tool = tool_module('swap_residual_base')
     src, out = shipped_policy('general_ddpg'), tmp_path / 'pid.pt'
     assert tool.main([str(src), str(out), '--residual', 'pid', '--ki', '1',

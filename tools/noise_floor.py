@@ -14,10 +14,10 @@ per axis, with the commands held over each period (zero-order hold, exact):
 
 * A wheel-speed controller (`WorldPID`: ``v_c = kp e + ki int(e) + kd de/dt``, its two
   integrals one at rest; with a standstill mode, its gains at standstill) commands a
-  velocity that the simulator's wheel-speed drive
-  follows: ``dv/dt = k_v (v_c - v) + k_z z``, ``dz/dt = v_c - v``, with ``k_v = -a1 + 3
-  b1 drive_kp / r`` (34.7 1/s) and ``k_z = 3 b1 drive_ki / r`` (its feedforward cancels
-  the friction term on the nominal model; both gains from `omni_sim.dynamics`).
+  velocity that the simulator's wheel-speed drive follows: ``dv/dt = k_v (v_c - v) + k_z
+  z``, ``dz/dt = v_c - v``, with ``k_v = -a1 + 3 b1 drive_kp / r`` (34.7 1/s) and ``k_z =
+  3 b1 drive_ki / r`` (its feedforward cancels the friction term on the nominal model;
+  both gains from `omni_sim.dynamics`).
 * Computed torque (voltage drive) turns ``a = -kp (p + n_p) - kd (v + n_v)`` into the
   input through the model, ``dv/dt = a1 v + a - a1 (v + n_v)`` over the period: the
   velocity's noise enters too.
@@ -25,7 +25,8 @@ per axis, with the commands held over each period (zero-order hold, exact):
 For small ``h`` the models reduce to a rule of thumb, ``RMSE ~ sigma sqrt(h g)`` with the
 noise gain ``g = kp + ki / kp`` of a wheel-speed loop and ``g = kp / kd`` of computed
 torque: its position feedback at rest is a gain of 25 / 10 = 2.5 1/s, against PID's 4
-(plus 1 / 4 for its integral) and the learned tracker's base's 4 plus 20 / 4. The study
+(plus 1 / 4 for its integral) and the learned tracker's base's 4 plus 20 / 4 (2 at
+standstill, in its standstill mode). The study
 writes, per controller, the gains, ``g``, the model's RMSE, the RMSE of ``--seconds`` at
 rest (after 10 s of the point task, nominal plant, the suite's odometry noise, one
 rollout per seed) and the suite's perturbed point figure where a suite record has it.
@@ -202,8 +203,9 @@ def suite_point(record: str) -> float | None:
 
 
 def rows() -> list[dict[str, Any]]:
-    """The controllers of the study: (name, what, controller, drive, task, model's
-    controller, suite record)."""
+    """The study's controllers, each a dict: ``name``, ``what``, ``controller`` (what the
+    rollouts run), ``drive``, ``task``, ``model`` (what the linear model describes: a
+    residual tracker's base) and ``record`` (its suite record's folder, or None)."""
     point = TaskConfig(task='point')
     general, _, general_task = make_controller(resolve('general'), point)
     base, _, _ = make_controller(resolve('general'), point, base_only=True)

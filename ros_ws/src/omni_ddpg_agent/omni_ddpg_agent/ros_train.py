@@ -124,8 +124,20 @@ def train_fleet(out: Path, task: str, train_args: str, robots: int, processes: b
             if not r.spin_until(lambda: ended() or all(c.service_is_ready() for c in resets),
                                 timeout):
                 raise TimeoutError(f'the simulators did not come up in {timeout} s')
-            for ns in spaces:
-                r.add(agent(ns)(r.context))
+            # and every agent's topics matched with its robot's before any agent spins: on
+            # busy cores one robot's discovery can lag the other's by seconds, and the first
+            # robot would take all of a short run's steps meanwhile
+            agents = [agent(ns)(r.context) for ns in spaces]
+
+            def matched() -> bool:
+                return all(a.odom_input.subscription.get_publisher_count() > 0
+                           and a.reference_input.subscription.get_publisher_count() > 0
+                           and a.cmd_pub.get_subscription_count() > 0 for a in agents)
+
+            if not r.spin_until(lambda: ended() or matched(), timeout):
+                raise TimeoutError(f'the agents did not find their robots in {timeout} s')
+            for a in agents:
+                r.add(a)
             with report_on_sigusr1(trainer):
                 # the rate is timed from the moment every robot is stepping
                 r.spin_until(lambda: ended() or all(n.commands >= 20 for n in made), timeout)
