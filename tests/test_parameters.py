@@ -92,6 +92,12 @@ def test_agent_node_pid_gains_are_live(ros_context):
     assert _set(node, 'pid_ki_body', 20.0)[0] and node.core.controller.ki_body == 20.0
     assert _set(node, 'pid_integral_zone', 0.01)[0] and node.core.controller.integral_zone == 0.01
     assert not _set(node, 'pid_integral_zone', -0.01)[0]
+    assert _set(node, 'pid_standstill_after', 1.0)[0]
+    assert _set(node, 'pid_standstill_gain', 0.5)[0]
+    assert node.core.controller.standstill_steps == 50
+    assert node.core.controller.standstill_gain == 0.5
+    assert not _set(node, 'pid_standstill_gain', 0.0)[0]
+    assert not _set(node, 'pid_standstill_after', -1.0)[0]
     assert _set(node, 'stale_timeout', 0.5)[0] and node.stale_timeout == 0.5
     assert not _set(node, 'stale_timeout', 0.0)[0]
     assert not _set(node, 'policy', 'computed-torque')[0]  # read-only

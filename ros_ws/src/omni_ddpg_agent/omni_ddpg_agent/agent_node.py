@@ -115,6 +115,13 @@ class AgentNode(Node):
                                             'gain, 1/s^2'),
                                            ('integral_zone', 0.0, 'PID integrals grow only '
                                             'within this position error, m (0: always)'))}
+        for key, default, doc, check in (
+                ('standstill_after', 0.0, 'PID standstill mode: once the reference has stood '
+                 'still this long, s, the gains times pid_standstill_gain and no integrals '
+                 '(0: off)', non_negative),
+                ('standstill_gain', 1.0, "PID gains' factor at standstill", positive)):
+            gains[key] = declare(self, f'pid_{key}', default, f'{doc} (live, policy pid)',
+                                 check=check, low=0.0, apply=self._gain_setter(key))
         gains.update(dt=1.0 / rate_hz, wheel_speed_max=wheel_speed_max)
         check_no_unknown_parameters(self, ('use_sim_time',))
         self.trainer, self.learner = None, None
