@@ -19,3 +19,5 @@ agent_node:
     pid_kp_phi: 4.0         # 1/s
     pid_ki_body: 0.0        # 1/s^2, the integral of the error in the robot frame
     pid_integral_zone: 0.0  # m: the integrals grow only within it (0: always)
+    pid_standstill_after: 0.0  # s the reference stands still before the standstill mode (0: off)
+    pid_standstill_gain: 1.0   # the gains' factor at standstill (the integrals at 0)
