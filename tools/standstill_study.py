@@ -40,7 +40,7 @@ import numpy as np
 from study_output import progress, write_study
 
 from omni_ddpg_agent.actor_file import load_actor
-from omni_ddpg_agent.controllers import ComputedTorque, WorldPID
+from omni_ddpg_agent.controllers import ComputedTorque, WorldPID, reference_at_rest
 from omni_ddpg_agent.evaluate import evaluate, recorded_drive
 from omni_ddpg_agent.shipped import resolve
 from omni_ddpg_agent.suite import check_entry, entries
@@ -82,8 +82,7 @@ class StandstillTorque:
         self.still = 0
 
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
-        at_rest = not np.any(ref.velocity) and not np.any(ref.acceleration)
-        self.still = self.still + 1 if at_rest else 0
+        self.still = self.still + 1 if reference_at_rest(ref.velocity, ref.acceleration) else 0
         return (self.held if self.at_standstill else self.inner).act(obs, state, ref)
 
 

@@ -25,6 +25,15 @@ from omni_sim.params import RobotParams
 from omni_sim.trajectories import RefSample
 
 
+def reference_at_rest(ref_vel: np.ndarray, ref_acc: np.ndarray | None) -> np.ndarray:
+    """Whether each reference stands still: its velocity (and acceleration, when given)
+    exactly 0; a bool array of the leading shape (0-d for one robot)."""
+    still = ~np.any(np.asarray(ref_vel) != 0.0, axis=-1)
+    if ref_acc is not None:
+        still &= ~np.any(np.asarray(ref_acc) != 0.0, axis=-1)
+    return still
+
+
 @dataclass
 class WorldPID:
     """World-frame PID on position with velocity feedforward, then inverse kinematics.
@@ -182,10 +191,7 @@ class WorldPID:
         kp, kd, kp_phi = self.kp, self.kd, self.kp_phi
         steps = self.standstill_steps
         if steps is not None:  # (else the arithmetic is as it was before the mode existed)
-            still = ~np.any(np.asarray(ref_vel) != 0.0, axis=-1)
-            if ref_acc is not None:
-                still &= ~np.any(np.asarray(ref_acc) != 0.0, axis=-1)
-            self._still = np.where(still, self._still + 1, 0)
+            self._still = np.where(reference_at_rest(ref_vel, ref_acc), self._still + 1, 0)
             standing = self._still > steps
             self._integral = np.where(standing[..., None], 0.0, self._integral)
             self._integral_body = np.where(standing[..., None], 0.0, self._integral_body)
