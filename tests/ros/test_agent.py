@@ -57,7 +57,7 @@ def test_reset_reply_refuses_a_stamp_that_is_not_a_whole_ns():
 # --- the classical-controller registry ----------------------------------------------------
 
 def test_registry_builds_each_controller_with_its_gains_and_drive_mode():
-    assert set(CLASSICAL) == {'pid', 'computed-torque'}
+    assert set(CLASSICAL) == {'pid', 'computed-torque', 'mpc'}
     pid = make_classical('pid', kp=2.0, wheel_speed_max=10.0)
     assert isinstance(pid, WorldPID) and pid.kp == 2.0 and pid.command_bound == 10.0
     ct = make_classical('computed-torque')

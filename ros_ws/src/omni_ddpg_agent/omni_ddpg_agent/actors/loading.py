@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from ..control.controllers import CLASSICAL
+from ..control.controllers import CLASSICAL, is_controller_file, read_controller_file
 from ..control.tracker import Tracker
 from .record import ActorRecord, PolicyFileError, is_onnx
 from .shipped import resolve
@@ -43,6 +43,8 @@ def commanded_drive(policy: str) -> str:
     """
     if policy in CLASSICAL:
         return CLASSICAL[policy].drive_mode
+    if is_controller_file(policy):
+        return CLASSICAL[read_controller_file(policy)[0]].drive_mode
     return ActorRecord.read(resolve(policy)).drive_mode
 
 

@@ -9,6 +9,7 @@
     omni-eval --suite --policy general --base-only --robust   (the residual's base alone)
     omni-eval --policy pid --task circle --plant realistic --plant-base plausible
     omni-eval --suite --policy general --plant mujoco --plant-draws 5
+    omni-eval --protocol --policy policies/baselines/mpc.json --out runs/protocol-mpc
 
 ``--task`` takes any trajectory kind (``omni-train --task`` takes the same) with its
 parameters in ``--trajectory`` (JSON or YAML); the robot starts at rest at the origin, as
@@ -19,7 +20,12 @@ realistic`` (or ``mujoco``) adds held-out draws of the realistic plant around
 ``--plant-base`` (or the plant of ``--plant-file``), on which the controller is fed by the
 estimator and scored on the ground truth (`omni_ddpg_agent.evaluation.realistic`).
 ``--suite`` runs the evaluation suite (`omni_ddpg_agent.evaluation.suite`) instead of one
-reference.
+reference; ``--protocol`` runs the fixed evaluation protocol of the realistic robot
+(`omni_ddpg_agent.evaluation.protocol`, docs/protocol.md: held-out draws of both bases and
+MuJoCo, the suite and unseen references, two noise seeds) into ``--out DIR``, going on
+where an interrupted run stopped; ``--protocol-size quick`` is its cut-down version.
+``--policy`` also takes a controller file (``.json``: a classical controller and its
+gains, as ``python -m studies.tune_baselines`` writes them).
 
 It prints a table (``--json``: the JSON record) and writes files only where asked:
 ``--out DIR`` gets ``eval.json`` and ``eval.png`` (with ``--suite``: ``suite.md``,
@@ -47,8 +53,8 @@ from omni_sim.tracking import TaskConfig
 from ..actors.loading import check_drive
 from ..actors.record import PolicyFileError
 from ..actors.shipped import resolve
-from ..control.controllers import CLASSICAL
-from ..evaluation import suite
+from ..control.controllers import CLASSICAL, is_controller_file
+from ..evaluation import protocol, suite
 from ..evaluation.evaluate import evaluate, plot_trajectory, public
 from ..evaluation.realistic import PLANT_KINDS, PlantSpec, format_ci
 from ..training.settings import parse_mapping
@@ -101,6 +107,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help='a plant YAML (as omni-sysid writes) instead of the draws')
     ap.add_argument('--suite', action='store_true',
                     help='run the evaluation suite instead of --task')
+    ap.add_argument('--protocol', action='store_true',
+                    help='run the fixed evaluation protocol (docs/protocol.md) into --out')
+    ap.add_argument('--protocol-size', choices=('full', 'quick'), default='full',
+                    help="with --protocol: the protocol, or its cut-down version ('quick')")
     ap.add_argument('--entries', default=None,
                     help='with --suite: comma-separated entry names (default: all)')
     ap.add_argument('--base-only', action='store_true',
@@ -128,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error('--entries needs --suite')
     if args.suite and (args.record or args.png):
         ap.error('--record and --png are for one reference; --suite writes into --out DIR')
+    if args.protocol and (args.suite or args.out is None):
+        ap.error('--protocol writes into --out DIR and runs its own references (no --suite)')
     if args.plant_file is not None and args.plant == 'ideal':
         ap.error('--plant-file needs --plant realistic or mujoco')
     try:
@@ -145,6 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as err:  # PolicyFileError is a ValueError
         print(f'omni-eval: error: {err}', file=sys.stderr)
         return 2
+    if args.protocol:
+        return _main_protocol(args, out)
     if args.suite:
         return _main_suite(args, argv, out)
     try:
@@ -217,9 +231,29 @@ def _main_suite(args: argparse.Namespace, argv: list[str], out: str | None) -> i
     return 0
 
 
+def _main_protocol(args: argparse.Namespace, out: str) -> int:
+    size = protocol.PROTOCOL if args.protocol_size == 'full' else protocol.QUICK
+    print(f'omni-eval: the protocol: {size.as_dict()["episodes"]} episodes in '
+          f'{len(size.jobs())} jobs, into {out}', file=sys.stderr)
+    try:
+        record = protocol.run_protocol(
+            args.policy, Path(out), size, args.base_only, args.settle,
+            progress=lambda msg: print(msg, file=sys.stderr, flush=True), label=_name(args))
+    except _file_errors(args) as err:
+        print(f'omni-eval: error: {err}', file=sys.stderr)
+        return 2
+    if record['not_run']:
+        print(f'omni-eval: not run: {", ".join(record["not_run"])}', file=sys.stderr)
+    print(protocol.markdown({record['label']: record}), end='')
+    print(f'wrote {out}/protocol.json, protocol.md, protocol.png')
+    return 0
+
+
 def _file_errors(args: argparse.Namespace) -> tuple[type[Exception], ...]:
     """The errors reported as a bad policy (exit 2): none for a classical controller,
     which reads no file, unless ``--base-only`` refuses it."""
+    if is_controller_file(args.policy):
+        return (ValueError, FileNotFoundError)
     return (PolicyFileError,) if args.policy not in CLASSICAL or args.base_only else ()
 
 

@@ -14,8 +14,10 @@ drive of the simulator it needs. Nothing here imports torch.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field, fields
+from pathlib import Path
 
 import numpy as np
 
@@ -23,6 +25,8 @@ from omni_sim.dynamics import steady_input
 from omni_sim.kinematics import wheel_matrix, wrap_angle
 from omni_sim.params import RobotParams
 from omni_sim.trajectories import RefSample
+
+from .mpc import VelocityMPC
 
 
 def reference_at_rest(ref_vel: np.ndarray, ref_acc: np.ndarray | None) -> np.ndarray:
@@ -129,6 +133,12 @@ class WorldPID(StandstillMode):
         A residual actor on this base adds nothing at standstill
         (`omni_ddpg_agent.control.policy_controller.PolicyController`).
     :param standstill_gain: the feedback gains' factor at standstill, > 0.
+    :param accel_ff: s; the reference acceleration times this is added to the world
+        velocity command (``v_ref + accel_ff a_ref``): it leads the wheel-speed loop's lag
+        by about its time constant. 0: off.
+    :param anti_windup: conditional integration on saturation: on a step where a wheel
+        command is clipped at ``wheel_speed_max`` the integrals keep their previous
+        values (for that robot), so a saturated drive does not wind them up.
     """
 
     kp: float = 4.0
@@ -141,6 +151,8 @@ class WorldPID(StandstillMode):
     ki_body: float = 0.0
     standstill_after: float = 0.0
     standstill_gain: float = 1.0
+    accel_ff: float = 0.0
+    anti_windup: bool = False
     params: RobotParams = field(default_factory=RobotParams)
 
     drive_mode = 'velocity'
@@ -149,12 +161,15 @@ class WorldPID(StandstillMode):
         """Refuse (ValueError, naming the field) a gain, period, bound or zone that is not
         a finite number, a negative feedback gain, a period or bound not above 0, a
         negative integral zone, and a standstill time below 0 or gain not above 0."""
-        values = {f.name: getattr(self, f.name) for f in fields(self) if f.name != 'params'}
+        if not isinstance(self.anti_windup, bool):
+            raise ValueError(f'anti_windup must be true or false, got {self.anti_windup!r}')
+        values = {f.name: getattr(self, f.name) for f in fields(self)
+                  if f.name not in ('params', 'anti_windup')}
         bad = {k: v for k, v in values.items() if isinstance(v, bool)
                or not isinstance(v, (int, float)) or not math.isfinite(v)}
         if bad:
             raise ValueError(f'gains must be finite numbers, got {bad}')
-        negative = {g: values[g] for g in FEEDBACK_GAINS if values[g] < 0.0}
+        negative = {g: values[g] for g in (*FEEDBACK_GAINS, 'accel_ff') if values[g] < 0.0}
         if negative:
             raise ValueError(f'gains must be >= 0, got {negative}')
         if not (self.dt > 0.0 and self.wheel_speed_max > 0.0):
@@ -226,6 +241,7 @@ class WorldPID(StandstillMode):
         ephi = wrap_angle(np.asarray(ref_pose)[..., 2] - state[..., 2])
         phi = state[..., 2]
         c, s = np.cos(phi), np.sin(phi)
+        before = (self._integral, self._integral_body)
         e_body = np.stack([c * e[..., 0] + s * e[..., 1], -s * e[..., 0] + c * e[..., 1]],
                           axis=-1)
         if self.integral_zone > 0.0:
@@ -248,13 +264,39 @@ class WorldPID(StandstillMode):
             self._integral = np.where(standing[..., None], 0.0, self._integral)
             self._integral_body = np.where(standing[..., None], 0.0, self._integral_body)
             kp, kd, kp_phi = kp * g[..., None], kd * g[..., None], kp_phi * g
-        v = np.asarray(ref_vel, dtype=float)[..., :2] + kp * e + self.ki * self._integral \
-            + kd * de
-        om = np.asarray(ref_vel, dtype=float)[..., 2] + kp_phi * ephi
+        feedforward = np.asarray(ref_vel, dtype=float)
+        if self.accel_ff > 0.0 and ref_acc is not None:
+            feedforward = feedforward + self.accel_ff * np.asarray(ref_acc, dtype=float)
+        wheels = self._wheels(feedforward, e, ephi, de, c, s, kp, kd, kp_phi)
+        if self.anti_windup:
+            clipped = np.any(np.abs(wheels) > self.wheel_speed_max, axis=-1)
+            if np.any(clipped):  # those robots' integrals as before this step
+                keep = clipped[..., None]
+                self._integral = np.where(keep, before[0], self._integral)
+                self._integral_body = np.where(keep, before[1], self._integral_body)
+                wheels = self._wheels(feedforward, e, ephi, de, c, s, kp, kd, kp_phi)
+        return np.clip(wheels, -self.wheel_speed_max, self.wheel_speed_max)
+
+    def _wheels(self, feedforward, e, ephi, de, c, s, kp, kd, kp_phi) -> np.ndarray:
+        """The wheel speeds before the bound, from the world-frame feedforward (x, y,
+        heading rate) and the feedback with the integrals as they stand."""
+        v = feedforward[..., :2] + kp * e + self.ki * self._integral + kd * de
+        om = feedforward[..., 2] + kp_phi * ephi
         body_integral = self.ki_body * self._integral_body
         body = np.stack([c * v[..., 0] + s * v[..., 1] + body_integral[..., 0],
                          -s * v[..., 0] + c * v[..., 1] + body_integral[..., 1], om], axis=-1)
-        return np.clip(body @ self._J.T, -self.wheel_speed_max, self.wheel_speed_max)
+        return body @ self._J.T
+
+
+def model_rates(v: np.ndarray, u: np.ndarray, a1: float, a2: float, a3: float, b1: float,
+                b2: float) -> np.ndarray:
+    """The model's body accelerations ``f(v) + B u`` (eqs. 16-18) at body velocity ``v``
+    (vx, vy, omega) for inputs ``u`` (numpy, the last axis 3)."""
+    vx, vy, om = v[..., 0], v[..., 1], v[..., 2]
+    u1, u2, u3 = u[..., 0], u[..., 1], u[..., 2]
+    return np.stack([a1 * vx + a2 * vy * om - b1 * (u1 + u2 - 2.0 * u3),
+                     a1 * vy - a2 * vx * om + math.sqrt(3.0) * b1 * (u1 - u2),
+                     a3 * om + b2 * (u1 + u2 + u3)], axis=-1)
 
 
 @dataclass
@@ -272,6 +314,12 @@ class ComputedTorque(StandstillMode):
     :param standstill_after: s; 0: off (`StandstillMode`): after the reference has stood
         still this long, all four gains times ``standstill_gain``.
     :param standstill_gain: the gains' factor at standstill, > 0.
+    :param observer_bandwidth: 1/s; 0: off. A first-order disturbance observer: each step
+        the body acceleration measured from the last two velocities is compared with the
+        model's for the previous command, and the difference, low-passed at this
+        bandwidth, is taken off the next desired acceleration. It is the integral action
+        of computed torque: a plant whose mass, friction or drive differ from the model
+        leaves no steady error.
     """
 
     kp: float = 25.0
@@ -281,6 +329,7 @@ class ComputedTorque(StandstillMode):
     dt: float = 0.02
     standstill_after: float = 0.0
     standstill_gain: float = 1.0
+    observer_bandwidth: float = 0.0
     params: RobotParams = field(default_factory=RobotParams)
 
     drive_mode = 'voltage'
@@ -288,6 +337,9 @@ class ComputedTorque(StandstillMode):
     def __post_init__(self) -> None:
         if not self.dt > 0.0:
             raise ValueError(f'dt must be positive, got {self.dt!r}')
+        if not (math.isfinite(self.observer_bandwidth) and self.observer_bandwidth >= 0.0):
+            raise ValueError(f'observer_bandwidth must be >= 0 1/s, got '
+                             f'{self.observer_bandwidth!r}')
         self._check_standstill()
         self.reset()
 
@@ -298,9 +350,28 @@ class ComputedTorque(StandstillMode):
 
     def reset(self) -> None:
         self._still = 0  # control periods the reference stood still
+        self._disturbance: np.ndarray | float = 0.0  # body accelerations, the observer's
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (velocity, u) of last step
 
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
         return self(state, ref.pose, ref.velocity, ref.acceleration)
+
+    def _observe(self, v: np.ndarray) -> np.ndarray | float:
+        """The observer's step on the body velocity ``v`` (vx, vy, omega): its estimate of
+        the body accelerations the model misses."""
+        if self.observer_bandwidth == 0.0:
+            return 0.0
+        if self._last is None:
+            self._disturbance = np.zeros_like(v)
+        else:
+            v0, u0 = self._last
+            a1, a2, a3, b1, b2 = self.params.coefficients()
+            model = model_rates(v0, u0, a1, a2, a3, b1, b2)
+            measured = (v - v0) / self.dt
+            gain = 1.0 - math.exp(-self.observer_bandwidth * self.dt)
+            self._disturbance = self._disturbance + gain * (measured - model
+                                                            - self._disturbance)
+        return self._disturbance
 
     def __call__(self, state: np.ndarray, ref_pose: np.ndarray, ref_vel: np.ndarray,
                  ref_acc: np.ndarray) -> np.ndarray:
@@ -318,22 +389,29 @@ class ComputedTorque(StandstillMode):
             + kd_phi * (ref_vel[..., 2] - om)
         dvx = c * ax + s * ay + om * vy
         dvy = -s * ax + c * ay - om * vx
+        d = self._observe(state[..., 3:6])
+        if self.observer_bandwidth > 0.0:
+            dvx, dvy, alpha = dvx - d[..., 0], dvy - d[..., 1], alpha - d[..., 2]
         p = self.params
         a1, a2, a3, b1, b2 = p.coefficients()
         # u = B^-1 (dv - f(v)): steady_input solves B u = -f(v) for a velocity; the same
         # closed form with the desired accelerations added.
         u = np.stack(steady_input(vx, vy, om, a1, a2, a3, b1, b2, dvx, dvy, alpha), axis=-1)
-        return np.clip(u, -p.u_max, p.u_max)
+        u = np.clip(u, -p.u_max, p.u_max)
+        if self.observer_bandwidth > 0.0:
+            self._last = (state[..., 3:6].copy(), u.copy())
+        return u
 
 
 #: The classical controllers by the name ``omni-eval --policy`` and agent_node use.
-CLASSICAL: dict[str, type[WorldPID] | type[ComputedTorque]] = {
+CLASSICAL: dict[str, type[WorldPID] | type[ComputedTorque] | type[VelocityMPC]] = {
     'pid': WorldPID,
     'computed-torque': ComputedTorque,
+    'mpc': VelocityMPC,
 }
 
 
-def make_classical(name: str, **gains: float) -> WorldPID | ComputedTorque:
+def make_classical(name: str, **gains: float) -> WorldPID | ComputedTorque | VelocityMPC:
     """The classical controller ``name`` with ``gains`` (fields of its class, e.g. ``kp``
     for ``'pid'``); the others keep their defaults. Raises ValueError for an unknown name
     or gain."""
@@ -345,3 +423,36 @@ def make_classical(name: str, **gains: float) -> WorldPID | ComputedTorque:
     if unknown:
         raise ValueError(f'{name} has no gain(s) {sorted(unknown)}; known: {sorted(known)}')
     return cls(**gains)
+
+
+def is_controller_file(policy: str) -> bool:
+    """Whether ``policy`` names a controller file (``.json``): a classical controller with
+    its gains, as the baselines' tuning writes them (`read_controller_file`)."""
+    return str(policy).endswith('.json')
+
+
+def read_controller_file(path: str) -> tuple[str, dict]:
+    """(name, gains) of a controller file: JSON ``{"controller": NAME, "gains": {...}}``,
+    NAME one of `CLASSICAL` (other keys, such as the tuning's record, are kept for people
+    and ignored). ValueError naming the file for anything else."""
+    try:
+        record = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError) as err:
+        raise ValueError(f'{path}: not a controller file: {err}') from err
+    if not isinstance(record, dict) or record.get('controller') not in CLASSICAL \
+            or not isinstance(record.get('gains', {}), dict):
+        raise ValueError(f'{path}: a controller file is {{"controller": one of '
+                         f'{sorted(CLASSICAL)}, "gains": {{...}}}}')
+    return record['controller'], dict(record.get('gains', {}))
+
+
+def controller_from_file(path: str) -> WorldPID | ComputedTorque | VelocityMPC:
+    """The controller a controller file describes (ValueError naming the file and the
+    problem for a bad one)."""
+    name, gains = read_controller_file(path)
+    try:
+        return make_classical(name, **gains)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f'{path}: {err}') from err

@@ -68,9 +68,14 @@ RESIDUALS = ('none', 'pid', 'pd', 'feedforward')
 BASE_FIELDS = tuple(f.name for f in fields(WorldPID) if f.name != 'params')
 #: base fields added since actors were first shipped, and the value an older record means.
 OPTIONAL_BASE = {'integral_zone': 0.0, 'ki_body': 0.0, 'standstill_after': 0.0,
-                 'standstill_gain': 1.0}
+                 'standstill_gain': 1.0, 'accel_ff': 0.0, 'anti_windup': False}
 #: the observation values ``observe_integral`` appends (robot frame, over VEL_SCALE).
 INTEGRAL_OBS_NAMES = ('vx_integral_body', 'vy_integral_body')
+
+
+def _gain(value: float | bool) -> float | bool:
+    """A base field as its record keeps it: a switch as it is, a number as a float."""
+    return value if isinstance(value, bool) else float(value)
 
 
 def integral_observation(base: WorldPID, n: int) -> np.ndarray:
@@ -160,7 +165,7 @@ class Residual:
             if value and kind != 'pid':
                 raise ValueError(f"{name} is the 'pid' base's, not {kind!r}'s")
         defaults = WorldPID()
-        base = {name: float(getattr(defaults, name)) for name in BASE_FIELDS}
+        base = {name: _gain(getattr(defaults, name)) for name in BASE_FIELDS}
         base.update(dt=float(control_dt), wheel_speed_max=float(wheel_speed_max),
                     integral_zone=float(integral_zone), ki_body=float(ki_body))
         if ki is not None:

@@ -38,7 +38,12 @@ from omni_sim.tracking import TaskConfig
 
 from ..actors.loading import load_actor
 from ..actors.record import PolicyFileError, is_onnx
-from ..control.controllers import CLASSICAL, make_classical
+from ..control.controllers import (
+    CLASSICAL,
+    controller_from_file,
+    is_controller_file,
+    make_classical,
+)
 from .realistic import PlantSpec, evaluate_plants
 from .rollout import Plant, rollout
 
@@ -48,10 +53,11 @@ def make_controller(policy: str, task: TaskConfig,
     """(controller, drive mode, task) for a policy name or an actor file (only a ``.pt``
     actor imports torch; a ``.onnx`` one runs on onnxruntime); with ``base_only``, a
     residual actor's base controller alone (`PolicyFileError` for any other policy)."""
-    if policy in CLASSICAL:
+    if policy in CLASSICAL or is_controller_file(policy):
         if base_only:
             raise PolicyFileError(f'--base-only needs a residual actor file, not {policy!r}')
-        ctrl = make_classical(policy)
+        ctrl = controller_from_file(policy) if is_controller_file(policy) \
+            else make_classical(policy)
         return ctrl, ctrl.drive_mode, task
     actor = load_actor(policy)
     task = dataclasses.replace(task, observation=actor.observation)
@@ -77,7 +83,8 @@ def evaluate(policy: str, task: TaskConfig, settle: float = 5.0, robust: bool = 
     omni-train's evaluations: with more, the matrix products may sum in another order,
     and a closed loop at millimetre errors carries that into the last digits of the
     figures, so they would depend on the machine's core count."""
-    if policy in CLASSICAL or is_onnx(policy):  # no torch (onnxruntime runs on one thread)
+    # no torch (onnxruntime runs on one thread)
+    if policy in CLASSICAL or is_controller_file(policy) or is_onnx(policy):
         return _evaluate(policy, task, settle, robust, perturb, odom_noise, runs, seed,
                          base_only, wrap, plants)
     import torch

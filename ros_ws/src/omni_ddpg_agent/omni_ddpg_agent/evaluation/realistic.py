@@ -137,8 +137,12 @@ def evaluate_plants(controller_factory, task: TaskConfig, drive_mode: str, spec:
     config = realistic_config(drive_mode=drive_mode)
     plants = spec.plants()
     controllers = _controllers(controller_factory, len(plants))
+    if controllers is not None and hasattr(controllers[0], 'for_plant'):
+        # a controller whose model depends on the plant (MPC on the identified model, the
+        # oracle): each plant's own
+        controllers = [c.for_plant(plant) for c, plant in zip(controllers, plants, strict=True)]
     if controllers is None or len(plants) == 1:  # one plant after the other
-        controller = controller_factory()
+        controller = controller_factory() if controllers is None else controllers[0]
         outs = [rollout(controller, task, Plant(sim_config=config, realistic=plant,
                                                 engine=spec.engine, seed=seed + k), settle)
                 for k, plant in enumerate(plants)]

@@ -63,11 +63,13 @@ def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None
     rng = np.random.default_rng(plant.seed)
     env.reset()
     controller.reset()
+    _preview(controller, env)
     times, poses, refs, cmds, estimates, ret, slipping = [], [], [], [], [], 0.0, 0
     state, ref = env.sim.state.reshape(1, 6), env.reference()
     for _ in range(env.max_steps):
         if plant.realistic is not None:
-            seen = env.seen_state.copy()  # the estimator's state
+            # the estimator's state (the true one for an oracle)
+            seen = (state if _sees_truth(controller) else env.seen_state).copy()
         else:
             seen = state.copy()
             if plant.odom_noise > 0.0:
@@ -98,6 +100,19 @@ def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None
     if plant.realistic is not None:
         out['estimate'] = _estimate_metrics(metrics, t, pose, estimates, slipping, settle)
     return out
+
+
+def _sees_truth(controller: Controller) -> bool:
+    """Whether the controller is an oracle that runs on the true state
+    (`omni_ddpg_agent.control.mpc.VelocityMPC` with ``model='truth'``)."""
+    return bool(getattr(controller, 'sees_truth', False))
+
+
+def _preview(controller: Controller, env: TrackingVecEnv) -> None:
+    """Hand a controller that previews the reference (``set_trajectory``) the episode's
+    reference, from the present time."""
+    if hasattr(controller, 'set_trajectory') and env.trajectory is not None:
+        controller.set_trajectory(env.trajectory, float(np.asarray(env.sim.time).reshape(-1)[0]))
 
 
 def _estimate_metrics(metrics: dict[str, Any], t: np.ndarray, pose: np.ndarray,
@@ -132,6 +147,8 @@ def rollout_plants(controllers: Sequence[Controller], task: TaskConfig,
     env.reset()
     for c in controllers:
         c.reset()
+        _preview(c, env)
+    truth = np.array([_sees_truth(c) for c in controllers])
     rows: list[dict[str, list]] = [{'t': [], 'pose': [], 'ref': [], 'cmd': [], 'est': []}
                                    for _ in range(n)]
     ret, slipping = np.zeros(n), np.zeros(n, dtype=np.int64)
@@ -140,6 +157,8 @@ def rollout_plants(controllers: Sequence[Controller], task: TaskConfig,
     cmd = np.zeros((n, 3))
     for _ in range(env.max_steps):
         seen = env.seen_state.copy()
+        if truth.any():
+            seen[truth] = env.sim.state.reshape(n, 6)[truth]
         obs = observe(task.observation, seen, ref, env.prev_action)
         for i in np.flatnonzero(live):
             cmd[i] = controllers[i].act(obs[i], seen[i], RefSample(*(a[i] for a in ref)))
