@@ -39,12 +39,13 @@ CONTROLLERS: dict[str, tuple[str, bool, str]] = {
     'mpc': (str(BASELINES / 'mpc.json'), False, 'baseline'),
     'mpc-sysid': (str(BASELINES / 'mpc-sysid.json'), False, 'baseline'),
     'mpc-oracle': (str(BASELINES / 'mpc-oracle.json'), False, 'oracle'),
+    'realistic tracker': (str(POLICIES / 'ablations' / 'realistic_ddpg.pt'), False, 'learned'),
     'general tracker': (str(POLICIES / 'general_ddpg.pt'), False, 'learned'),
     'its base alone': (str(POLICIES / 'general_ddpg.pt'), True, 'baseline'),
     'computed-torque': (str(BASELINES / 'computed-torque.json'), False, 'baseline'),
 }
 #: a learned controller's own base (the residual's classical controller alone)
-OWN_BASE = {'general tracker': 'its base alone'}
+OWN_BASE = {'general tracker': 'its base alone', 'realistic tracker': 'pid'}
 
 
 def _slug(name: str) -> str:
@@ -139,13 +140,46 @@ def readme(result: dict[str, Any], records: dict[str, Any]) -> str:
         for n, c in row['learned'].items():
             verdicts = ', '.join(f'{v} than {b}' if v != 'tie' else f'tie with {b}'
                                  for b, v in c['verdicts'].items())
+            own = (f"{c['own_base_ratio']:.2f} x its base "
+                   f"({'met' if c['own_base_bar_met'] else 'missed'} 0.8)"
+                   if 'own_base_ratio' in c else 'its base alone not run')
             lines.append(f"- {n}: median bar {'met' if c.get('median_bar_met') else 'missed'}"
-                         f"; p90 {'no worse' if c['p90_no_worse'] else 'worse'}; "
-                         f"{c.get('own_base_ratio', float('nan')):.2f} x its base "
-                         f"({'met' if c.get('own_base_bar_met') else 'missed'} 0.8); "
+                         f"; p90 {'no worse' if c['p90_no_worse'] else 'worse'}; {own}; "
                          f'{verdicts}')
         lines.append('')
     return '\n'.join(lines) + '\n'
+
+
+def validation(policies: list[str], out: Path) -> dict[str, float]:
+    """Each policy's median RMSE (m) on what the realistic trainer evaluates on (the
+    validation draws 800000 paper and 800001 plausible x the validation references: never
+    the protocol's), as `Trainer.evaluate` runs it; written to ``out/validation.json``."""
+    import dataclasses
+
+    import numpy as np
+
+    from omni_ddpg_agent.evaluation.evaluate import make_controller
+    from omni_ddpg_agent.evaluation.rollout import Plant, rollout
+    from omni_ddpg_agent.training.settings import TrainSettings
+    from omni_ddpg_agent.training.trainer import eval_tasks, evaluation_plants, sim_config
+
+    s = TrainSettings(task='random', trajectory='{"max_yaw_rate": 2.5}', plant_family='both')
+    result = {}
+    for policy in policies:
+        rmse = []
+        for plant in evaluation_plants(s):
+            for task in eval_tasks(s):
+                ctrl, _, task = make_controller(policy, task)
+                run = rollout(ctrl, dataclasses.replace(task), Plant(
+                    sim_config=sim_config(s), realistic=plant), settle=s.settle)
+                rmse.append(run['metrics']['rmse_m'])
+        result[policy] = float(np.median(rmse))
+        progress(f'{policy}: validation median {100 * result[policy]:.3f} cm')
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / 'validation.json'
+    old = json.loads(path.read_text()) if path.exists() else {}
+    path.write_text(json.dumps({**old, **result}, indent=1) + '\n')
+    return result
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -154,7 +188,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--run', action='store_true', help='run the missing protocols first')
     ap.add_argument('--jobs', type=int, default=2)
     ap.add_argument('--only', default='', help='comma-separated controllers to run')
+    ap.add_argument('--validation', nargs='+', metavar='POLICY',
+                    help="only these policies' figures on the trainer's validation set "
+                         '(OUT/validation.json)')
     args = ap.parse_args(argv)
+    if args.validation:
+        validation(args.validation, args.out)
+        return 0
     names = [n for n in args.only.split(',') if n] or list(CONTROLLERS)
     unknown = set(names) - set(CONTROLLERS)
     if unknown:

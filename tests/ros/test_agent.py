@@ -21,6 +21,7 @@ from omni_ddpg_agent.control.tracker import EpisodeGate, LatencyMeter, Step, Tra
 from omni_ddpg_agent.evaluation.evaluate import make_controller
 from omni_ddpg_agent.ros.agent_node import AgentNode
 from omni_msgs_util import conversions as conv
+from omni_msgs_util.parameters import ParameterError
 from omni_msgs_util.reset_protocol import ResetReplyError, parse_reset_reply, reset_reply
 from omni_sim.dynamics import OmniSim
 from omni_sim.tracking import TaskConfig, observe
@@ -281,6 +282,26 @@ def test_the_default_policy_is_the_shipped_general_tracker(ros_context):
     finally:
         for node in nodes:
             node.destroy_node()
+
+
+def test_agent_runs_a_tuned_controller_file_and_refuses_a_plant_bound_one(ros_context):
+    """A controller file (policies/baselines/) runs as its controller with its gains; an
+    MPC whose model is a plant's (identified, the oracle) is refused: the node has none."""
+    baselines = (Path(__file__).resolve().parents[2]
+                 / 'ros_ws/src/omni_ddpg_agent/policies/baselines')
+    node = AgentNode(context=ros_context,
+                     parameter_overrides=params(policy=str(baselines / 'pid.json')))
+    try:
+        ctrl = node.core.controller
+        assert isinstance(ctrl, WorldPID) and ctrl.anti_windup and ctrl.accel_ff > 0.0
+        node._on_odom(conv.odometry(10, np.zeros(6)))
+        node._on_reference(conv.reference(10, 10, [0.1, 0.05, 0.0], [0.2, 0, 0], [0, 0, 0]))
+        assert node.commands == 1
+    finally:
+        node.destroy_node()
+    with pytest.raises(ParameterError, match='oracle|truth'):
+        AgentNode(context=ros_context,
+                  parameter_overrides=params(policy=str(baselines / 'mpc-oracle.json')))
 
 
 def test_a_missing_shipped_policy_names_where_it_looked():

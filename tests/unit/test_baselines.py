@@ -206,3 +206,41 @@ def test_omni_eval_protocol_needs_an_out_folder(capsys):
     with pytest.raises(SystemExit):
         eval_cli.main(['--protocol', '--policy', 'pid'])
     assert '--out' in capsys.readouterr().err
+
+
+def test_a_plant_family_trains_on_training_draws_and_evaluates_on_validation_ones(tmp_path):
+    from omni_ddpg_agent.training.settings import TrainSettings
+    from omni_ddpg_agent.training.trainer import evaluation_plants, training_plant
+    from omni_sim.realistic.effects import PLANT_TRAIN_SEED_END, PLANT_VALIDATION_SEED_START
+
+    s = TrainSettings(task='random', plant_family='both', envs=6, seed=2)
+    s.validate()
+    plants = training_plant(s)
+    assert [p.base for p in plants] == ['paper', 'plausible'] * 3
+    assert len({p.seed for p in plants}) == 6
+    assert max(p.seed for p in plants) < PLANT_TRAIN_SEED_END
+    assert [(p.seed, p.base) for p in evaluation_plants(s)] == [
+        (PLANT_VALIDATION_SEED_START, 'paper'), (PLANT_VALIDATION_SEED_START + 1, 'plausible')]
+    for bad, says in ((dict(plant_family='mars'), 'plant_family'),
+                      (dict(plant_family='paper', domain_randomization=True), 'plant_family'),
+                      (dict(residual='pd', residual_base_file='x.json'), 'residual_base_file')):
+        with pytest.raises(ValueError, match=says):
+            TrainSettings(task='random', **bad).validate()
+
+
+def test_a_residual_base_takes_a_tuned_pid_file(tmp_path):
+    from omni_ddpg_agent.control.residual import Residual
+    from omni_ddpg_agent.training.settings import TrainSettings, base_gains
+
+    path = tmp_path / 'pid.json'
+    path.write_text(json.dumps({'controller': 'pid', 'gains': {
+        'kp': 7.0, 'accel_ff': 0.05, 'anti_windup': True, 'integral_zone': 0.1}}))
+    r = Residual.for_robot('pid', 0.05, 0.02, 40.0, gains=base_gains(str(path)))
+    base = r.make_base()
+    assert (base.kp, base.accel_ff, base.anti_windup, base.integral_zone) == (7.0, 0.05, True,
+                                                                             0.1)
+    assert Residual.from_meta(r.meta()).base == r.base  # the actor file keeps them
+    ct = tmp_path / 'ct.json'
+    ct.write_text(json.dumps({'controller': 'computed-torque', 'gains': {}}))
+    with pytest.raises(ValueError, match="needs a 'pid'"):
+        TrainSettings(task='random', residual='pid', residual_base_file=str(ct)).validate()

@@ -1,7 +1,7 @@
 # agent_node parameters; see the package README.
 agent_node:
   ros__parameters:
-    policy: general         # general (the shipped general tracker), pid, computed-torque, or an actor file
+    policy: general         # general (the shipped general tracker), pid, computed-torque, mpc, a controller file (.json), or an actor file
     drive: ''               # velocity or voltage (the simulator's drive_mode); '': the policy's own
     mode: infer             # infer or train (training over topics, lockstep)
     train_args: ''          # omni-train flags for mode train

@@ -51,6 +51,7 @@ declare -A CMD=(
   [circle_ddpg_voltage_paper_full]='--task circle --drive voltage --observation paper --reward r2 --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_voltage_paper_full]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
   [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --steps 1000000 --eval-every 50000 --checkpoint-every 100000'
+  [realistic_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --plant-family both --residual pid --residual-base-file ros_ws/src/omni_ddpg_agent/policies/baselines/pid.json --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --envs 8 --steps 150000 --eval-every 50000 --checkpoint-every 50000 --max-minutes 14'
 )
 # The deployment step of a policy trained on one residual base and shipped on another
 # (omni-actor rebase, the actor itself unchanged): general_ddpg is trained on the
@@ -66,9 +67,13 @@ declare -A DEPLOY=(
 # runs side by side (runs/policies/NAME-sSEED), and the shipped actor is the mean of the
 # seeds' best actors, each on the deployment base: general_ddpg averages seeds 0, 1 and 2
 # (one seed's actor leaves an error of its own that the others' partly cancel:
-# docs/general_tracker.md).
+# docs/general_tracker.md). realistic_ddpg is the residual over the tuned PID
+# (policies/baselines/pid.json) trained on 8 training draws of the realistic plant, both
+# bases (--plant-family both), the three seeds side by side (150k steps, at most 14 minutes)
+# (docs/learning_vs_baselines.md); it is evaluated on the protocol (omni-eval --protocol).
 declare -A SEEDS=(
   [general_ddpg]='0 1 2'
+  [realistic_ddpg]='0 1 2'
 )
 eval_only=0 suite=0
 if [ "${1:-}" = --eval-only ]; then eval_only=1; shift; fi
@@ -81,7 +86,8 @@ if [ ${#names[@]} -eq 0 ] && [ $suite = 0 ]; then
          point_ddpg_voltage_paper circle_ddpg_voltage_paper_obs point_ddpg_voltage_paper_obs
          circle_ddpg_voltage_paper_reward point_ddpg_voltage_paper_reward
          circle_ddpg_voltage_paper_obs_reward point_ddpg_voltage_paper_obs_reward
-         circle_ddpg_voltage_paper_full point_ddpg_voltage_paper_full general_ddpg)
+         circle_ddpg_voltage_paper_full point_ddpg_voltage_paper_full general_ddpg
+         realistic_ddpg)
 fi
 # the actors the nodes and the docs' headline use are installed (policies/); the others are
 # ablations, kept in the repository (policies/ablations/)

@@ -152,12 +152,14 @@ class Residual:
     @classmethod
     def for_robot(cls, kind: str, scale: float, control_dt: float, wheel_speed_max: float,
                   integral_zone: float = 0.0, saturation: str = 'clip', ki: float | None = None,
-                  ki_body: float = 0.0, observe_integral: bool = False) -> Residual:
+                  ki_body: float = 0.0, observe_integral: bool = False,
+                  gains: dict | None = None) -> Residual:
         """The setting ``kind`` with the base's default gains for a robot commanded every
         ``control_dt`` s with wheel speeds bounded by ``wheel_speed_max`` rad/s (and, for
         ``'pid'``, the integrals' zone in m, the world-frame integral gain ``ki``, None:
         `WorldPID`'s, and the robot-frame one ``ki_body``, both 1/s^2, and whether the
-        actor observes the latter integral)."""
+        actor observes the latter integral). ``gains`` (a 'pid' base's, e.g. a tuned
+        controller file's) replace the defaults and those three."""
         if kind == 'none':
             return cls('none', scale, saturation=saturation, observe_integral=observe_integral)
         for name, value in (('residual_integral_zone', integral_zone),
@@ -170,6 +172,14 @@ class Residual:
                     integral_zone=float(integral_zone), ki_body=float(ki_body))
         if ki is not None:
             base['ki'] = float(ki)
+        if gains:
+            if kind != 'pid':
+                raise ValueError(f"a base's gains are the 'pid' base's, not {kind!r}'s")
+            unknown = set(gains) - set(BASE_FIELDS) - {'dt', 'wheel_speed_max'}
+            if unknown:
+                raise ValueError(f'unknown base gain(s) {sorted(unknown)}')
+            base.update({k: _gain(v) for k, v in gains.items()
+                         if k not in ('dt', 'wheel_speed_max')})
         if kind == 'feedforward':
             base.update({g: 0.0 for g in FEEDBACK_GAINS})
         elif kind == 'pd':

@@ -59,7 +59,13 @@ from omni_sim.trajectories import RefSample
 from ..actors.loading import actor_tracker
 from ..actors.record import is_onnx
 from ..actors.shipped import GENERAL_NAME, GENERAL_ONNX_NAME, resolve
-from ..control.controllers import CLASSICAL, WorldPID, make_classical
+from ..control.controllers import (
+    CLASSICAL,
+    WorldPID,
+    controller_from_file,
+    is_controller_file,
+    make_classical,
+)
 from ..control.tracker import ControlRecord, EpisodeGate, LatencyMeter, Tracker
 
 #: The live ``pid_*`` parameters: the `WorldPID` fields they set, what each means, its check.
@@ -89,8 +95,10 @@ class AgentNode(Node):
         super().__init__('agent_node', **NODE_OPTIONS, **kwargs)
         self.policy = policy = declare(self, 'policy', GENERAL_NAME,
                          f"'{GENERAL_NAME}' (the shipped general tracker), one of "
-                         f'{sorted(CLASSICAL)}, or an exported actor file (.pt; .onnx or '
-                         f"'{GENERAL_ONNX_NAME}': run without torch)")
+                         f'{sorted(CLASSICAL)}, a controller file (.json: a classical '
+                         'controller and its gains, policies/baselines/), or an exported '
+                         f"actor file (.pt; .onnx or '{GENERAL_ONNX_NAME}': run without "
+                         'torch)')
         self.mode = declare(self, 'mode', 'infer', "'infer' or 'train'")
         self.drive = declare(self, 'drive', '',
                              "the simulator's drive_mode the commands are for: 'velocity' "
@@ -147,8 +155,18 @@ class AgentNode(Node):
             ensure(self.drive in ('', own), 'drive',
                    f"is '{self.drive}', but train_args train for the '{own}' drive")
             self.core = self.learner = learner
-        elif policy in CLASSICAL:
-            ctrl = make_classical(policy, **(gains if policy == 'pid' else {}))
+        elif policy in CLASSICAL or is_controller_file(policy):
+            if is_controller_file(policy):
+                try:
+                    ctrl = controller_from_file(policy)
+                except (ValueError, FileNotFoundError) as err:
+                    raise ParameterError(f"parameter 'policy': {err}") from None
+                model = getattr(ctrl, 'model', 'nominal')
+                ensure(model == 'nominal', 'policy',
+                       f"{policy}: an MPC on the '{model}' model needs the plant it models "
+                       '(the truth: the oracle); agent_node runs the nominal one')
+            else:
+                ctrl = make_classical(policy, **(gains if policy == 'pid' else {}))
             ensure(self.drive in ('', ctrl.drive_mode), 'drive',
                    f"is '{self.drive}', but {policy} commands the '{ctrl.drive_mode}' drive")
             self.core = Tracker(ctrl, 'error', ctrl.command_bound)

@@ -42,6 +42,7 @@ from omni_sim.references import kinds
 from omni_sim.rewards import REWARDS, TrackingReward
 from omni_sim.tracking import OBSERVATIONS, TaskConfig
 
+from ..control.controllers import read_controller_file
 from ..control.policy_controller import SATURATIONS
 from ..control.residual import RESIDUALS
 from ..learning.config import ALGOS, GRAD_CLIP_METHODS, AgentConfig
@@ -144,6 +145,10 @@ class TrainSettings(AgentConfig):
     """residual 'pid': the base's integral gain on the error in the robot frame (1/s^2;
     it cancels a steady offset that turns with the robot, see
     controllers.WorldPID.ki_body)."""
+    residual_base_file: str = ''
+    """residual 'pid': the base's gains from this controller file of a 'pid' (as
+    studies/tune_baselines.py writes them, policies/baselines/pid.json); they replace the
+    residual_ki, residual_ki_body and residual_integral_zone settings. Empty: those."""
     residual_observe_integral: bool = False
     """residual 'pid' with residual_ki 0: the actor observes what the base's robot-frame
     integral adds to the velocity (two more observation values, see
@@ -166,6 +171,13 @@ class TrainSettings(AgentConfig):
     """train (and evaluate) on the realistic plant of this plant YAML (omni-sysid writes
     one; omni_sim.realistic): the policy observes its estimator's state, rewards are on its
     ground truth; empty: the paper's plant."""
+    plant_family: str = ''
+    """train on draws of the realistic plant (omni_sim.realistic.effects.draw_plant) around
+    this parameter base ('paper', 'plausible', or 'both': the robots alternate), robot i of
+    run seed s on the training draw of seed 1000 (s + 1) + i (below 800000: never an
+    evaluation's); the policy observes its estimator's state, rewards are on the ground
+    truth; its evaluations run on the validation draws 800000 (and 800001 for 'plausible'
+    with 'both'). Empty: the paper's plant (or plant_file's)."""
     eval_every: int = 10_000
     """environment steps between deterministic evaluations."""
     settle: float = 5.0
@@ -241,12 +253,21 @@ class TrainSettings(AgentConfig):
             (not (self.plant_file and self.domain_randomization),
              "domain_randomization perturbs the paper's plant; a plant_file is a plant of "
              'its own'),
+            (self.plant_family in ('', 'paper', 'plausible', 'both'),
+             f"plant_family must be 'paper', 'plausible', 'both' or empty, got "
+             f'{self.plant_family!r}'),
+            (not (self.plant_family and (self.plant_file or self.domain_randomization)),
+             'plant_family draws the plants: no plant_file, no domain_randomization'),
+            (not self.residual_base_file or self.residual == 'pid',
+             "residual_base_file gives a 'pid' base its gains (residual pid)"),
         ]
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
         if self.plant_file:
             read_plant_file(self.plant_file)  # a bad file is refused before training
+        if self.residual_base_file:
+            base_gains(self.residual_base_file)  # so is a bad controller file
         if self.reward_weights.strip() and self.reward != 'tracking':
             raise ValueError("reward_weights are the 'tracking' reward's; reward is "
                              f'{self.reward!r}')
@@ -308,8 +329,9 @@ class TrainSettings(AgentConfig):
             del d['domain_randomization']
         if self.drive == 'velocity':
             del d['drive']
-        if not self.plant_file:
-            del d['plant_file']
+        for key in ('plant_file', 'plant_family', 'residual_base_file'):
+            if not d[key]:
+                del d[key]
         return d
 
     @classmethod
@@ -433,3 +455,12 @@ def parse_mapping(name: str, text: str) -> dict[str, Any]:
     if not isinstance(params, dict):
         raise ValueError(f'{name} must be a mapping of parameters, got {text!r}')
     return params
+
+
+def base_gains(path: str) -> dict[str, Any]:
+    """The gains of the 'pid' controller file ``path`` (ValueError naming it otherwise)."""
+    name, gains = read_controller_file(path)
+    if name != 'pid':
+        raise ValueError(f"{path}: residual_base_file needs a 'pid' controller file, not "
+                         f'{name!r}')
+    return gains

@@ -34,7 +34,12 @@ import torch
 
 from omni_sim.distribution import VALIDATION_SEEDS
 from omni_sim.params import SimConfig
-from omni_sim.realistic.effects import PlantDraw, read_plant_file
+from omni_sim.realistic.effects import (
+    PLANT_VALIDATION_SEED_START,
+    PlantDraw,
+    draw_plant,
+    read_plant_file,
+)
 from omni_sim.realistic.plant import realistic_config
 from omni_sim.tracking import TaskConfig, TrackingVecEnv
 
@@ -46,7 +51,7 @@ from ..evaluation.rollout import Plant, rollout
 from ..learning.ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, ReplayBuffer
 from . import checkpoint as ckpt
 from .run_log import RunLog, append_eval, plot_learning_curve
-from .settings import TrainSettings
+from .settings import TrainSettings, base_gains
 
 
 class TrainingDiverged(RuntimeError):
@@ -80,14 +85,33 @@ def task_config(s: TrainSettings, evaluation: bool = False) -> TaskConfig:
 def sim_config(s: TrainSettings) -> SimConfig:
     """The simulator's settings of these settings: its drive is ``s.drive`` (on a
     realistic plant, with that plant's physics step)."""
-    if s.plant_file:
+    if s.plant_file or s.plant_family:
         return realistic_config(drive_mode=s.drive)
     return SimConfig(drive_mode=s.drive)
 
 
-def training_plant(s: TrainSettings) -> PlantDraw | None:
-    """The realistic plant of ``s.plant_file`` (None: the paper's plant)."""
+def _family_bases(s: TrainSettings) -> tuple[str, ...]:
+    return ('paper', 'plausible') if s.plant_family == 'both' else (s.plant_family,)
+
+
+def training_plant(s: TrainSettings) -> PlantDraw | list[PlantDraw] | None:
+    """The realistic plant of ``s.plant_file``, or ``s.plant_family``'s training draws (one
+    per robot, `TrainSettings.plant_family`); None: the paper's plant."""
+    if s.plant_family:
+        bases = _family_bases(s)
+        return [draw_plant(1000 * (s.seed + 1) + i, bases[i % len(bases)])
+                for i in range(s.envs)]
     return read_plant_file(s.plant_file) if s.plant_file else None
+
+
+def evaluation_plants(s: TrainSettings) -> list[PlantDraw | None]:
+    """The plants `Trainer.evaluate` runs on: the validation draws of a plant family, else
+    the training plant (None: the paper's)."""
+    if s.plant_family:
+        return [draw_plant(PLANT_VALIDATION_SEED_START + k, base)
+                for k, base in enumerate(_family_bases(s))]
+    plant = training_plant(s)
+    return [plant]
 
 
 def eval_tasks(s: TrainSettings) -> list[TaskConfig]:
@@ -124,6 +148,7 @@ class Trainer:
         self.s, self.out = settings, out
         out.mkdir(parents=True, exist_ok=True)
         self.plant = training_plant(settings)
+        self.eval_plants = evaluation_plants(settings)
         self.env = TrackingVecEnv(settings.envs, task_config(settings),
                                   sim_config=sim_config(settings), seed=settings.seed,
                                   plant=self.plant)
@@ -132,7 +157,8 @@ class Trainer:
             settings.residual, settings.residual_scale, self.env.dt, self.env.action_scale,
             settings.residual_integral_zone, settings.residual_saturation,
             settings.residual_ki if settings.residual == 'pid' else None,
-            settings.residual_ki_body, settings.residual_observe_integral)
+            settings.residual_ki_body, settings.residual_observe_integral,
+            base_gains(settings.residual_base_file) if settings.residual_base_file else None)
         self.env = wrap(self.env, self.residual)
         self.eval_tasks = eval_tasks(settings)
         self.eval_task = self.eval_tasks[0]
@@ -251,9 +277,9 @@ class Trainer:
         the RMSE after ``settle`` s, for a resampling task the median over the validation
         references (each metric is the median; ``rmse_per_reference_m`` lists them)."""
         controller = self.residual.controller(self.agent.act, self.env.action_scale)
-        plant = Plant(sim_config=sim_config(self.s), realistic=self.plant)
-        runs = [rollout(controller, task, plant, settle=self.s.settle)['metrics']
-                for task in self.eval_tasks]
+        runs = [rollout(controller, task, Plant(sim_config=sim_config(self.s), realistic=plant),
+                        settle=self.s.settle)['metrics']
+                for plant in self.eval_plants for task in self.eval_tasks]
         m = runs[0]
         if len(runs) > 1:
             m = {k: float(np.median([r[k] for r in runs])) for k in runs[0]
