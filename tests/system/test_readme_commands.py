@@ -24,6 +24,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import RELIABLE, plain_shell_env
 from nav_msgs.msg import Odometry
@@ -259,14 +260,16 @@ def test_recorder_records_from_a_plain_shell(system_run, layout):
     check_bag(path)
     mine = [m.data for m in bag.read_messages(path, ['/odom'])]
     assert len(mine) >= 400
-    # from the first message it heard on, every tick, and the bytes omni-launch's own
-    # recorder holds (two recorders in two processes agree)
-    stamps = [stamp_ns(d) for d in mine]
-    assert stamps == list(range(stamps[0], stamps[0] + ODOM_PERIOD_NS * len(stamps),
-                                ODOM_PERIOD_NS))
+    # from the first message it heard on, the bytes omni-launch's own recorder holds (two
+    # recorders in two processes agree: neither lost a message the other got) ...
     theirs = [m.data for m in bag.read_messages(layout / arg(LAUNCH[0], 'bag'), ['/odom'])]
     i = theirs.index(mine[0])
     assert theirs[i:i + len(mine)] == mine
+    # ... on the simulator's ticks: a tick the busy simulator skipped is missing from both
+    # bags (the fixed rate's own figures: bench/fixed_rate.py), never from one
+    stamps = np.array([stamp_ns(d) for d in mine])
+    steps = np.diff(stamps)
+    assert np.all(steps > 0) and np.all(steps % ODOM_PERIOD_NS == 0), steps
     topics = {t['name'] for t in bag.bag_summary(path)['topics'] if t['count']}
     assert {'/odom', '/joint_states', '/wheel_cmd', '/reference', '/episode_start'} <= topics
 
