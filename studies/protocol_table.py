@@ -154,8 +154,6 @@ def validation(policies: list[str], out: Path) -> dict[str, float]:
     """Each policy's median RMSE (m) on what the realistic trainer evaluates on (the
     validation draws 800000 paper and 800001 plausible x the validation references: never
     the protocol's), as `Trainer.evaluate` runs it; written to ``out/validation.json``."""
-    import dataclasses
-
     import numpy as np
 
     from omni_ddpg_agent.evaluation.evaluate import make_controller
@@ -170,7 +168,7 @@ def validation(policies: list[str], out: Path) -> dict[str, float]:
         for plant in evaluation_plants(s):
             for task in eval_tasks(s):
                 ctrl, _, task = make_controller(policy, task)
-                run = rollout(ctrl, dataclasses.replace(task), Plant(
+                run = rollout(ctrl, task, Plant(
                     sim_config=sim_config(s), realistic=plant), settle=s.settle)
                 rmse.append(run['metrics']['rmse_m'])
         result[policy] = float(np.median(rmse))

@@ -252,6 +252,9 @@ class VelocityMPC:
                 gv[k, :, j, :] = powers[k - j] @ B
         self._gv_all = gv
         self._gv = gv[:, :, d:, :].reshape(K, 3, 3 * n)  # only the commands decided now
+        # the mean velocity over each period, (v_k + v_{k+1}) / 2, per decided command
+        gv0 = np.concatenate([np.zeros((1, 3, 3 * n)), self._gv], axis=0)
+        self._mean_g = 0.5 * (gv0[:-1] + gv0[1:])
         # disturbance per period: v_{k+1} += sum_j A^{k-j} dhat
         self._gd = np.cumsum(self._powers[:K], axis=0)
         diff = np.eye(n) - np.eye(n, k=-1)
@@ -273,13 +276,12 @@ class VelocityMPC:
         self._acting = np.zeros(3)  # the command acting over the period that ended now
         self._last_v: np.ndarray | None = None
         self._last_c = np.zeros(3)
-        self._warm: np.ndarray | None = None
 
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
         return self(state, ref)
 
     def _preview(self, ref: RefSample, K: int) -> tuple[np.ndarray, np.ndarray]:
-        """The reference poses (K, 3) and body... world velocities (K + 1, 3) at steps
+        """The reference poses and world velocities, (K + 1, 3) each, at steps
         0..K (the present's from ``ref``)."""
         if self.trajectory is None:
             poses = np.repeat(np.asarray(ref.pose, dtype=float)[None], K + 1, axis=0)
@@ -327,13 +329,11 @@ class VelocityMPC:
         # positions p_1..p_K: dt * cumsum of R(heading_j) (v_j + v_{j+1}) / 2
         vall = np.vstack([v0[None], vfree])
         mean_free = 0.5 * (vall[:-1] + vall[1:])
-        gv0 = np.concatenate([np.zeros((1, 3, 3 * n)), self._gv], axis=0)
-        mean_g = 0.5 * (gv0[:-1] + gv0[1:])
         R = np.zeros((K, 3, 3))
         R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1] = c[:K], -s[:K], s[:K], c[:K]
         R[:, 2, 2] = 1.0
         pfree = p0 + self.dt * np.cumsum(np.einsum('kab,kb->ka', R, mean_free), axis=0)
-        G = self.dt * np.cumsum(np.einsum('kab,kbn->kan', R, mean_g), axis=0)
+        G = self.dt * np.cumsum(np.einsum('kab,kbn->kan', R, self._mean_g), axis=0)
         target = poses[1:].copy()
         target[:, 2] = ref_phi[1:]
         # the cost on the positions after the latency (those the decision moves)
@@ -355,7 +355,6 @@ class VelocityMPC:
             self._acting = cmd.copy()
         self._last_v = v0.copy()
         self._last_c = cmd.copy()
-        self._warm = np.concatenate([u[3:], u[-3:]])
         self._k += 1
         return cmd
 

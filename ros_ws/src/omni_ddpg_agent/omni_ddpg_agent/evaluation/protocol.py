@@ -31,7 +31,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -76,7 +76,6 @@ class ProtocolSize:
         chosen = [e for e in SUITE if self.suite is None or e.name in self.suite]
         unseen = [random_entry(UNSEEN_SEED_START + i) for i in range(self.unseen)]
         if self.episode_length is not None:
-            from dataclasses import replace
             chosen = [replace(e, episode_length=self.episode_length, start='reference')
                       for e in chosen]
             unseen = [replace(e, episode_length=self.episode_length) for e in unseen]
