@@ -33,12 +33,15 @@ from studies.study_output import progress
 DEFAULT_OUT = Path('studies/results/protocol')
 POLICIES = Path('ros_ws/src/omni_ddpg_agent/policies')
 BASELINES = POLICIES / 'baselines'
-#: name: (policy, base_only, kind) with kind 'baseline', 'oracle' or 'learned'
+#: name: (policy, base_only, kind) with kind 'baseline', 'oracle', 'learned' or 'diagnostic'
+#: (not deployable and not the floor: the oracle's halves)
 CONTROLLERS: dict[str, tuple[str, bool, str]] = {
     'pid': (str(BASELINES / 'pid.json'), False, 'baseline'),
     'mpc': (str(BASELINES / 'mpc.json'), False, 'baseline'),
     'mpc-sysid': (str(BASELINES / 'mpc-sysid.json'), False, 'baseline'),
     'mpc-oracle': (str(BASELINES / 'mpc-oracle.json'), False, 'oracle'),
+    'mpc-truestate': (str(BASELINES / 'mpc-truestate.json'), False, 'diagnostic'),
+    'mpc-truemodel': (str(BASELINES / 'mpc-truemodel.json'), False, 'diagnostic'),
     'realistic tracker': (str(POLICIES / 'ablations' / 'realistic_ddpg.pt'), False, 'learned'),
     'general tracker': (str(POLICIES / 'general_ddpg.pt'), False, 'learned'),
     'its base alone': (str(POLICIES / 'general_ddpg.pt'), True, 'baseline'),

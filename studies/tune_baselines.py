@@ -15,7 +15,8 @@ breaks ties); the evaluation protocol's plants and references (seeds from 900000
 never touched. The winner of each is written as ``<name>.json`` (``omni-eval --policy
 FILE`` runs it) with its search's record; the MPC's weights also give ``mpc-sysid.json``
 (the same MPC on the model ``omni-sysid`` identifies for each plant) and
-``mpc-oracle.json`` (on the true plant and the true state: not deployable, the floor).
+``mpc-oracle.json`` (on the true plant and the true state: not deployable, the floor)
+and the oracle's halves ``mpc-truestate.json`` and ``mpc-truemodel.json``.
 """
 
 from __future__ import annotations
@@ -34,6 +35,12 @@ import numpy as np
 from studies.study_output import progress
 
 DEFAULT_OUT = Path('ros_ws/src/omni_ddpg_agent/policies/baselines')
+#: the MPC's variants that share its tuned weights: the identified model, the oracle, and
+#: the oracle's two halves (the true state on the nominal model, the true model on the
+#: estimator's state)
+MPC_VARIANTS = {'mpc-sysid': {'model': 'sysid'}, 'mpc-oracle': {'model': 'truth'},
+                'mpc-truestate': {'state': 'truth'},
+                'mpc-truemodel': {'model': 'truth', 'state': 'estimate'}}
 #: training draws per base (seeds 0..)
 TUNE_DRAWS = 3
 TUNE_SEED_START = 100
@@ -170,9 +177,8 @@ def main(argv: list[str] | None = None) -> int:
                   'best': best, 'candidates': rows}
         paths = [write(args.out, name, best['gains'], record)]
         if name == 'mpc':
-            for model in ('sysid', 'oracle'):
-                gains = {**best['gains'], 'model': 'truth' if model == 'oracle' else model}
-                paths.append(write(args.out, f'mpc-{model}', gains, record))
+            for variant, change in MPC_VARIANTS.items():
+                paths.append(write(args.out, variant, {**best['gains'], **change}, record))
         print(f'{name}: median {100 * best["median_m"]:.3f} cm with {best["gains"]}; wrote '
               + ', '.join(map(str, paths)))
     return 0

@@ -302,6 +302,9 @@ def test_agent_runs_a_tuned_controller_file_and_refuses_a_plant_bound_one(ros_co
     with pytest.raises(ParameterError, match='oracle|truth'):
         AgentNode(context=ros_context,
                   parameter_overrides=params(policy=str(baselines / 'mpc-oracle.json')))
+    with pytest.raises(ParameterError, match='true state'):  # the nominal model on the truth
+        AgentNode(context=ros_context,
+                  parameter_overrides=params(policy=str(baselines / 'mpc-truestate.json')))
 
 
 def test_a_missing_shipped_policy_names_where_it_looked():

@@ -173,3 +173,37 @@ def test_a_ros2_bag_record_folder_gives_the_same_fit(tmp_path, record):
     for name, est in fits[0]['estimates'].items():
         assert fits[1]['estimates'][name]['value'] == pytest.approx(est['value'], rel=1e-9,
                                                                     abs=1e-12), name
+
+
+def test_a_bag_to_a_fine_tuned_policy_is_one_command_chain(tmp_path, record):
+    """The path a user takes with a robot (docs/sysid.md, "From a bag to a fine-tuned
+    policy"): omni-sysid fits the bag, omni-train --init-actor fine-tunes an actor on the
+    plant file it wrote (the actor's own settings, the plant replaced), and omni-eval runs
+    the result on that plant."""
+    from train_helpers import tiny
+
+    from omni_ddpg_agent.actors.torch_actor import ActorPolicy
+    from omni_ddpg_agent.cli import evaluate as eval_cli
+    from omni_ddpg_agent.cli import train as train_cli
+    from omni_ddpg_agent.training.trainer import Trainer
+
+    _, data = record
+    bag_path = write_bag(tmp_path / 'excitation.mcap', data)
+    assert cli.main([str(bag_path), '--out', str(tmp_path / 'fit'), '--base', 'plausible']) == 0
+    plant_file = tmp_path / 'fit' / 'plant.yaml'
+    # the actor a user starts from: trained elsewhere (here a tiny one, on a plant family)
+    Trainer(tiny(task='random', plant_family='plausible', residual='pid', residual_scale=0.05,
+                 envs=2, steps=400, learning_starts=200, eval_every=400, episode_length=2.0),
+            tmp_path / 'start').run()
+    start = tmp_path / 'start' / 'actor.pt'
+    assert train_cli.main(['--init-actor', str(start), '--plant-file', str(plant_file),
+                           '--steps', '400', '--actor-warmup', '50', '--eval-every', '200',
+                           '--out', str(tmp_path / 'tuned')]) == 0
+    settings = json.loads((tmp_path / 'tuned' / 'settings.json').read_text())
+    assert settings['plant_file'] == str(plant_file) and not settings.get('plant_family')
+    assert settings['residual'] == 'pid' and settings['hidden'] == [16, 16]  # the actor's own
+    tuned = ActorPolicy(tmp_path / 'tuned' / 'actor.pt')
+    assert tuned.obs_size == ActorPolicy(start).obs_size
+    assert eval_cli.main(['--policy', str(tmp_path / 'tuned' / 'actor.pt'), '--task', 'circle',
+                          '--plant', 'realistic', '--plant-file', str(plant_file),
+                          '--json']) == 0

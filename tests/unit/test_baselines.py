@@ -119,17 +119,21 @@ def test_the_oracle_sees_the_truth_and_the_others_the_estimate():
     task = TaskConfig(task='circle', start='reference', episode_length=6.0)
     plant = draw_plant(PLANT_EVAL_SEED_MIN)
     out = {}
-    for model in ('nominal', 'truth'):
+    # the oracle, the deployable MPC, and the oracle's two halves (`state`)
+    for model, state in (('nominal', 'auto'), ('truth', 'auto'), ('nominal', 'truth'),
+                         ('truth', 'estimate')):
         seen.clear()
-        probe = Probe(model=model).for_plant(plant)
+        probe = Probe(model=model, state=state).for_plant(plant)
         run = rollout(probe, task, Plant(realistic=plant,
                                          sim_config=realistic_config(drive_mode='velocity')))
         truth = np.column_stack([run['pose']])
         # the k-th state seen is the (k-1)-th recorded pose (the first is the start)
         gap = np.abs(np.array(seen)[1:len(truth) + 1, :2] - truth[:, :2]).max()
-        out[model] = gap
-    assert out['truth'] < 1e-12
-    assert out['nominal'] > 1e-4
+        out[model, state] = gap
+    assert out['truth', 'auto'] < 1e-12 and out['nominal', 'truth'] < 1e-12
+    assert out['nominal', 'auto'] > 1e-4 and out['truth', 'estimate'] > 1e-4
+    with pytest.raises(ValueError, match='state must be one of'):
+        VelocityMPC(state='oracle')
 
 
 def test_controller_files_name_a_controller_and_its_gains(tmp_path):
@@ -149,7 +153,7 @@ def test_controller_files_name_a_controller_and_its_gains(tmp_path):
 def test_the_shipped_baselines_load_and_name_their_tuning():
     files = sorted(BASELINES.glob('*.json'))
     assert {f.stem for f in files} >= {'pid', 'computed-torque', 'mpc', 'mpc-sysid',
-                                       'mpc-oracle'}
+                                       'mpc-oracle', 'mpc-truestate', 'mpc-truemodel'}
     for f in files:
         record = json.loads(f.read_text())
         controller_from_file(str(f))

@@ -616,3 +616,72 @@ def test_at_standstill_the_residual_tracker_runs_its_base_alone(tmp_path):
         env.base.load_state_dict(saved)  # command() advanced the base: back, then the step
         env.step(np.ones((2, 3)))
     assert np.asarray(env.base.at_standstill).all()
+
+
+def test_the_history_is_the_last_observations_oldest_first_and_restarts_with_an_episode():
+    """ObservationHistory returns the H observations before the present one (their
+    velocity and command columns), oldest first; a robot with no past sees its present
+    repeated; a reset robot starts again; the rest keep theirs."""
+    from omni_ddpg_agent.control.residual import HISTORY_OBS_NAMES, ObservationHistory
+    from omni_sim.tracking import ERROR_OBS_NAMES
+    cols = [ERROR_OBS_NAMES.index(n) for n in HISTORY_OBS_NAMES]
+    h = ObservationHistory(2, 3)
+    frames = [np.random.default_rng(t).normal(size=(2, 14)).astype(np.float32)
+              for t in range(6)]
+    outs = [h(f) for f in frames[:4]]
+    assert outs[0].shape == (2, 18)
+    np.testing.assert_array_equal(outs[0][0], np.tile(frames[0][0, cols], 3))  # no past yet
+    np.testing.assert_array_equal(outs[3][1], np.concatenate([frames[t][1, cols]
+                                                              for t in (0, 1, 2)]))
+    h.reset(np.array([False, True]))
+    out = h(frames[4])
+    np.testing.assert_array_equal(out[1], np.tile(frames[4][1, cols], 3))
+    np.testing.assert_array_equal(out[0], np.concatenate([frames[t][0, cols]
+                                                          for t in (1, 2, 3)]))
+    np.testing.assert_array_equal(h.peek(np.array([0])), h(frames[5])[:1])  # peek keeps none
+
+
+def test_an_observed_history_is_the_same_in_training_and_deployment_and_is_recorded(tmp_path):
+    """With residual_history H the actor sees 6 H more values; deployment (the controller
+    a rollout or the nodes run) hands the policy what the training env observes for the
+    same commands; a finished episode's final_obs carries its own history, the next
+    episode starts afresh; the actor file records H and refuses inputs that do not fit."""
+    residual = Residual.for_robot('pid', 0.05, 0.02, 40.0, history=3)
+    assert residual.extra_obs == 18 and residual.meta()['residual_history'] == 3
+    assert Residual.from_meta({**residual.meta(), **META}) == residual
+    with pytest.raises(ValueError, match='residual_history must be'):
+        Residual.for_robot('pid', 0.05, 0.02, 40.0, history=-1)
+    with pytest.raises(ValueError, match="needs a residual base and the 'error'"):
+        TrainSettings(residual_history=2)
+    task = TaskConfig(task='circle', episode_length=0.5, init_pose_noise=0.01)
+    env = ResidualVecEnv(TrackingVecEnv(2, task, seed=3), residual)
+    obs = env.reset(seed=3)
+    assert obs.shape == (2, 14 + 18)
+    prev = obs
+    for _ in range(env.max_steps):
+        obs, _, _, _, info = env.step(np.full((2, 3), 0.3))
+        if 'final_obs' in info:
+            final = info['final_obs']
+            # the final observation's history ends with the observation before it
+            np.testing.assert_array_equal(final[:, -6:], prev[:, 8:14])
+            np.testing.assert_array_equal(obs[:, -6:], obs[:, 8:14])  # a fresh start
+            break
+        np.testing.assert_array_equal(obs[:, -6:], prev[:, 8:14])
+        prev = obs
+    else:
+        pytest.fail('no episode ended')
+    got = []
+    controller = residual.controller(lambda o: got.append(o) or np.full(3, 0.3), 40.0)
+    plain = dataclasses.replace(task, init_pose_noise=0.0, episode_length=2.0)
+    rollout(controller, plain)
+    one = ResidualVecEnv(TrackingVecEnv(1, plain), residual)
+    trained = [one.reset()[0]] + [one.step(np.full((1, 3), 0.3))[0][0] for _ in got[1:]]
+    np.testing.assert_allclose(np.array(got), np.array(trained), rtol=0, atol=1e-6)
+    assert np.ptp(np.array(got)[:, -18:], axis=0).max() > 1e-3  # it moves
+    controller.reset()  # a second run starts with no past
+    got.clear()
+    rollout(controller, plain)
+    np.testing.assert_allclose(np.array(got), np.array(trained), rtol=0, atol=1e-6)
+    export_actor(tmp_path / 'a.pt', _actor(False), {**META, **residual.meta()})  # 14 inputs
+    with pytest.raises(PolicyFileError, match=r'obs_size 14 does not match .* history'):
+        ActorPolicy(tmp_path / 'a.pt')

@@ -273,3 +273,36 @@ def test_the_progress_bar_shows_one_step_rate(tmp_path, capsys):
     shown = [line for line in bar if 'eval rmse' in line]
     assert shown, bar[-3:]
     assert all(line.count('/s') == 1 and 'step/s' in line for line in shown), shown[-1]
+
+
+def test_a_fine_tune_starts_from_the_actor_it_is_given_and_never_ships_worse(tmp_path):
+    """init_actor: the new run's actor starts with the file's weights (evaluated at step 0
+    with the file's own score), explores from it, and its best actor is the start where
+    nothing beat it; a file of another kind of run is refused, naming what differs;
+    actor_warmup holds the actor still while the critic learns its values."""
+    import torch
+
+    from omni_ddpg_agent.actors.torch_actor import ActorPolicy
+    from omni_ddpg_agent.training.trainer import Trainer
+
+    first = Trainer(tiny(residual='pid', residual_scale=0.05), tmp_path / 'a')
+    first.run()
+    start = ActorPolicy(tmp_path / 'a' / 'actor.pt')
+    s = tiny(residual='pid', residual_scale=0.05, init_actor=str(tmp_path / 'a' / 'actor.pt'),
+             steps=800, learning_starts=400, actor_warmup=10_000, seed=5)
+    tuned = Trainer(s, tmp_path / 'b')
+    for a, b in zip(tuned.agent.actor.parameters(), start.actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert not (tuned.explore(tuned.obs) == tuned.explore(tuned.obs)).all()  # noise, no uniform
+    tuned.run()
+    evals = [json.loads(line)
+             for line in (tmp_path / 'b' / 'eval.jsonl').read_text().splitlines()]
+    assert evals[0]['step'] == 0
+    assert evals[0]['rmse_m'] == pytest.approx(first.best_rmse, rel=1e-9)
+    # the actor never moved (warm-up longer than the run): the best is the start's weights
+    kept = ActorPolicy(tmp_path / 'b' / 'actor.pt')
+    for a, b in zip(kept.actor.parameters(), start.actor.parameters(), strict=True):
+        assert torch.equal(a, b)
+    assert tuned.agent.updates > 0
+    with pytest.raises(ValueError, match=r'not an actor of this run: residual'):
+        Trainer(tiny(init_actor=str(tmp_path / 'a' / 'actor.pt')), tmp_path / 'c')

@@ -129,13 +129,19 @@ class ActorRecord:
             residual = Residual.from_meta(record)
         except ValueError as err:
             raise PolicyFileError(f'{path}: inconsistent residual settings: {err}') from None
-        if residual.observe_integral and record['observation'] in OBSERVATIONS:
+        if residual.history and record['observation'] != 'error':
+            raise PolicyFileError(f"{path}: residual_history keeps the 'error' observation's "
+                                  f"values, but the actor observes '{record['observation']}'")
+        if residual.extra_obs and record['observation'] in OBSERVATIONS:
             want = observation_size(record['observation']) + residual.extra_obs
             if record['obs_size'] != want:
+                extra = ' and '.join(
+                    ['the base integral'] * residual.observe_integral
+                    + [f'a history of {residual.history} periods'] * bool(residual.history))
                 raise PolicyFileError(
                     f"{path}: obs_size {record['obs_size']} does not match the "
-                    f"'{record['observation']}' observation and the base integral it "
-                    f'observes ({want} values)')
+                    f"'{record['observation']}' observation and {extra} it observes "
+                    f'({want} values)')
         dt = record.get('control_dt')
         return cls(obs_size=int(record['obs_size']), act_size=int(record['act_size']),
                    hidden=tuple(int(h) for h in hidden), observation=str(record['observation']),

@@ -16,6 +16,11 @@ heading. The response is fitted by least squares to a simulated run of a plant
   the estimator's (``sees_truth``): the oracle. Not deployable; it marks how far any
   controller fed by the same sensors could still go.
 
+``state`` splits the oracle in two: ``'truth'`` hands any model the true state, and
+``'estimate'`` keeps the estimator's state under the true model (``'auto'``, the
+default: the true state with the true model only). The two halves tell how much of the
+oracle's margin is the model and how much is the state.
+
 Each step solves, over ``horizon`` commands, ``min sum_k |W (p_k - r_k)|^2 + r_u |c_k -
 c_ff,k|^2 + r_du |c_k - c_{k-1}|^2`` subject to ``|c| <= wheel_speed_max``: the positions
 ``p_k`` after the latency plus the horizon, the reference ``r_k`` from the preview, the
@@ -49,6 +54,8 @@ from omni_sim.trajectories import RefSample
 
 #: the models `VelocityMPC` can run on
 MODELS = ('nominal', 'sysid', 'truth')
+#: the states `VelocityMPC` can act on ('auto': the true one with the true model only)
+STATES = ('auto', 'estimate', 'truth')
 #: s of simulated excitation `fit_response` fits a response to
 RESPONSE_SECONDS = 40.0
 #: projected-gradient iterations of the QP when a bound is active
@@ -173,6 +180,8 @@ class VelocityMPC:
     :param base: the parameter base of the nominal model (a plant's own, given one).
     :param dt: control period, s. :param wheel_speed_max: the commands' bound, rad/s.
     :param sysid_seed: the excitation's seed of ``model='sysid'``.
+    :param state: ``'auto'``, ``'estimate'`` or ``'truth'`` (`STATES`): the state a rollout
+        hands it.
     """
 
     horizon: int = 10
@@ -185,6 +194,7 @@ class VelocityMPC:
     dt: float = 0.02
     wheel_speed_max: float = 40.0
     sysid_seed: int = 0
+    state: str = 'auto'
     params: RobotParams = field(default_factory=RobotParams)
 
     drive_mode = 'velocity'
@@ -202,6 +212,8 @@ class VelocityMPC:
             raise ValueError(f'observer_gain must be in [0, 1], got {self.observer_gain!r}')
         if self.model not in MODELS:
             raise ValueError(f'model must be one of {MODELS}, got {self.model!r}')
+        if self.state not in STATES:
+            raise ValueError(f'state must be one of {STATES}, got {self.state!r}')
         if self.base not in PLANT_BASES:
             raise ValueError(f'base must be one of {sorted(PLANT_BASES)}, got {self.base!r}')
         if not (self.dt > 0.0 and self.wheel_speed_max > 0.0):
@@ -219,8 +231,8 @@ class VelocityMPC:
 
     @property
     def sees_truth(self) -> bool:
-        """Whether a rollout must hand it the true state (the oracle)."""
-        return self.model == 'truth'
+        """Whether a rollout must hand it the true state (the oracle, or ``state='truth'``)."""
+        return self.state == 'truth' or (self.state == 'auto' and self.model == 'truth')
 
     def for_plant(self, plant: PlantDraw) -> VelocityMPC:
         """A copy with the response of its model for ``plant`` (the nominal model of the

@@ -67,22 +67,23 @@ class PolicyController:
         not run while the base is at standstill; None: ``action_scale * policy(obs)``.
     :param residual_scale: the residual's share of the command range.
     :param saturation: ``'clip'`` or ``'scale'`` (`saturate`).
-    :param observe: values to append to the observation before the policy sees it (the
-        base's integral, `omni_ddpg_agent.control.residual.Residual.observe_integral`);
-        None: none.
+    :param observe: the values to append to the observation before the policy sees it, from
+        the observation (`omni_ddpg_agent.control.residual.ResidualObservation`: the base's
+        integral, the history), reset with the controller where it has ``reset``; None:
+        none.
     """
 
     def __init__(self, policy: Callable[[np.ndarray], np.ndarray], action_scale: float,
                  base: Controller | None = None, residual_scale: float = 1.0,
                  saturation: str = 'clip',
-                 observe: Callable[[], np.ndarray] | None = None) -> None:
+                 observe: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
         self.policy, self.action_scale = policy, action_scale
         self.base, self.residual_scale = base, residual_scale
         self.saturation, self.observe = saturation, observe
 
     def act(self, obs: np.ndarray, state: np.ndarray, ref: RefSample) -> np.ndarray:
         if self.observe is not None:
-            obs = np.concatenate([obs, self.observe()]).astype(np.float32)
+            obs = np.concatenate([obs, self.observe(obs)]).astype(np.float32)
         if self.base is None:
             return np.asarray(self.policy(obs), dtype=np.float64) * self.action_scale
         base = self.base.act(obs, state, ref)
@@ -94,3 +95,5 @@ class PolicyController:
     def reset(self) -> None:
         if self.base is not None:
             self.base.reset()
+        if hasattr(self.observe, 'reset'):
+            self.observe.reset()

@@ -42,6 +42,14 @@ integral adds to the robot-frame velocity, ``ki_body int(R^T e)``, over
 ``omni_sim.tracking.VEL_SCALE``, as it stands before the step (0 at an episode's start),
 so that the actor can tell how much of the base's command is that memory.
 
+With ``history`` H (``--residual-history``, the ``'error'`` observation) the actor also
+sees the last H observations' `HISTORY_OBS_NAMES` (the estimated body velocity and the
+command before it: 6 values each, oldest first, after the integral's): how this robot
+has answered its commands over the last H periods. That is the rapid-motor-adaptation
+idea (Kumar et al. 2021) in its plainest form, frame stacking: a policy that sees the
+plant draw's response can adapt to it without being told its parameters. At an
+episode's start the history is the first observation's values repeated (no past).
+
 `Residual` is the setting: it builds the base, writes and checks the exported actor's
 metadata (``residual``, ``residual_scale``, ``residual_base``: the base's gains) and wraps
 a policy as the controller that deployment runs; `ResidualVecEnv` is the training
@@ -58,7 +66,7 @@ from typing import Any
 
 import numpy as np
 
-from omni_sim.tracking import VEL_SCALE
+from omni_sim.tracking import ERROR_OBS_NAMES, VEL_SCALE
 
 from .controllers import FEEDBACK_GAINS, WorldPID
 from .policy_controller import SATURATIONS, PolicyController, residual_command
@@ -71,6 +79,74 @@ OPTIONAL_BASE = {'integral_zone': 0.0, 'ki_body': 0.0, 'standstill_after': 0.0,
                  'standstill_gain': 1.0, 'accel_ff': 0.0, 'anti_windup': False}
 #: the observation values ``observe_integral`` appends (robot frame, over VEL_SCALE).
 INTEGRAL_OBS_NAMES = ('vx_integral_body', 'vy_integral_body')
+#: the 'error' observation's values ``history`` keeps from each past period
+HISTORY_OBS_NAMES = ('vx', 'vy', 'omega', 'prev_a1', 'prev_a2', 'prev_a3')
+_HISTORY_COLUMNS = slice(ERROR_OBS_NAMES.index('vx'), ERROR_OBS_NAMES.index('prev_a3') + 1)
+assert ERROR_OBS_NAMES[_HISTORY_COLUMNS] == HISTORY_OBS_NAMES
+#: the longest history a residual keeps, periods
+MAX_HISTORY = 50
+
+
+class ObservationHistory:
+    """The last ``length`` observations' `HISTORY_OBS_NAMES` of ``n`` robots.
+
+    Called with the present observations ``(n, 14)``, it returns the history before them,
+    float32 ``(n, 6 length)`` oldest first, and then keeps the present; a robot just reset
+    (or never seen) has the present repeated as its past.
+    """
+
+    def __init__(self, n: int, length: int) -> None:
+        self.length = length
+        self.buffer = np.zeros((n, length, len(HISTORY_OBS_NAMES)), dtype=np.float32)
+        self.fresh = np.ones(n, dtype=bool)
+
+    def peek(self, index: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """The history of robots ``index`` as it stands, without keeping anything."""
+        rows = self.buffer[index]
+        return rows.reshape(len(rows), -1).copy()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        cols = np.asarray(obs, dtype=np.float32)[:, _HISTORY_COLUMNS]
+        if self.fresh.any():
+            self.buffer[self.fresh] = cols[self.fresh, None, :]
+            self.fresh[:] = False
+        out = self.peek()
+        self.buffer[:, :-1] = self.buffer[:, 1:].copy()
+        self.buffer[:, -1] = cols
+        return out
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        if mask is None:
+            self.fresh[:] = True
+        else:
+            self.fresh |= np.asarray(mask, dtype=bool)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {'buffer': self.buffer.copy(), 'fresh': self.fresh.copy()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.buffer = np.array(state['buffer'], dtype=np.float32)
+        self.fresh = np.array(state['fresh'], dtype=bool)
+
+
+class ResidualObservation:
+    """What a residual appends to one robot's observation in deployment: the base's
+    integral (``observe_integral``) and the history (``history``); `PolicyController`
+    calls it with the observation and resets it with the base."""
+
+    def __init__(self, base: WorldPID, integral: bool, history: int) -> None:
+        self.base, self.integral = base, integral
+        self.history = ObservationHistory(1, history) if history else None
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        parts = [integral_observation(self.base, 1)[0]] if self.integral else []
+        if self.history is not None:
+            parts.append(self.history(np.asarray(obs)[None])[0])
+        return np.concatenate(parts)
+
+    def reset(self) -> None:
+        if self.history is not None:
+            self.history.reset()
 
 
 def _gain(value: float | bool) -> float | bool:
@@ -95,6 +171,8 @@ class Residual:
     :param saturation: ``'clip'`` or ``'scale'`` (see the module docstring).
     :param observe_integral: the actor observes the base's robot-frame integral (see the
         module docstring; a ``'pid'`` base with ``ki`` 0).
+    :param history: periods of `HISTORY_OBS_NAMES` the actor observes (see the module
+        docstring; 0: none).
     """
 
     kind: str = 'none'
@@ -102,6 +180,7 @@ class Residual:
     base: Mapping[str, float] = field(default_factory=dict)
     saturation: str = 'clip'
     observe_integral: bool = False
+    history: int = 0
 
     def __post_init__(self) -> None:
         if self.kind not in RESIDUALS:
@@ -119,7 +198,14 @@ class Residual:
         if not isinstance(self.observe_integral, bool):
             raise ValueError(f'residual_observe_integral must be true or false, got '
                              f'{self.observe_integral!r}')
+        if isinstance(self.history, bool) or not isinstance(self.history, int) \
+                or not 0 <= self.history <= MAX_HISTORY:
+            raise ValueError(f'residual_history must be a whole number in [0, {MAX_HISTORY}], '
+                             f'got {self.history!r}')
         if self.kind == 'none':
+            if self.history:
+                raise ValueError("residual 'none' keeps no history: the history is the "
+                                 "residual wrapper's (a 'pid', 'pd' or 'feedforward' base)")
             if base:
                 raise ValueError("residual 'none' has no base controller, but its gains are "
                                  f'given: {base}')
@@ -153,15 +239,17 @@ class Residual:
     def for_robot(cls, kind: str, scale: float, control_dt: float, wheel_speed_max: float,
                   integral_zone: float = 0.0, saturation: str = 'clip', ki: float | None = None,
                   ki_body: float = 0.0, observe_integral: bool = False,
-                  gains: dict | None = None) -> Residual:
+                  gains: dict | None = None, history: int = 0) -> Residual:
         """The setting ``kind`` with the base's default gains for a robot commanded every
         ``control_dt`` s with wheel speeds bounded by ``wheel_speed_max`` rad/s (and, for
         ``'pid'``, the integrals' zone in m, the world-frame integral gain ``ki``, None:
         `WorldPID`'s, and the robot-frame one ``ki_body``, both 1/s^2, and whether the
         actor observes the latter integral). ``gains`` (a 'pid' base's, e.g. a tuned
-        controller file's) replace the defaults and those three."""
+        controller file's) replace the defaults and those three; ``history`` as the
+        field."""
         if kind == 'none':
-            return cls('none', scale, saturation=saturation, observe_integral=observe_integral)
+            return cls('none', scale, saturation=saturation, observe_integral=observe_integral,
+                       history=history)
         for name, value in (('residual_integral_zone', integral_zone),
                             ('residual_ki', ki), ('residual_ki_body', ki_body)):
             if value and kind != 'pid':
@@ -184,7 +272,7 @@ class Residual:
             base.update({g: 0.0 for g in FEEDBACK_GAINS})
         elif kind == 'pd':
             base['ki'] = 0.0
-        return cls(kind, scale, base, saturation, observe_integral)
+        return cls(kind, scale, base, saturation, observe_integral, history)
 
     def make_base(self) -> WorldPID | None:
         """A fresh base controller (None for ``'none'``); one or N robots."""
@@ -200,12 +288,16 @@ class Residual:
             out['residual_saturation'] = self.saturation
         if self.observe_integral:
             out['residual_observe_integral'] = True
+        if self.history:
+            out['residual_history'] = self.history
         return out
 
     @property
     def extra_obs(self) -> int:
-        """How many values the residual appends to the observation (0 or 2)."""
-        return len(INTEGRAL_OBS_NAMES) if self.observe_integral else 0
+        """How many values the residual appends to the observation (the integral's 2, the
+        history's 6 per period)."""
+        return (len(INTEGRAL_OBS_NAMES) if self.observe_integral else 0) \
+            + len(HISTORY_OBS_NAMES) * self.history
 
     @classmethod
     def from_meta(cls, meta: Mapping[str, Any]) -> Residual:
@@ -215,7 +307,7 @@ class Residual:
         kind = meta.get('residual', 'none')
         if kind == 'none':
             if {'residual_scale', 'residual_base', 'residual_saturation',
-                    'residual_observe_integral'} & set(meta):
+                    'residual_observe_integral', 'residual_history'} & set(meta):
                 raise ValueError("residual 'none' with residual settings recorded "
                                  '(residual_scale, residual_base, residual_saturation, '
                                  'residual_observe_integral)')
@@ -227,7 +319,8 @@ class Residual:
             raise ValueError(f"residual_base must be a mapping, got {meta['residual_base']!r}")
         residual = cls(kind, meta['residual_scale'], meta['residual_base'],
                        meta.get('residual_saturation', 'clip'),
-                       meta.get('residual_observe_integral', False))
+                       meta.get('residual_observe_integral', False),
+                       meta.get('residual_history', 0))
         drive = meta.get('drive_mode', 'velocity')
         if drive != WorldPID.drive_mode:
             raise ValueError(f'residual {kind!r} adds to wheel-speed commands, but the actor '
@@ -247,7 +340,8 @@ class Residual:
         if self.kind == 'none':
             return PolicyController(policy, action_scale)
         base = self.make_base()
-        observe = (lambda: integral_observation(base, 1)[0]) if self.observe_integral else None
+        observe = ResidualObservation(base, self.observe_integral, self.history) \
+            if self.extra_obs else None
         return PolicyController(policy, action_scale, base=base, residual_scale=self.scale,
                                 saturation=self.saturation, observe=observe)
 
@@ -274,6 +368,8 @@ class ResidualVecEnv:
                              f' differs from the env action scale {env.action_scale}')
         self.env, self.residual = env, residual
         self.base = residual.make_base()
+        self.history = ObservationHistory(env.num_envs, residual.history) \
+            if residual.history else None
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.__dict__['env'], name)
@@ -283,14 +379,18 @@ class ResidualVecEnv:
         """The env's observation length, and the residual's values (`Residual.extra_obs`)."""
         return self.env.obs_size + self.residual.extra_obs
 
-    def _observed(self, obs: np.ndarray, integral: np.ndarray | None = None) -> np.ndarray:
-        """``obs`` with the base's integral (`integral_observation`, or ``integral``)
-        appended where the residual observes it."""
-        if not self.residual.observe_integral:
-            return obs
-        if integral is None:
-            integral = integral_observation(self.base, len(obs))
-        return np.concatenate([obs, integral], axis=1)
+    def _observed(self, obs: np.ndarray, integral: np.ndarray | None = None,
+                  history: np.ndarray | None = None) -> np.ndarray:
+        """``obs`` with the base's integral (`integral_observation`, or ``integral``) and
+        the history (`ObservationHistory`, which then keeps ``obs``; or ``history``)
+        appended where the residual observes them."""
+        parts = [obs]
+        if self.residual.observe_integral:
+            parts.append(integral_observation(self.base, len(obs)) if integral is None
+                         else integral)
+        if self.history is not None:
+            parts.append(self.history(obs) if history is None else history)
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
     def command(self, action: np.ndarray) -> np.ndarray:
         """The total command (rad/s, ``(N, 3)``, clipped to the action scale) for residual
@@ -308,6 +408,8 @@ class ResidualVecEnv:
     def reset(self, seed: int | None = None) -> np.ndarray:
         obs = self.env.reset(seed=seed)
         self.base.reset()
+        if self.history is not None:
+            self.history.reset()
         return self._observed(obs)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
@@ -316,21 +418,29 @@ class ResidualVecEnv:
         obs, *rest, info = self.env.step(total / self.env.action_scale)
         info['command'] = total
         if 'done_idx' in info:
-            if 'final_obs' in info:  # a finished episode's last observation: its integral
-                integral = integral_observation(self.base, self.env.num_envs)
-                info['final_obs'] = self._observed(info['final_obs'],
-                                                   integral[info['done_idx']])
+            idx = info['done_idx']
+            if 'final_obs' in info:  # a finished episode's last observation: its memory
+                integral = integral_observation(self.base, self.env.num_envs)[idx]
+                history = self.history.peek(idx) if self.history is not None else None
+                info['final_obs'] = self._observed(info['final_obs'], integral, history)
             mask = np.zeros(self.env.num_envs, dtype=bool)
-            mask[info['done_idx']] = True
+            mask[idx] = True
             self.base.reset(mask)
+            if self.history is not None:
+                self.history.reset(mask)
         return (self._observed(obs), *rest, info)
 
     def state_dict(self) -> dict[str, Any]:
-        return {**self.env.state_dict(), 'residual_base': self.base.state_dict()}
+        out = {**self.env.state_dict(), 'residual_base': self.base.state_dict()}
+        if self.history is not None:
+            out['residual_history'] = self.history.state_dict()
+        return out
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         state = dict(state)
         self.base.load_state_dict(state.pop('residual_base'))
+        if self.history is not None:
+            self.history.load_state_dict(state.pop('residual_history'))
         self.env.load_state_dict(state)
 
 

@@ -47,6 +47,10 @@ class AgentConfig:
     or 'none'."""
     policy_delay: int = 0
     """critic updates per actor and target update (0: 1 for DDPG, 2 for TD3)."""
+    actor_warmup: int = 0
+    """critic updates before the first actor and target update (0: none). Fine-tuning
+    (init_actor) wants some: the new critic first learns the values of the actor it
+    starts from, so the first actor steps follow a critic that knows it."""
     target_noise: float = 0.2
     """TD3 target policy smoothing: std of the noise on the target action, normalised action
     units."""
@@ -88,6 +92,8 @@ class AgentConfig:
             raise ValueError(f'tau must be in (0, 1], got {self.tau}')
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError(f'gamma must be in [0, 1], got {self.gamma}')
+        if self.actor_warmup < 0:
+            raise ValueError(f'actor_warmup must be >= 0, got {self.actor_warmup}')
         if self.policy_delay < 0:
             raise ValueError('policy_delay must be >= 0 (0: 1 for DDPG, 2 for TD3)')
         if not self.hidden or any(h < 1 for h in self.hidden):

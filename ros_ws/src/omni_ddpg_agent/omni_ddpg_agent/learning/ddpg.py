@@ -477,7 +477,7 @@ class Agent:
         self.critic_optimizer.step()
         self.updates += 1
         out = {'qf_loss': qf_loss, 'qf1_values': qf1_values}
-        if self.updates % c.resolved_policy_delay == 0:
+        if self.updates > c.actor_warmup and self.updates % c.resolved_policy_delay == 0:
             # actor: maximise Q_1(s, mu(s)) with the critic just updated (and the CAPS
             # terms: one forward pass on the rows [s; s'; s~], one backward pass)
             n = len(obs)

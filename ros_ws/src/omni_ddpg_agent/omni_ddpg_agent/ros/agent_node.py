@@ -165,6 +165,9 @@ class AgentNode(Node):
                 ensure(model == 'nominal', 'policy',
                        f"{policy}: an MPC on the '{model}' model needs the plant it models "
                        '(the truth: the oracle); agent_node runs the nominal one')
+                ensure(not getattr(ctrl, 'sees_truth', False), 'policy',
+                       f'{policy}: this controller acts on the true state, which a robot '
+                       'does not have; agent_node gives it the odometry')
             else:
                 ctrl = make_classical(policy, **(gains if policy == 'pid' else {}))
             ensure(self.drive in ('', ctrl.drive_mode), 'drive',

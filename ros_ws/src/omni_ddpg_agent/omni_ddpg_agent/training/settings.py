@@ -28,6 +28,7 @@ import argparse
 import ast
 import dataclasses
 import inspect
+import json
 import math
 import shlex
 from collections.abc import Callable
@@ -101,7 +102,16 @@ class TrainSettings(AgentConfig):
     buffer_size: int = 1_000_000
     """replay buffer capacity, transitions."""
     learning_starts: int = 5_000
-    """environment steps of uniform random actions before learning."""
+    """environment steps before learning: of uniform random actions, or with init_actor of
+    that actor and the exploration noise."""
+    init_actor: str = ''
+    """start from this actor file's weights (fine-tuning, e.g. on the plant omni-sysid
+    identified from a robot's bag, plant_file); its network, observation, drive, control
+    period and residual must be this run's, and it is one actor (fine-tune an ensemble's
+    seeds one by one and fold them again). On omni-train's command line the other settings
+    default to those the actor was trained with (its record's), the flags given replacing
+    them. The starting actor is evaluated at step 0, so the run's best actor is never worse
+    on its evaluation plants than where it started; see actor_warmup. Empty: a new actor."""
     updates_per_step: float = 0.25
     """gradient updates per environment step."""
     noise: str = 'gaussian'
@@ -153,6 +163,10 @@ class TrainSettings(AgentConfig):
     """residual 'pid' with residual_ki 0: the actor observes what the base's robot-frame
     integral adds to the velocity (two more observation values, see
     omni_ddpg_agent.control.residual), so that it can be trained with that integral in the loop."""
+    residual_history: int = 0
+    """with a residual base and the 'error' observation: the actor also observes the last
+    this many periods' estimated body velocity and command (6 values each, frame stacking:
+    how this plant draw answers its commands; omni_ddpg_agent.control.residual); 0: none."""
     episode_length: float = 0.0
     """s per episode (0: the task's default)."""
     init_pose_noise: float = 0.05
@@ -245,6 +259,9 @@ class TrainSettings(AgentConfig):
              or (self.residual == 'pid' and self.residual_ki == 0),
              "residual_observe_integral observes the robot-frame integral of a 'pid' base "
              'with residual_ki 0'),
+            (not self.residual_history
+             or (self.residual != 'none' and self.observation == 'error'),
+             "residual_history needs a residual base and the 'error' observation"),
             (self.residual_saturation == 'clip' or self.residual != 'none',
              'residual_saturation needs a residual base (residual pid, pd or feedforward)'),
             (self.drive in DRIVE_MODES, f'drive must be one of {DRIVE_MODES}, got {self.drive!r}'),
@@ -318,7 +335,8 @@ class TrainSettings(AgentConfig):
         for key, default in (('residual_saturation', 'clip'), ('residual_integral_zone', 0.0),
                              ('residual_ki', 1.0), ('residual_ki_body', 0.0),
                              ('lr_schedule', 'constant'), ('action_penalty', 0.0),
-                             ('residual_observe_integral', False)):
+                             ('residual_observe_integral', False), ('residual_history', 0),
+                             ('init_actor', ''), ('actor_warmup', 0)):
             if d[key] == default:
                 del d[key]
         if self.caps_temporal == 0.0 and self.caps_spatial == 0.0:
@@ -411,10 +429,32 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
     return ap
 
 
+def recorded_settings(path: str) -> dict[str, Any]:
+    """The training settings an actor file records (``settings``), less its run folder."""
+    from ..actors.record import read_record
+    record = read_record(path)
+    if 'settings' not in record:
+        raise ValueError(f'{path}: the actor records no training settings; give them as '
+                         'flags')
+    d = json.loads(record['settings']) if isinstance(record['settings'], str) \
+        else dict(record['settings'])
+    d.pop('out', None)
+    return d
+
+
 def settings_from_args(args: argparse.Namespace) -> TrainSettings:
-    """Preset values first, then the flags given on the command line."""
+    """Preset values first, then the flags given on the command line; with
+    ``--init-actor`` the settings that actor was trained with come first instead (a
+    plant given by flag, ``plant_file`` or ``plant_family``, replaces the recorded one)."""
     given = {f.name: getattr(args, f.name) for f in fields(TrainSettings)
              if getattr(args, f.name, None) is not None}
+    if given.get('init_actor'):
+        base = recorded_settings(given['init_actor'])
+        if {'plant_file', 'plant_family'} & set(given):
+            base.pop('plant_file', None), base.pop('plant_family', None)
+        if 'hidden' in base:
+            base['hidden'] = tuple(base['hidden'])
+        return TrainSettings(**{**base, **given})
     preset = given.get('preset', 'default')
     if preset not in PRESETS:
         raise ValueError(f'preset must be one of {sorted(PRESETS)}, got {preset!r}')

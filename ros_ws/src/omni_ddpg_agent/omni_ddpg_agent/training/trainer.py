@@ -158,11 +158,14 @@ class Trainer:
             settings.residual_integral_zone, settings.residual_saturation,
             settings.residual_ki if settings.residual == 'pid' else None,
             settings.residual_ki_body, settings.residual_observe_integral,
-            base_gains(settings.residual_base_file) if settings.residual_base_file else None)
+            base_gains(settings.residual_base_file) if settings.residual_base_file else None,
+            settings.residual_history)
         self.env = wrap(self.env, self.residual)
         self.eval_tasks = eval_tasks(settings)
         self.eval_task = self.eval_tasks[0]
         self.agent = Agent(self.env.obs_size, 3, settings.agent_config(), seed=settings.seed)
+        if settings.init_actor:
+            self._start_from(settings.init_actor)
         self.buffer = ReplayBuffer(settings.buffer_size,
                                    self.env.obs_size, 3, seed=settings.seed + 2)
         shape = (settings.envs, 3)
@@ -188,6 +191,35 @@ class Trainer:
         criterion checked, before the checkpoint): how a sweep reports to its scheduler
         (`omni_ddpg_agent.sweep.trials`) without this module knowing of it."""
         self._begin_session()
+
+    def _start_from(self, path: str) -> None:
+        """The actor and its target take the weights of the actor file ``path``
+        (`TrainSettings.init_actor`), after checking that it is this run's kind of actor."""
+        from omni_ddpg_agent.actors.torch_actor import ActorPolicy
+        policy = ActorPolicy(path)
+        r, s = policy.record, self.s
+        if r.members != 1:
+            raise ValueError(f"{path}: an ensemble of {r.members} actors; fine-tune one seed's "
+                             'actor (runs/policies/NAME-sSEED/actor.pt) and fold them again '
+                             '(omni-actor ensemble)')
+        mine = {'observation': s.observation, 'obs_size': self.env.obs_size,
+                'hidden': tuple(s.hidden), 'drive_mode': self.env.sim.config.drive_mode,
+                'control_dt': self.env.dt, 'action_scale': self.env.action_scale,
+                'residual': self.residual.meta()}
+        theirs = {'observation': r.observation, 'obs_size': r.obs_size, 'hidden': r.hidden,
+                  'drive_mode': r.drive_mode, 'control_dt': r.control_dt,
+                  'action_scale': r.action_scale, 'residual': r.residual.meta()}
+        differ = [k for k in mine if not (mine[k] == theirs[k] or (
+            isinstance(mine[k], float) and theirs[k] is not None
+            and math.isclose(mine[k], theirs[k], rel_tol=1e-9)))]
+        if differ:
+            raise ValueError(f'{path} is not an actor of this run: '
+                             + '; '.join(f'{k} {theirs[k]!r} there, {mine[k]!r} here'
+                                         for k in differ)
+                             + " (train with the settings its record gives: 'settings')")
+        state = policy.actor.state_dict()
+        self.agent.actor.load_state_dict(state)
+        self.agent.actor_target.load_state_dict(state)
 
     def _begin_session(self) -> None:
         """Start this session's clock and the evaluation and checkpoint schedules from the
@@ -338,7 +370,7 @@ class Trainer:
 
     def explore(self, obs: np.ndarray) -> np.ndarray:
         """Uniform random actions until ``learning_starts``, then actor plus noise."""
-        if self.global_step < self.s.learning_starts:
+        if self.global_step < self.s.learning_starts and not self.s.init_actor:
             return self.rng.uniform(-1.0, 1.0, size=(len(obs), 3))
         return np.clip(self.agent.act(obs) + self.noise(), -1.0, 1.0)
 
@@ -375,7 +407,9 @@ class Trainer:
                 self.last_losses = losses
         losses = self.last_losses
         if losses and not all(math.isfinite(v) for k, v in losses.items()
-                              if k != 'actor_loss' or self.agent.updates > 1):
+                              if k != 'actor_loss'  # NaN until the actor's first update
+                              or self.agent.updates > self.s.actor_warmup
+                              + self.agent.config.resolved_policy_delay):
             raise TrainingDiverged(
                 f'loss became non-finite at step {self.global_step} ({losses}); the last '
                 f'good checkpoint is kept in {self.out / ckpt.FILE}. Lower the '
@@ -445,6 +479,8 @@ class Trainer:
     def run(self) -> dict[str, Any]:
         self.open_logs()
         try:
+            if self.s.init_actor and self.global_step == 0 and not self.evals:
+                self.evaluate()  # the actor it starts from: the first candidate of the best
             while self.global_step < self.s.steps:
                 self.step()
                 if self.periodic():
