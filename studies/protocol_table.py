@@ -100,6 +100,15 @@ def collect(out: Path) -> dict[str, Any]:
             row['oracle_median_m'] = have[oracle]['median']
             row['bar_median_m'] = deployable[best]['median'] - 0.5 * (
                 deployable[best]['median'] - have[oracle]['median'])
+        # the oracle's halves can beat it (its fitted true model predicts worse than the
+        # nominal one): the lowest non-deployable median is the floor actually measured
+        floor = min((n for n in have if CONTROLLERS[n][2] in ('oracle', 'diagnostic')),
+                    key=lambda n: have[n]['median'], default=None)
+        if floor:
+            row['floor'] = floor
+            row['floor_median_m'] = have[floor]['median']
+            row['bar_from_floor_m'] = deployable[best]['median'] - 0.5 * (
+                deployable[best]['median'] - have[floor]['median'])
         learned = {}
         for n, v in have.items():
             if CONTROLLERS[n][2] != 'learned':
@@ -108,6 +117,8 @@ def collect(out: Path) -> dict[str, Any]:
             checks = {'verdicts': {b: verdict(v, have[b]) for b in deployable}}
             if 'bar_median_m' in row:
                 checks['median_bar_met'] = v['median'] <= row['bar_median_m']
+            if 'bar_from_floor_m' in row:
+                checks['floor_bar_met'] = v['median'] <= row['bar_from_floor_m']
             checks['p90_no_worse'] = v['p90'] <= deployable[best]['p90'] \
                 or verdict(v, deployable[best], 'p90') == 'tie'
             if own in have:
@@ -131,7 +142,9 @@ def readme(result: dict[str, Any], records: dict[str, Any]) -> str:
              'Position RMSE on the ground truth (cm): median / 90th percentile over the '
              "plant set's episodes, each with its bootstrap 95 % interval "
              '([docs/protocol.md](../../../docs/protocol.md)). The oracle (`mpc-oracle`) '
-             'runs on the true state and model: not deployable.', '',
+             'runs on the true state and model: not deployable; its halves `mpc-truestate` '
+             "(the nominal model on the true state) and `mpc-truemodel` (the true model on "
+             "the EKF's state) are diagnostics, not deployable either.", '',
              markdown(records), '',
              "## The learned controller's bars", '']
     for s, row in result['analysis'].items():
@@ -140,6 +153,11 @@ def readme(result: dict[str, Any], records: dict[str, Any]) -> str:
         if 'oracle_median_m' in row:
             lines[-1] += (f", oracle {100 * row['oracle_median_m']:.2f} cm, bar "
                           f"{100 * row['bar_median_m']:.2f} cm")
+        if row.get('floor') and row['floor'] != next(
+                (n for n in CONTROLLERS if CONTROLLERS[n][2] == 'oracle'), None):
+            lines[-1] += (f"; lowest non-deployable `{row['floor']}` "
+                          f"{100 * row['floor_median_m']:.2f} cm, bar from it "
+                          f"{100 * row['bar_from_floor_m']:.2f} cm")
         for n, c in row['learned'].items():
             verdicts = ', '.join(f'{v} than {b}' if v != 'tie' else f'tie with {b}'
                                  for b, v in c['verdicts'].items())

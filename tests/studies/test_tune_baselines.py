@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from omni_ddpg_agent.evaluation.realistic import summary
 from omni_ddpg_agent.evaluation.suite import EVAL_SEED_MIN
@@ -51,9 +52,15 @@ def test_the_bars_come_from_the_best_baseline_and_the_oracle(tmp_path):
     _record(tmp_path, 'mpc-oracle', 0.001 + spread)
     _record(tmp_path, 'its base alone', 0.0065 + spread)
     _record(tmp_path, 'general tracker', 0.0045 + spread)
+    _record(tmp_path, 'mpc-truestate', 0.0006 + spread)  # a half of the oracle, below it
+    _record(tmp_path, 'mpc-truemodel', 0.0049 + spread)
     row = protocol_table.collect(tmp_path)['analysis']['realistic paper']
-    assert row['best_baseline'] == 'mpc'  # the oracle is not deployable
+    assert row['best_baseline'] == 'mpc'  # neither the oracle nor its halves are deployable
     assert row['bar_median_m'] == np.median(0.005 + spread) - 0.5 * 0.004
+    assert row['floor'] == 'mpc-truestate'
+    assert row['bar_from_floor_m'] == pytest.approx(np.median(0.005 + spread) - 0.5 * 0.0044)
+    assert set(row['learned']) == {'general tracker'}
+    assert not row['learned']['general tracker']['floor_bar_met']
     learned = row['learned']['general tracker']
     assert not learned['median_bar_met']  # 0.5 mm better than MPC: a tie, and not the bar
     assert learned['verdicts']['mpc'] == 'tie' and learned['verdicts']['pid'] == 'better'

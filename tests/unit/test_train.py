@@ -306,3 +306,26 @@ def test_a_fine_tune_starts_from_the_actor_it_is_given_and_never_ships_worse(tmp
     assert tuned.agent.updates > 0
     with pytest.raises(ValueError, match=r'not an actor of this run: residual'):
         Trainer(tiny(init_actor=str(tmp_path / 'a' / 'actor.pt')), tmp_path / 'c')
+
+
+def test_a_zero_initialised_residual_actor_starts_as_its_base_alone(tmp_path):
+    """actor_zero_init: the new actor outputs 0 for any observation, so the residual
+    controller is its base; the run evaluates it at step 0, and two seeds (different hidden
+    weights) score the same there; training then moves it."""
+    import numpy as np
+
+    from omni_ddpg_agent.training.trainer import Trainer
+
+    runs = []
+    for seed in (0, 1):
+        t = Trainer(tiny(residual='pid', residual_scale=0.05, actor_zero_init=True, seed=seed),
+                    tmp_path / f's{seed}')
+        obs = np.random.default_rng(seed).normal(size=(5, t.obs.shape[1])).astype(np.float32)
+        assert not t.agent.act(obs).any()
+        t.run()
+        runs.append([json.loads(line) for line in
+                     (tmp_path / f's{seed}' / 'eval.jsonl').read_text().splitlines()])
+        assert t.agent.act(obs).any()  # learning moved it
+    assert runs[0][0]['step'] == runs[1][0]['step'] == 0
+    assert runs[0][0]['rmse_m'] == pytest.approx(runs[1][0]['rmse_m'], rel=1e-12)
+    assert runs[0][-1]['rmse_m'] != runs[0][0]['rmse_m']

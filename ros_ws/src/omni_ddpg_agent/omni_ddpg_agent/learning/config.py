@@ -51,6 +51,10 @@ class AgentConfig:
     """critic updates before the first actor and target update (0: none). Fine-tuning
     (init_actor) wants some: the new critic first learns the values of the actor it
     starts from, so the first actor steps follow a critic that knows it."""
+    actor_zero_init: bool = False
+    """the actor's last layer starts at zero, so that the new actor outputs 0 everywhere. A
+    residual actor (`TrainSettings.residual`) then starts as its base alone: its first
+    evaluation, at step 0, is the base's, and exploration starts around the base."""
     target_noise: float = 0.2
     """TD3 target policy smoothing: std of the noise on the target action, normalised action
     units."""

@@ -104,6 +104,11 @@ def make_networks(obs_size: int, act_size: int, config: AgentConfig, seed: int) 
     torch.manual_seed(seed)
     h = config.hidden
     actor, actor_target = Actor(obs_size, act_size, h), Actor(obs_size, act_size, h)
+    if config.actor_zero_init:
+        last = [m for m in actor.net if isinstance(m, nn.Linear)][-1]
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.zero_()
     n_critics = 2 if config.algo == 'td3' else 1
     qfs = nn.ModuleList([QNetwork(obs_size, act_size, h) for _ in range(n_critics)])
     qf_targets = nn.ModuleList([QNetwork(obs_size, act_size, h) for _ in range(n_critics)])

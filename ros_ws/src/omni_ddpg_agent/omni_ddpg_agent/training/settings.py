@@ -336,7 +336,8 @@ class TrainSettings(AgentConfig):
                              ('residual_ki', 1.0), ('residual_ki_body', 0.0),
                              ('lr_schedule', 'constant'), ('action_penalty', 0.0),
                              ('residual_observe_integral', False), ('residual_history', 0),
-                             ('init_actor', ''), ('actor_warmup', 0)):
+                             ('init_actor', ''), ('actor_warmup', 0),
+                             ('actor_zero_init', False)):
             if d[key] == default:
                 del d[key]
         if self.caps_temporal == 0.0 and self.caps_spatial == 0.0:

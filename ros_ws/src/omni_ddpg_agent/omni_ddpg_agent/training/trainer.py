@@ -479,7 +479,8 @@ class Trainer:
     def run(self) -> dict[str, Any]:
         self.open_logs()
         try:
-            if self.s.init_actor and self.global_step == 0 and not self.evals:
+            if (self.s.init_actor or self.s.actor_zero_init) and self.global_step == 0 \
+                    and not self.evals:
                 self.evaluate()  # the actor it starts from: the first candidate of the best
             while self.global_step < self.s.steps:
                 self.step()
