@@ -151,7 +151,8 @@ def test_the_learner_settings_are_defined_once():
                'critic_lr': 2e-4, 'weight_decay': 1e-4, 'grad_clip': 0.5,
                'grad_clip_method': 'global-l2norm', 'policy_delay': 3, 'target_noise': 0.1,
                'target_noise_clip': 0.3, 'caps_temporal': 0.1, 'caps_spatial': 0.2,
-               'caps_sigma': 0.1, 'action_penalty': 0.05}
+               'caps_sigma': 0.1, 'action_penalty': 0.05, 'actor_warmup': 100,
+               'actor_zero_init': True}
     assert set(changed) == AGENT_FIELDS
     assert TrainSettings(**changed).agent_config() == AgentConfig(**changed)
     assert TrainSettings(algo='td3').resolved_policy_delay == 2

@@ -43,6 +43,7 @@ from omni_sim.references import kinds
 from omni_sim.rewards import REWARDS, TrackingReward
 from omni_sim.tracking import OBSERVATIONS, TaskConfig
 
+from ..actors.record import read_record
 from ..control.controllers import read_controller_file
 from ..control.policy_controller import SATURATIONS
 from ..control.residual import RESIDUALS
@@ -432,7 +433,6 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
 
 def recorded_settings(path: str) -> dict[str, Any]:
     """The training settings an actor file records (``settings``), less its run folder."""
-    from ..actors.record import read_record
     record = read_record(path)
     if 'settings' not in record:
         raise ValueError(f'{path}: the actor records no training settings; give them as '

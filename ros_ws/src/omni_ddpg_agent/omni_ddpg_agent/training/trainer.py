@@ -45,7 +45,7 @@ from omni_sim.tracking import TaskConfig, TrackingVecEnv
 
 from ..actors.onnx_export import convert
 from ..actors.record import PolicyFileError
-from ..actors.torch_actor import export_actor
+from ..actors.torch_actor import ActorPolicy, export_actor
 from ..control.residual import Residual, wrap
 from ..evaluation.rollout import Plant, rollout
 from ..learning.ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, ReplayBuffer
@@ -195,7 +195,6 @@ class Trainer:
     def _start_from(self, path: str) -> None:
         """The actor and its target take the weights of the actor file ``path``
         (`TrainSettings.init_actor`), after checking that it is this run's kind of actor."""
-        from omni_ddpg_agent.actors.torch_actor import ActorPolicy
         policy = ActorPolicy(path)
         r, s = policy.record, self.s
         if r.members != 1:
