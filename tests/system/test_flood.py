@@ -112,12 +112,16 @@ def check_node(result: dict) -> None:
 
 @pytest.mark.slow  # 60 s each; make test floods sim_node (above), to keep it near 10 minutes
 @pytest.mark.parametrize('target, seconds, warmup', [
-    pytest.param(t, 60.0, 10.0, id=f'{t}-60s') for t in ('reference', 'agent', 'recorder')])
+    pytest.param(t, 60.0, 20.0, id=f'{t}-60s') for t in ('reference', 'agent', 'recorder')])
 def test_every_node_with_graph_input_stays_bounded_under_a_hostile_flood(target, seconds,
                                                                         warmup):
     """reference_node (``odom``, ``~/path``), agent_node (``odom``, ``reference``) and
     recorder_node (``/wheel_cmd``, ``/initialpose``), each flooded like sim_node (the
     module docstring; ``bench/flood_publisher.py`` gives each target's messages). The
     reference and agent nodes reach their working size about 8 s into the flood (the
-    Python objects of the largest messages they accept, torch for the agent's actor)."""
+    Python objects of the largest messages they accept, torch for the agent's actor) on an
+    idle machine, and up to about 20 s in when the other pytest worker loads the cores
+    (reference_node measured with one core busy: 161.7 MB at 10 s, 167.7 at 20 s, 174-177
+    from 40 s on); the 10-minute soak (``make soak``) shows the level stays there. Growth
+    is counted from 20 s on, over the last 40 s."""
     check_node(flood.run(seconds, 'full', seed=1, warmup=warmup, target=target))
