@@ -13,7 +13,8 @@ only collects runs already there.
 Every recipe is the realistic tracker's (`policies/reproduce.sh`, ``realistic_ddpg``)
 with the residual's actor starting at zero (``--actor-zero-init``: its evaluation at step
 0 is the PID base alone), the critic learning 5000 updates before the actor moves, and a
-lower actor learning rate; they differ in what the actor sees and in its action penalty.
+lower actor learning rate; they differ in what the actor sees, in its action penalty and
+in what the critic sees.
 """
 
 from __future__ import annotations
@@ -47,6 +48,12 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
                   'motor adaptation idea)', [*SAFE_START, '--residual-history', '4']),
     'history-4-penalty': ('history-4 with an action penalty of 0.2',
                           [*SAFE_START, '--residual-history', '4', '--action-penalty', '0.2']),
+    'zero-start-privileged': ("zero-start with a critic that also sees the estimator's error "
+                              '(asymmetric actor-critic: --critic-extra 6)',
+                              [*SAFE_START, '--critic-extra', '6']),
+    'history-4-penalty-privileged': ('history-4-penalty with that critic',
+                                     [*SAFE_START, '--residual-history', '4',
+                                      '--action-penalty', '0.2', '--critic-extra', '6']),
 }
 
 

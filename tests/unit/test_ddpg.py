@@ -110,12 +110,15 @@ def _spans(module):
     ('ddpg', 0.0, 'global-l2norm', 0.0, (2.0, 1.0, 0.0)),
     ('ddpg', 0.0, 'l2norm', 0.0, (0.0, 0.0, 0.5)), ('td3', 0.05, 'l2norm', 0.0, (0.3, 0.5, 2.0))])
 @pytest.mark.parametrize('fused', [True, False], ids=['fused-adam', 'adam-in-seven-calls'])
-def test_update_matches_the_autograd_update(algo, clip, method, wd, caps, fused):
+@pytest.mark.parametrize('extra,warmup', [(0, 0), (2, 2)], ids=['symmetric', 'privileged'])
+def test_update_matches_the_autograd_update(algo, clip, method, wd, caps, fused, extra,
+                                            warmup):
     """The written-out forward/backward passes, flat Adam (the fused kernel and the
     fallback) and flat soft update give what autograd and torch.optim.Adam give
     (`omni_ddpg_agent.learning.reference`), to float64 rounding, over several updates; also with
     the CAPS smoothness terms and the action penalty (temporal, spatial and penalty weights
-    ``caps``) in the actor loss."""
+    ``caps``) in the actor loss; and with ``extra`` privileged columns that only the critic
+    sees (the actor's first update after ``warmup`` critic updates)."""
     from omni_ddpg_agent.learning.ddpg import FlatAdam
     from omni_ddpg_agent.learning.reference import ReferenceLearner
     old = torch.get_default_dtype()
@@ -123,7 +126,8 @@ def test_update_matches_the_autograd_update(algo, clip, method, wd, caps, fused)
     try:
         cfg = AgentConfig(algo=algo, hidden=(16, 8), tau=0.1, weight_decay=wd, grad_clip=clip,
                           grad_clip_method=method, caps_temporal=caps[0],
-                          caps_spatial=caps[1], caps_sigma=0.3, action_penalty=caps[2])
+                          caps_spatial=caps[1], caps_sigma=0.3, action_penalty=caps[2],
+                          critic_extra=extra, actor_warmup=warmup)
         assert cfg.resolved_policy_delay == (2 if algo == 'td3' else 1)
         agent = Agent(5, 3, cfg, seed=0)
         assert agent.critic_optimizer.fused == (kernels.fused_adam_ is not None)
@@ -140,8 +144,9 @@ def test_update_matches_the_autograd_update(algo, clip, method, wd, caps, fused)
         rng = np.random.default_rng(1)
         for _ in range(5):
             batch = tuple(torch.as_tensor(v) for v in (
-                rng.normal(size=(32, 5)), rng.uniform(-1, 1, (32, 3)), rng.normal(size=32),
-                rng.normal(size=(32, 5)), (rng.random(32) < 0.2).astype(float)))
+                rng.normal(size=(32, 5 + extra)), rng.uniform(-1, 1, (32, 3)),
+                rng.normal(size=32), rng.normal(size=(32, 5 + extra)),
+                (rng.random(32) < 0.2).astype(float)))
             ref_out = ref.update(batch)
             out = agent.update(batch)
             assert out['qf_loss'] == pytest.approx(ref_out['qf_loss'], rel=1e-12)
@@ -152,6 +157,8 @@ def test_update_matches_the_autograd_update(algo, clip, method, wd, caps, fused)
                     assert a.dtype == torch.float64
                     torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-12)
         assert agent.updates == ref.updates == 5
+        assert agent.actor.net[0].in_features == 5
+        assert agent.qfs[0].net[0].in_features == 5 + extra + 3
     finally:
         torch.set_default_dtype(old)
 

@@ -152,9 +152,11 @@ def test_the_learner_settings_are_defined_once():
                'grad_clip_method': 'global-l2norm', 'policy_delay': 3, 'target_noise': 0.1,
                'target_noise_clip': 0.3, 'caps_temporal': 0.1, 'caps_spatial': 0.2,
                'caps_sigma': 0.1, 'action_penalty': 0.05, 'actor_warmup': 100,
-               'actor_zero_init': True}
+               'actor_zero_init': True, 'critic_extra': 6}
     assert set(changed) == AGENT_FIELDS
-    assert TrainSettings(**changed).agent_config() == AgentConfig(**changed)
+    # (a privileged critic needs a realistic plant, a run field)
+    assert TrainSettings(**changed, plant_family='plausible').agent_config() == \
+        AgentConfig(**changed)
     assert TrainSettings(algo='td3').resolved_policy_delay == 2
     assert TrainSettings(algo='ddpg').agent_config().resolved_policy_delay == 1
     with pytest.raises(ValueError, match='tau'):
@@ -330,3 +332,50 @@ def test_a_zero_initialised_residual_actor_starts_as_its_base_alone(tmp_path):
     assert runs[0][0]['step'] == runs[1][0]['step'] == 0
     assert runs[0][0]['rmse_m'] == pytest.approx(runs[1][0]['rmse_m'], rel=1e-12)
     assert runs[0][-1]['rmse_m'] != runs[0][0]['rmse_m']
+
+
+def test_a_privileged_critic_sees_the_estimators_error_and_the_actor_does_not(tmp_path):
+    """critic_extra: the buffer holds the actor's observation followed by the estimator's
+    error (TrackingVecEnv.privileged, also at an episode's end), the critic takes both and
+    the actor only its own; a setting without a realistic plant is refused."""
+    import numpy as np
+
+    from omni_ddpg_agent.actors.torch_actor import ActorPolicy
+    from omni_ddpg_agent.training.trainer import Trainer
+    from omni_sim.tracking import PRIVILEGED_SIZE
+
+    s = tiny(task='random', plant_family='plausible', residual='pid', residual_scale=0.05,
+             envs=2, steps=400, learning_starts=100, eval_every=400, episode_length=0.2,
+             critic_extra=PRIVILEGED_SIZE)
+    t = Trainer(s, tmp_path / 'p')
+    n = t.env.obs_size
+    assert t.buffer.obs_size == n + PRIVILEGED_SIZE
+    assert t.agent.actor.net[0].in_features == n
+    assert t.agent.qfs[0].net[0].in_features == n + PRIVILEGED_SIZE + 3
+    t.open_logs()
+    for _ in range(25):  # 10 periods an episode: two episode ends per robot
+        before = t.base_env.privileged()
+        row, obs = t.buffer.pos, t.obs.copy()
+        t.step()
+        stored = t.buffer.data[row:row + 2]
+        np.testing.assert_array_equal(stored[:, :n], obs)
+        np.testing.assert_array_equal(stored[:, n:n + PRIVILEGED_SIZE], before)
+    cols = t.buffer._cols['next_obs']
+    nxt = t.buffer.data[:t.buffer.size, cols][:, n:]
+    assert np.abs(nxt).max() > 0.0  # the estimator does err
+    assert np.isfinite(nxt).all()
+    t.close_logs()
+    # at an episode's end the next row holds the error there, not the restarted robot's
+    env = t.base_env
+    while True:
+        _, _, term, trunc, info = env.step(np.zeros((2, 3)))
+        if (term | trunc).any():
+            break
+    assert info['final_privileged'].shape == (len(info['done_idx']), PRIVILEGED_SIZE)
+    assert np.abs(info['final_privileged']).max() > 0.0
+    Trainer(s, tmp_path / 'q').run()
+    assert ActorPolicy(tmp_path / 'q' / 'actor.pt').obs_size == n
+    with pytest.raises(ValueError, match='needs a realistic plant'):
+        tiny(critic_extra=PRIVILEGED_SIZE)
+    with pytest.raises(ValueError, match='critic_extra must be 0 or 6'):
+        tiny(plant_family='plausible', critic_extra=3)

@@ -24,6 +24,9 @@ from .references import kinds, make_trajectory
 from .rewards import REWARDS, TrackingReward, out_of_bounds, paper_r1, paper_r2, tracking_reward
 from .trajectories import PlanarTrajectory, RefSample, _finite, _pair
 
+#: columns of `TrackingVecEnv.privileged`
+PRIVILEGED_SIZE = 6
+
 OBSERVATIONS = ('error', 'paper')
 #: where an episode starts: at the origin (the paper) or on the reference's first pose.
 STARTS = ('origin', 'reference')
@@ -415,6 +418,25 @@ class TrackingVecEnv:
         else:  # no noise: what was observed is the state itself
             self.seen_state = self.sim.state.reshape(self.num_envs, -1).copy()
 
+    def privileged(self) -> np.ndarray:
+        """``(N, PRIVILEGED_SIZE)``: what the estimator got wrong, for a critic that sees
+        more than the policy (`omni_ddpg_agent.learning.config.AgentConfig.critic_extra`):
+        the true pose minus the estimated one in the estimate's robot frame (cm, and the
+        heading in 0.01 rad) and the true velocity minus the estimated one (0.1 m/s, 0.1
+        rad/s). A realistic plant's only: elsewhere the policy sees the state itself."""
+        if self.robots is None:
+            raise ValueError('privileged: only a realistic plant has an estimator to be wrong')
+        truth = self.sim.state.reshape(self.num_envs, 6)
+        est = np.asarray(self.seen_state, dtype=np.float64).reshape(self.num_envs, 6)
+        d = truth - est
+        c, s = np.cos(est[:, 2]), np.sin(est[:, 2])
+        out = np.empty((self.num_envs, PRIVILEGED_SIZE), dtype=np.float32)
+        out[:, 0] = 100.0 * (c * d[:, 0] + s * d[:, 1])
+        out[:, 1] = 100.0 * (-s * d[:, 0] + c * d[:, 1])
+        out[:, 2] = 100.0 * wrap_angle(d[:, 2])
+        out[:, 3:6] = 10.0 * d[:, 3:6]
+        return out
+
     def reference(self) -> RefSample:
         if self.distribution is None:
             return self.trajectory.sample(self.sim.time)
@@ -472,6 +494,8 @@ class TrackingVecEnv:
             idx = np.flatnonzero(done)
             info['final_obs'] = obs[idx].copy()
             info['done_idx'] = idx
+            if self.robots is not None:  # the estimator's error at the episode's end
+                info['final_privileged'] = self.privileged()[idx]
             info['episode_return'] = self.episode_return[idx].copy()
             self._reset_robots(idx)
             if self.distribution is None and self.randomize is None:

@@ -55,6 +55,10 @@ class AgentConfig:
     """the actor's last layer starts at zero, so that the new actor outputs 0 everywhere. A
     residual actor (`TrainSettings.residual`) then starts as its base alone: its first
     evaluation, at step 0, is the base's, and exploration starts around the base."""
+    critic_extra: int = 0
+    """privileged columns the critic sees and the actor does not (asymmetric actor-critic,
+    Pinto et al. 2018): the replay buffer's observations are the actor's followed by these,
+    the critic takes all of them, the actor the first ``obs_size``. 0: none."""
     target_noise: float = 0.2
     """TD3 target policy smoothing: std of the noise on the target action, normalised action
     units."""
@@ -96,6 +100,8 @@ class AgentConfig:
             raise ValueError(f'tau must be in (0, 1], got {self.tau}')
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError(f'gamma must be in [0, 1], got {self.gamma}')
+        if self.critic_extra < 0:
+            raise ValueError(f'critic_extra must be >= 0, got {self.critic_extra}')
         if self.actor_warmup < 0:
             raise ValueError(f'actor_warmup must be >= 0, got {self.actor_warmup}')
         if self.policy_delay < 0:

@@ -110,8 +110,9 @@ def make_networks(obs_size: int, act_size: int, config: AgentConfig, seed: int) 
             last.weight.zero_()
             last.bias.zero_()
     n_critics = 2 if config.algo == 'td3' else 1
-    qfs = nn.ModuleList([QNetwork(obs_size, act_size, h) for _ in range(n_critics)])
-    qf_targets = nn.ModuleList([QNetwork(obs_size, act_size, h) for _ in range(n_critics)])
+    critic_in = obs_size + config.critic_extra  # the actor's observation and the privileged
+    qfs = nn.ModuleList([QNetwork(critic_in, act_size, h) for _ in range(n_critics)])
+    qf_targets = nn.ModuleList([QNetwork(critic_in, act_size, h) for _ in range(n_critics)])
     actor_target.load_state_dict(actor.state_dict())
     qf_targets.load_state_dict(qfs.state_dict())
     return Networks(actor, actor_target, qfs, qf_targets)
@@ -414,7 +415,9 @@ class Agent:
         self._qfs_t = [self.critic_target_params.layers(k * n, n) for k in range(n_critics)]
         self._targets = [self.actor_target_params.flat, self.critic_target_params.flat]
         self._sources = [self.actor_params.flat, self.critic_params.flat]
-        self._act_cols = slice(obs_size, obs_size + act_size)
+        self.obs_size = obs_size
+        critic_in = obs_size + config.critic_extra
+        self._act_cols = slice(critic_in, critic_in + act_size)
         self.generator = torch.Generator().manual_seed(seed + 1)
         self.updates = 0
         self.last_actor_loss = float('nan')
@@ -454,8 +457,12 @@ class Agent:
         the updates whose losses it checks or logs)."""
         c = self.config
         obs, actions, rewards, next_obs, dones = batch
+        # the actor's columns (the critic also sees the privileged ones after them)
+        na = self.obs_size
+        obs_a, next_obs_a = (obs, next_obs) if not c.critic_extra else (obs[:, :na],
+                                                                         next_obs[:, :na])
         # target: r + gamma (1 - done) min_k Q'_k(s', mu'(s') [+ clipped noise])
-        next_actions = _forward(self._actor_t, next_obs, tanh=True)[-1]
+        next_actions = _forward(self._actor_t, next_obs_a, tanh=True)[-1]
         if c.algo == 'td3':
             noise = torch.randn(next_actions.shape, generator=self.generator)
             noise.mul_(c.target_noise).clamp_(-c.target_noise_clip, c.target_noise_clip)
@@ -487,13 +494,13 @@ class Agent:
             # terms: one forward pass on the rows [s; s'; s~], one backward pass)
             n = len(obs)
             caps = [w for w in (c.caps_temporal, c.caps_spatial) if w > 0.0]
-            rows = [obs]
+            rows = [obs_a]
             if c.caps_temporal > 0.0:
-                rows.append(next_obs)
+                rows.append(next_obs_a)
             if c.caps_spatial > 0.0:
-                noise = torch.randn(obs.shape, generator=self.generator)
-                rows.append(noise.mul_(c.caps_sigma).add_(obs))
-            pi = _forward(self._actor, torch.cat(rows) if caps else obs, tanh=True)
+                noise = torch.randn(obs_a.shape, generator=self.generator)
+                rows.append(noise.mul_(c.caps_sigma).add_(obs_a))
+            pi = _forward(self._actor, torch.cat(rows) if caps else obs_a, tanh=True)
             mu = pi[-1][:n] if caps else pi[-1]
             q_acts = _forward(self._qfs[0], torch.cat([obs, mu], dim=1))
             if stats:

@@ -65,8 +65,9 @@ class ReferenceLearner:
         c = self.config
         obs, actions, rewards, next_obs, dones = batch
         rewards, dones = rewards.reshape(-1), dones.reshape(-1)
+        n = obs.shape[1] - c.critic_extra  # the actor's columns; the critic sees them all
         with torch.no_grad():
-            next_actions = self.actor_target(next_obs)
+            next_actions = self.actor_target(next_obs[:, :n])
             if c.algo == 'td3':
                 noise = torch.randn(next_actions.shape, generator=self.generator)
                 noise = (noise * c.target_noise).clamp(-c.target_noise_clip,
@@ -81,16 +82,16 @@ class ReferenceLearner:
         self._step(self.critic_optimizer, list(self.qfs.parameters()))
         self.updates += 1
         out = {'qf_loss': float(qf_loss.detach())}
-        if self.updates % c.resolved_policy_delay == 0:
-            mu = self.actor(obs)
+        if self.updates > c.actor_warmup and self.updates % c.resolved_policy_delay == 0:
+            mu = self.actor(obs[:, :n])
             actor_loss = -self.qfs[0](obs, mu).mean()
             # CAPS (Mysore et al. 2021): temporal and spatial smoothness of the policy
             if c.caps_temporal > 0.0:
                 actor_loss = actor_loss + c.caps_temporal * (
-                    (mu - self.actor(next_obs)) ** 2).sum(1).mean()
+                    (mu - self.actor(next_obs[:, :n])) ** 2).sum(1).mean()
             if c.caps_spatial > 0.0:
-                noise = torch.randn(obs.shape, generator=self.generator)
-                perturbed = obs + c.caps_sigma * noise
+                noise = torch.randn(obs[:, :n].shape, generator=self.generator)
+                perturbed = obs[:, :n] + c.caps_sigma * noise
                 actor_loss = actor_loss + c.caps_spatial * (
                     (mu - self.actor(perturbed)) ** 2).sum(1).mean()
             if c.action_penalty > 0.0:

@@ -41,7 +41,7 @@ from omni_sim.params import DRIVE_MODES
 from omni_sim.realistic.effects import read_plant_file
 from omni_sim.references import kinds
 from omni_sim.rewards import REWARDS, TrackingReward
-from omni_sim.tracking import OBSERVATIONS, TaskConfig
+from omni_sim.tracking import OBSERVATIONS, PRIVILEGED_SIZE, TaskConfig
 
 from ..actors.record import read_record
 from ..control.controllers import read_controller_file
@@ -260,6 +260,12 @@ class TrainSettings(AgentConfig):
              or (self.residual == 'pid' and self.residual_ki == 0),
              "residual_observe_integral observes the robot-frame integral of a 'pid' base "
              'with residual_ki 0'),
+            (self.critic_extra in (0, PRIVILEGED_SIZE),
+             f"critic_extra must be 0 or {PRIVILEGED_SIZE} (the estimator's error, "
+             'omni_sim.tracking.TrackingVecEnv.privileged)'),
+            (not self.critic_extra or bool(self.plant_family or self.plant_file),
+             'critic_extra (a privileged critic) needs a realistic plant (plant_family or '
+             'plant_file): elsewhere nothing is hidden from the actor'),
             (not self.residual_history
              or (self.residual != 'none' and self.observation == 'error'),
              "residual_history needs a residual base and the 'error' observation"),
@@ -338,7 +344,7 @@ class TrainSettings(AgentConfig):
                              ('lr_schedule', 'constant'), ('action_penalty', 0.0),
                              ('residual_observe_integral', False), ('residual_history', 0),
                              ('init_actor', ''), ('actor_warmup', 0),
-                             ('actor_zero_init', False)):
+                             ('actor_zero_init', False), ('critic_extra', 0)):
             if d[key] == default:
                 del d[key]
         if self.caps_temporal == 0.0 and self.caps_spatial == 0.0:

@@ -160,14 +160,16 @@ class Trainer:
             settings.residual_ki_body, settings.residual_observe_integral,
             base_gains(settings.residual_base_file) if settings.residual_base_file else None,
             settings.residual_history)
+        self.base_env = self.env  # the robots themselves (privileged() for the critic)
         self.env = wrap(self.env, self.residual)
         self.eval_tasks = eval_tasks(settings)
         self.eval_task = self.eval_tasks[0]
         self.agent = Agent(self.env.obs_size, 3, settings.agent_config(), seed=settings.seed)
         if settings.init_actor:
             self._start_from(settings.init_actor)
-        self.buffer = ReplayBuffer(settings.buffer_size,
-                                   self.env.obs_size, 3, seed=settings.seed + 2)
+        # the critic's privileged columns follow the actor's observation in the buffer
+        self.buffer = ReplayBuffer(settings.buffer_size, self.env.obs_size
+                                   + settings.critic_extra, 3, seed=settings.seed + 2)
         shape = (settings.envs, 3)
         if settings.noise == 'ou':
             self.noise = OrnsteinUhlenbeckNoise(shape, settings.noise_sigma, settings.noise_theta,
@@ -466,11 +468,18 @@ class Trainer:
     def step(self) -> None:
         """One vector step of the robots, its transitions stored, the updates owed."""
         action = self.explore(self.obs)
+        extra = self.s.critic_extra
+        seen = np.hstack([self.obs, self.base_env.privileged()]) if extra else self.obs
         next_obs, reward, term, trunc, info = self.env.step(action)
         real_next = next_obs.copy()
         if 'final_obs' in info:
             real_next[info['done_idx']] = info['final_obs']
-        self.record(self.obs, action, reward, real_next, term, term | trunc,
+        if extra:
+            priv = self.base_env.privileged()
+            if 'final_obs' in info:
+                priv[info['done_idx']] = info['final_privileged']
+            real_next = np.hstack([real_next, priv])
+        self.record(seen, action, reward, real_next, term, term | trunc,
                     info.get('episode_return', ()))
         self.obs = next_obs
         self.learn()
