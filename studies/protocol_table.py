@@ -47,6 +47,8 @@ CONTROLLERS: dict[str, tuple[str, bool, str]] = {
     'its base alone': (str(POLICIES / 'general_ddpg.pt'), True, 'baseline'),
     'computed-torque': (str(BASELINES / 'computed-torque.json'), False, 'baseline'),
 }
+#: the oracle's name (the floor the issue's bar is measured from)
+ORACLE = next(n for n, (_, _, kind) in CONTROLLERS.items() if kind == 'oracle')
 #: a learned controller's own base (the residual's classical controller alone)
 OWN_BASE = {'general tracker': 'its base alone', 'realistic tracker': 'pid'}
 
@@ -73,6 +75,11 @@ def _run(args: tuple[str, Path]) -> tuple[str, float]:
     return run_one(*args)
 
 
+def _bar(best_m: float, floor_m: float) -> float:
+    """The issue's median bar: the best baseline's median minus half its gap to the floor."""
+    return best_m - 0.5 * (best_m - floor_m)
+
+
 def collect(out: Path) -> dict[str, Any]:
     from omni_ddpg_agent.evaluation.protocol import verdict
 
@@ -92,14 +99,13 @@ def collect(out: Path) -> dict[str, Any]:
         if not deployable:
             continue
         best = min(deployable, key=lambda n: deployable[n]['median'])
-        oracle = next((n for n in have if CONTROLLERS[n][2] == 'oracle'), None)
+        oracle = ORACLE if ORACLE in have else None
         row: dict[str, Any] = {'best_baseline': best,
                                'best_median_m': deployable[best]['median'],
                                'best_p90_m': deployable[best]['p90']}
         if oracle:
             row['oracle_median_m'] = have[oracle]['median']
-            row['bar_median_m'] = deployable[best]['median'] - 0.5 * (
-                deployable[best]['median'] - have[oracle]['median'])
+            row['bar_median_m'] = _bar(deployable[best]['median'], have[oracle]['median'])
         # the oracle's halves can beat it (its fitted true model predicts worse than the
         # nominal one): the lowest non-deployable median is the floor actually measured
         floor = min((n for n in have if CONTROLLERS[n][2] in ('oracle', 'diagnostic')),
@@ -107,8 +113,7 @@ def collect(out: Path) -> dict[str, Any]:
         if floor:
             row['floor'] = floor
             row['floor_median_m'] = have[floor]['median']
-            row['bar_from_floor_m'] = deployable[best]['median'] - 0.5 * (
-                deployable[best]['median'] - have[floor]['median'])
+            row['bar_from_floor_m'] = _bar(deployable[best]['median'], have[floor]['median'])
         learned = {}
         for n, v in have.items():
             if CONTROLLERS[n][2] != 'learned':
@@ -153,8 +158,7 @@ def readme(result: dict[str, Any], records: dict[str, Any]) -> str:
         if 'oracle_median_m' in row:
             lines[-1] += (f", oracle {100 * row['oracle_median_m']:.2f} cm, bar "
                           f"{100 * row['bar_median_m']:.2f} cm")
-        if row.get('floor') and row['floor'] != next(
-                (n for n in CONTROLLERS if CONTROLLERS[n][2] == 'oracle'), None):
+        if row.get('floor') not in (None, ORACLE):
             lines[-1] += (f"; lowest non-deployable `{row['floor']}` "
                           f"{100 * row['floor_median_m']:.2f} cm, bar from it "
                           f"{100 * row['bar_from_floor_m']:.2f} cm")

@@ -310,7 +310,7 @@ class Residual:
                     'residual_observe_integral', 'residual_history'} & set(meta):
                 raise ValueError("residual 'none' with residual settings recorded "
                                  '(residual_scale, residual_base, residual_saturation, '
-                                 'residual_observe_integral)')
+                                 'residual_observe_integral, residual_history)')
             return cls('none')
         for key in ('residual_scale', 'residual_base'):
             if key not in meta:
@@ -420,7 +420,8 @@ class ResidualVecEnv:
         if 'done_idx' in info:
             idx = info['done_idx']
             if 'final_obs' in info:  # a finished episode's last observation: its memory
-                integral = integral_observation(self.base, self.env.num_envs)[idx]
+                integral = integral_observation(self.base, self.env.num_envs)[idx] \
+                    if self.residual.observe_integral else None
                 history = self.history.peek(idx) if self.history is not None else None
                 info['final_obs'] = self._observed(info['final_obs'], integral, history)
             mask = np.zeros(self.env.num_envs, dtype=bool)
