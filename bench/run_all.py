@@ -17,7 +17,7 @@ HERE = Path(__file__).resolve().parent
 TABLE_DOC = HERE.parent / 'docs' / 'benchmarks.md'
 BENCHMARKS = ('sim_throughput', 'ros_loop', 'fixed_rate', 'recorder_rate', 'update_throughput',
               'update_flops', 'denormals', 'memory', 'inference_latency', 'time_to_track',
-              'defaults_sweep', 'ros_fleet', 'sweep_overhead')
+              'defaults_sweep', 'ros_fleet', 'sweep_overhead', 'seed_group')
 BEGIN, END = '<!-- bench:begin -->', '<!-- bench:end -->'
 
 
@@ -42,6 +42,10 @@ def table() -> str:
     st = load('sim_throughput')
     if st:
         for key, f in st['figures'].items():
+            if key == 'mujoco_real_time_factor':
+                rows.append(f"| MuJoCo plant, one robot | x real time | {fmt(f['median'])} "
+                            f"| 1 (real time) | {f['median']:.0f}x | >= 1x |")
+                continue
             s = f['robot_steps_per_s']
             rows.append(f"| simulator, {key} | robot-steps/s, voltage drive | "
                         f"{fmt(s['voltage']['median'])} | {fmt(s['plain_numpy']['median'])} "
@@ -87,12 +91,30 @@ def table() -> str:
     uf = load('update_flops')
     if uf:
         for key, f in uf['figures'].items():
+            if 'seeds' in f:  # the batched learner: its rate in all, against the lone one
+                rows.append(f"| update FLOP rate, {f['seeds']} seeds batched, "
+                            f"{key.split('_')[0]} 128x128, batch 128 | GFLOP/s, all seeds "
+                            f"({f['seed_updates_per_s']:.0f} seed-updates/s) | "
+                            f"{f['achieved_gflop_per_s_all_seeds']:.1f} | "
+                            f"{uf['peak_gflop_per_s']:.0f} (peak), "
+                            f"{100 * f['lone_fraction_of_peak_same_repeats']:.0f} % lone in "
+                            f"the same repeats | "
+                            f"{100 * f['fraction_of_peak_all_seeds']:.0f} % of peak, "
+                            f"{f['seed_updates_vs_lone']:.2f}x lone per seed | >= 40 % |")
+                continue
             rows.append(f"| update FLOP rate, {key.replace('_', ' ')}, batch 128 | GFLOP/s "
                         f"({f['flops_per_update'] / 1e6:.0f} MFLOP per update) | "
                         f"{f['achieved_gflop_per_s']:.1f} | {uf['peak_gflop_per_s']:.0f} "
                         f"(one-core FP32 matmul peak), {f['mm_at_update_shape_gflop_per_s']:.0f} "
                         f"(matmul at the update's shapes) | "
                         f"{100 * f['fraction_of_peak']:.0f} % of peak | |")
+    sg = load('seed_group')
+    if sg:
+        w = sg['wall_s']
+        rows.append(f"| three seeds of the general recipe, {sg['steps_per_seed']:,} steps "
+                    f"each | s of wall time | {w['batched_1_thread']:.0f} (--seeds, one "
+                    f"process) | {w['side_by_side_processes']:.0f} (a process per seed) | "
+                    f"{sg['speedup_vs_side_by_side']['batched_1_thread']:.2f}x | |")
     dn = load('denormals')
     if dn:
         f = dn['figures']

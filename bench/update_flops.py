@@ -11,6 +11,11 @@ on one torch thread.
   one thread: what MKL reaches on this core when nothing but arithmetic matters. The same
   product at the update's own shapes (128 x 128 weights, batch 128) is reported beside it:
   small products cannot reach the peak, and that bound is the fair one for this update.
+* The batched learner (`omni_ddpg_agent.learning.ddpg.BatchedAgent`, ``omni-train
+  --seeds``): K seeds' updates as one, at 128-128 and batch 128, K = 3 (the shipped
+  ensembles' seeds) and 8. Its rate is given in all (K seeds' FLOPs per batched update)
+  and per seed, against the lone update timed in the same repeats (interleaved, so that a
+  change of the machine's speed hits both alike).
 
     python bench/update_flops.py [--quick]
 """
@@ -30,7 +35,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import summary, versions, write  # noqa: E402
 from update_throughput import ACT, BATCH, OBS, _config, _timed, fill  # noqa: E402
 
-from omni_ddpg_agent.learning.ddpg import Agent, ReplayBuffer  # noqa: E402
+from omni_ddpg_agent.learning.ddpg import (  # noqa: E402
+    Agent,
+    BatchedAgent,
+    ReplayBuffer,
+    stack_batches,
+)
+
+SEEDS = (3, 8)
+"""the batched learner's seed counts measured"""
 
 
 def mlp_flops(sizes: list[int]) -> int:
@@ -67,6 +80,71 @@ def counted_flops(algo: str, hidden: tuple[int, ...], updates: int = 4) -> float
         for b in batches:
             agent.update(b, stats=False)
     return counter.get_total_flops() / updates
+
+
+def counted_batched_flops(algo: str, hidden: tuple[int, ...], k: int,
+                          updates: int = 4) -> float:
+    """FLOPs per batched update of ``k`` seeds, as FlopCounterMode counts them."""
+    learner = BatchedAgent([Agent(OBS, ACT, _config(algo, hidden), seed=s) for s in range(k)])
+    buffers = _buffers(k)
+    learner.update(stack_batches([b.sample(BATCH) for b in buffers]), stats=False)
+    batches = [stack_batches([b.sample(BATCH) for b in buffers]) for _ in range(updates)]
+    with FlopCounterMode(display=False) as counter:
+        for b in batches:
+            learner.update(b, stats=False)
+    return counter.get_total_flops() / updates
+
+
+def _buffers(k: int) -> list[ReplayBuffer]:
+    out = []
+    for s in range(k):
+        buf = ReplayBuffer(20_000, OBS, ACT, seed=s)
+        fill(buf.add)
+        out.append(buf)
+    return out
+
+
+def timed_batched(learner: BatchedAgent, n: int) -> float:
+    """Batched updates per second of ``learner``, each on a minibatch of every seed's own
+    replay buffer (sampled and stacked inside the timing, as the lone rate samples its
+    minibatch)."""
+    buffers = _buffers(learner.seeds)
+    for _ in range(20):
+        learner.update(stack_batches([b.sample(BATCH) for b in buffers]))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        learner.update(stack_batches([b.sample(BATCH) for b in buffers]))
+    return n / (time.perf_counter() - t0)
+
+
+def batched_figures(algo: str, n: int, repeats: int, peak: float) -> dict[str, dict]:
+    """The lone update and the batched ones at 128-128, batch 128, timed in turn."""
+    hidden = (128, 128)
+    lone_flops = counted_flops(algo, hidden)
+    rates: dict[str, list[float]] = {'lone': [], **{f'k{k}': [] for k in SEEDS}}
+    for _ in range(repeats):
+        rates['lone'].append(_timed(Agent(OBS, ACT, _config(algo, hidden), seed=0), n))
+        for k in SEEDS:
+            learner = BatchedAgent([Agent(OBS, ACT, _config(algo, hidden), seed=s)
+                                    for s in range(k)])
+            rates[f'k{k}'].append(timed_batched(learner, max(10, n // k)))
+    lone = summary(rates['lone'])
+    out = {}
+    for k in SEEDS:
+        flops = counted_batched_flops(algo, hidden, k)
+        ups = summary(rates[f'k{k}'])
+        achieved = flops * ups['median']
+        out[f'{algo}_128x128_batched_{k}'] = {
+            'seeds': k, 'batched_updates_per_s': ups,
+            'seed_updates_per_s': k * ups['median'],
+            'lone_updates_per_s_same_repeats': lone,
+            'seed_updates_vs_lone': k * ups['median'] / lone['median'],
+            'flops_per_batched_update': flops, 'flops_per_seed_update': flops / k,
+            'lone_flops_per_update': lone_flops,
+            'achieved_gflop_per_s_all_seeds': achieved / 1e9,
+            'fraction_of_peak_all_seeds': achieved / peak,
+            'lone_fraction_of_peak_same_repeats': lone_flops * lone['median'] / peak}
+    return out
 
 
 def mm_rate(m: int, k: int, n: int, seconds: float) -> float:
@@ -107,6 +185,8 @@ def main() -> None:
                 'fraction_of_peak': achieved / peak,
                 'mm_at_update_shape_gflop_per_s': small / 1e9,
                 'fraction_of_mm_at_update_shape': achieved / small}
+    for algo in ('ddpg', 'td3'):
+        figures.update(batched_figures(algo, n, repeats, peak))
     write('update_flops', {
         'description': 'FLOP rate of the update against the one-core FP32 matmul peak, '
                        'batch 128, 1 torch thread, CPU',

@@ -47,6 +47,8 @@ def _libraries_own(name: str) -> bool:
     _case('time_to_track', ('figures', 'target'), '--task', 'random', '--budget', '1', '--jobs',
           '3', slow=True),
     _case('defaults_sweep', ('figures', 'variants'), slow=True),
+    _case('seed_group', ('wall_s', 'same_actors_as_alone'), '--steps', '6000',
+          slow=True),  # four trainings of three seeds: 80 s
     _case('sweep_overhead', ('figures', 'trials'), slow=True),  # Ray's start: 30 s
     _case('soak', ('missed_ticks', 'bag_complete'), '--minutes', '0.1', slow=True),
     _case('soak', ('missed_ticks', 'bag_complete'), slow=True),

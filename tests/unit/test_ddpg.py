@@ -21,6 +21,7 @@ from omni_ddpg_agent.cli.train import main as train_main
 from omni_ddpg_agent.learning import kernels
 from omni_ddpg_agent.learning.config import AgentConfig
 from omni_ddpg_agent.learning.ddpg import (
+    ALIGN,
     Agent,
     GaussianNoise,
     OrnsteinUhlenbeckNoise,
@@ -79,27 +80,30 @@ def test_soft_update_weight_decay_and_clipping():
     agent._soft_update()
     for t, s in zip(agent.actor_target.parameters(), source):
         torch.testing.assert_close(t, 0.1 * s)
-    # the modules' parameters are views of the flat tensors, weight decay on weights only
+    # the modules' parameters are views of the flat tensors, each at an aligned offset,
+    # weight decay on weights only, the gaps between them zero
     flat = agent.actor_params
     assert all(p.data_ptr() >= flat.flat.data_ptr() for p in agent.actor.parameters())
-    assert flat.flat.numel() == sum(p.numel() for p in agent.actor.parameters())
-    for p, (lo, hi) in zip(agent.actor.parameters(), _spans(agent.actor)):
-        assert torch.all(flat.decay[lo:hi] == (1e-3 if p.dim() == 2 else 0.0))
-    flat.grad.fill_(10.0)
+    assert flat.size == sum(p.numel() for p in agent.actor.parameters())
+    assert flat.flat.numel() % ALIGN == 0 and flat.flat.numel() > flat.size
+    used = torch.zeros(flat.flat.numel(), dtype=torch.bool)
+    for p in agent.actor.parameters():
+        lo = (p.data_ptr() - flat.flat.data_ptr()) // 4
+        assert lo % ALIGN == 0
+        used[lo:lo + p.numel()] = True
+        assert torch.all(flat.decay[lo:lo + p.numel()] == (1e-3 if p.dim() == 2 else 0.0))
+    assert torch.all(flat.flat[~used] == 0.0) and torch.all(flat.decay[~used] == 0.0)
+    torch.testing.assert_close(flat.pack(flat.flat),
+                               torch.cat([p.reshape(-1) for p in agent.actor.parameters()]))
+    for g in flat.grads:
+        g.fill_(10.0)
     agent._clip(flat)  # per tensor (MATLAB's l2norm)
     assert all(abs(float(g.norm()) - 0.5) < 1e-5 for g in flat.grads)
     agent.config.grad_clip_method = 'global-l2norm'
-    flat.grad.fill_(10.0)
+    for g in flat.grads:
+        g.fill_(10.0)
     agent._clip(flat)
     assert abs(float(flat.grad.norm()) - 0.5) < 1e-5
-
-
-def _spans(module):
-    out, lo = [], 0
-    for p in module.parameters():
-        out.append((lo, lo + p.numel()))
-        lo += p.numel()
-    return out
 
 
 @pytest.mark.parametrize('algo,clip,method,wd,caps', [

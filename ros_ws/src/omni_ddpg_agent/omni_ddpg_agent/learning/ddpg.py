@@ -30,6 +30,9 @@ Design choices, all settings in `AgentConfig`:
   fallback); the textbook autograd update of the same networks is
   `omni_ddpg_agent.learning.reference`, and the result equals it to float64 rounding (a test runs
   both). The trainer runs it single-threaded (fastest on 2 cores).
+* Seeds: `BatchedAgent` runs K seeds' learners as one, their networks stacked along a
+  leading axis (`StackedParams`) and the same update code on ``(K, B, n)`` tensors with
+  batched products; it equals the K lone learners bit for bit (`ALIGN`).
 """
 
 from __future__ import annotations
@@ -251,13 +254,28 @@ class GaussianNoise(OrnsteinUhlenbeckNoise):
         super().__init__(shape, sigma, theta=1.0, ts=1.0, seed=seed)
 
 
+#: every parameter starts at a multiple of this many floats (64 bytes) in its flat tensor,
+#: and the tensor's length is one too. MKL's products round a result by where it lies in
+#: memory (an output not 16-byte aligned is summed in another order) and the elementwise
+#: kernels take a scalar path for a tensor's last few values; aligned and padded, a
+#: parameter rounds the same wherever it sits (in a lone learner's tensor or in K seeds'
+#: stacked: `BatchedAgent` equals its lone learners bit for bit). The gaps stay zero.
+ALIGN = 16
+
+
+def _aligned(n: int) -> int:
+    return -(-n // ALIGN) * ALIGN
+
+
 class FlatParams:
     """The parameters of some modules moved into one flat float32 tensor, each module
-    parameter becoming a view of it, with a gradient tensor of the same layout.
+    parameter becoming a view of it (at an `ALIGN`-ed offset), with a gradient tensor of
+    the same layout.
 
     A module keeps working as before (``forward``, ``state_dict``, ``load_state_dict``
     write into the flat tensor), and whole-network operations (the optimiser step, the
-    soft target update) become one call on ``flat``.
+    soft target update) become one call on ``flat``. `pack` and `unpack` convert a tensor
+    of this layout to and from the parameters concatenated (the optimiser state's format).
 
     :param modules: the modules, in order; :param weight_decay: L2 factor on the weight
         matrices (the biases get none).
@@ -266,18 +284,22 @@ class FlatParams:
     def __init__(self, modules: list[nn.Module], weight_decay: float = 0.0) -> None:
         named = [(n, p) for m in modules for n, p in m.named_parameters()]
         self.params = [p for _, p in named]
-        self.flat = torch.cat([p.detach().reshape(-1) for p in self.params])
+        self._slices, offset = [], 0
+        for p in self.params:
+            self._slices.append(slice(offset, offset + p.numel()))
+            offset = _aligned(offset + p.numel())
+        self.size = sum(p.numel() for p in self.params)
+        self.flat = torch.zeros(offset)
         self.grad = torch.zeros_like(self.flat)
         self.decay = torch.zeros_like(self.flat) if weight_decay > 0.0 else None
-        self.grads, offset = [], 0
-        for name, p in named:
-            n = p.numel()
-            p.data = self.flat[offset:offset + n].view_as(p)
+        self.grads = []
+        for (name, p), sl in zip(named, self._slices, strict=True):
+            self.flat[sl] = p.detach().reshape(-1)
+            p.data = self.flat[sl].view_as(p)
             p.requires_grad_(False)
             if self.decay is not None and name.endswith('weight'):
-                self.decay[offset:offset + n] = weight_decay
-            self.grads.append(self.grad[offset:offset + n].view_as(p))
-            offset += n
+                self.decay[sl] = weight_decay
+            self.grads.append(self.grad[sl].view_as(p))
 
     def layers(self, first: int, count: int) -> list[tuple[torch.Tensor, ...]]:
         """(weight, bias, weight gradient, bias gradient) of ``count`` linear layers from
@@ -285,6 +307,21 @@ class FlatParams:
         p, g = self.params, self.grads
         return [(p[2 * i], p[2 * i + 1], g[2 * i], g[2 * i + 1])
                 for i in range(first, first + count)]
+
+    def pack(self, tensor: torch.Tensor) -> torch.Tensor:
+        """A tensor of ``flat``'s layout as the parameters' values concatenated."""
+        return torch.cat([tensor[sl] for sl in self._slices])
+
+    def unpack(self, tensor: torch.Tensor, values: torch.Tensor) -> None:
+        """Write `pack`'s format ``values`` into ``tensor`` (of ``flat``'s layout)."""
+        if values.shape != (self.size,):
+            raise RuntimeError(f'a state of size {tuple(values.shape)} does not fit '
+                               f'parameters of size {(self.size,)}')
+        offset = 0
+        for sl in self._slices:
+            n = sl.stop - sl.start
+            tensor[sl] = values[offset:offset + n]
+            offset += n
 
 
 class FlatAdam:
@@ -328,15 +365,14 @@ class FlatAdam:
         flat.addcdiv_(self.exp_avg, self._denom, value=-self.lr / (1.0 - b1 ** self.steps))
 
     def state_dict(self) -> dict:
-        return {'exp_avg': self.exp_avg.clone(), 'exp_avg_sq': self.exp_avg_sq.clone(),
+        """The moments of the parameters (`FlatParams.pack`: not the gaps between them) and
+        the step count."""
+        return {'exp_avg': self.p.pack(self.exp_avg), 'exp_avg_sq': self.p.pack(self.exp_avg_sq),
                 'steps': self.steps}
 
     def load_state_dict(self, state: dict) -> None:
-        if state['exp_avg'].shape != self.exp_avg.shape:
-            raise RuntimeError(f'optimizer state of size {tuple(state["exp_avg"].shape)} does '
-                               f'not fit parameters of size {tuple(self.exp_avg.shape)}')
-        self.exp_avg.copy_(state['exp_avg'])
-        self.exp_avg_sq.copy_(state['exp_avg_sq'])
+        self.p.unpack(self.exp_avg, state['exp_avg'])
+        self.p.unpack(self.exp_avg_sq, state['exp_avg_sq'])
         self.steps = int(state['steps'])
 
 
@@ -344,14 +380,26 @@ _relu_backward = kernels.relu_backward
 _tanh_backward = kernels.tanh_backward
 
 
+def _affine(b: torch.Tensor, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """``x w^T + b``: one matrix product, or one batched product over a leading seed axis
+    (x ``(K, B, in)``, w ``(K, out, in)``, b ``(K, 1, out)``), which rounds as the K lone
+    products do (checked at the learners' shapes; a one-output layer is K lone products)."""
+    if x.dim() == 2:
+        return torch.addmm(b, x, w.t())
+    if w.shape[1] == 1:  # a one-output layer: MKL's batched product rounds it otherwise
+        return torch.stack([torch.addmm(b[k], x[k], w[k].t()) for k in range(len(w))])
+    return torch.baddbmm(b, x, w.transpose(1, 2))
+
+
 def _forward(layers: list[tuple[torch.Tensor, ...]], x: torch.Tensor,
              tanh: bool = False) -> list[torch.Tensor]:
     """An MLP's forward pass (ReLU between layers, ``tanh`` on the output if asked); returns
-    the input and every layer's activated output, which the backward pass needs."""
+    the input and every layer's activated output, which the backward pass needs. With a
+    leading seed axis (`StackedParams.layers`) it runs K networks at once."""
     acts = [x]
     last = len(layers) - 1
     for i, (w, b, *_) in enumerate(layers):
-        x = torch.addmm(b, x, w.t())
+        x = _affine(b, x, w)
         if i < last:
             x.relu_()
         elif tanh:
@@ -368,78 +416,68 @@ def _backward(layers: list[tuple[torch.Tensor, ...]], acts: list[torch.Tensor],
     (if ``params``) and returns the gradient at the input columns ``input_cols`` (None if
     not asked)."""
     d = grad_out
+    stacked = d.dim() == 3
     for i in range(len(layers) - 1, -1, -1):
         w, _, gw, gb = layers[i]
         if params:
-            torch.mm(d.t(), acts[i], out=gw)
-            torch.sum(d, 0, out=gb)
+            if stacked:
+                torch.bmm(d.transpose(1, 2), acts[i], out=gw)
+                torch.sum(d, 1, keepdim=True, out=gb)
+            else:
+                torch.mm(d.t(), acts[i], out=gw)
+                torch.sum(d, 0, out=gb)
         if i > 0:
-            d = _relu_backward(d.mm(w), acts[i], 0.0)
+            d = _relu_backward(torch.matmul(d, w), acts[i], 0.0)
         elif input_cols is not None:
-            return d.mm(w[:, input_cols])
+            return torch.matmul(d, w[..., input_cols])
     return None
 
 
-class Agent:
-    """DDPG or TD3 learner on normalised actions.
+def _act(layers: list[tuple[torch.Tensor, ...]], obs: np.ndarray) -> np.ndarray:
+    """An actor's deterministic actions ``(N, act)`` for observations ``(N, obs)``."""
+    x = torch.as_tensor(obs, dtype=torch.float32)
+    out = _forward(layers, x.reshape(-1, x.shape[-1]), tanh=True)[-1]
+    return out.reshape(x.shape[:-1] + out.shape[-1:]).numpy()
 
-    The networks are ordinary modules (`Actor`, `QNetwork`) whose parameters live in
-    flat tensors (`FlatParams`), one for the actor and one for the critic(s), each with
-    its target copy. `update` runs the forward and backward passes written out for these
-    MLPs (no autograd graph), `FlatAdam` steps each flat tensor at once and the soft
-    target update is one ``lerp`` per flat tensor: the same mathematics as the textbook
-    autograd update (the tests compare the two), in a fraction of the tensor calls.
 
-    :param obs_size: observation length. :param act_size: action length.
-    :param config: the settings. :param seed: seeds the networks' initialisation.
-    """
+class _Learner:
+    """The update both learners run: `Agent` on one seed's networks (tensors ``(B, n)``),
+    `BatchedAgent` on K seeds' stacked along a leading axis (``(K, B, n)``). A subclass
+    sets the layer lists, the flat parameters and optimisers, ``config``, ``obs_size``,
+    ``_act_cols`` and ``updates``, and says how noise is drawn (`_randn`), gradients
+    clipped (`_clip`) and a statistic read (`_stat`)."""
 
-    def __init__(self, obs_size: int, act_size: int, config: AgentConfig,
-                 seed: int = 0) -> None:
-        self.config = config
-        h = config.hidden
-        self.actor, self.actor_target, self.qfs, self.qf_targets = make_networks(
-            obs_size, act_size, config, seed)
-        n_critics = len(self.qfs)
-        wd = config.weight_decay
-        self.actor_params = FlatParams([self.actor], wd)
-        self.critic_params = FlatParams(list(self.qfs), wd)
-        self.actor_target_params = FlatParams([self.actor_target])
-        self.critic_target_params = FlatParams(list(self.qf_targets))
-        self.actor_optimizer = FlatAdam(self.actor_params, config.actor_lr)
-        self.critic_optimizer = FlatAdam(self.critic_params, config.critic_lr)
-        n = len(h) + 1
+    config: AgentConfig
+    obs_size: int
+    updates: int
+    last_actor_loss: float | np.ndarray
+
+    def _wire(self, n: int, n_critics: int) -> None:
+        """The layer lists the update runs on (``n`` linear layers a network) and the flat
+        tensors of the soft update, from the flat parameters."""
         self._actor = self.actor_params.layers(0, n)
         self._actor_t = self.actor_target_params.layers(0, n)
         self._qfs = [self.critic_params.layers(k * n, n) for k in range(n_critics)]
         self._qfs_t = [self.critic_target_params.layers(k * n, n) for k in range(n_critics)]
         self._targets = [self.actor_target_params.flat, self.critic_target_params.flat]
         self._sources = [self.actor_params.flat, self.critic_params.flat]
-        self.obs_size = obs_size
-        critic_in = obs_size + config.critic_extra
-        self._act_cols = slice(critic_in, critic_in + act_size)
-        self.generator = torch.Generator().manual_seed(seed + 1)
-        self.updates = 0
-        self.last_actor_loss = float('nan')
 
-    @torch.no_grad()
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        """Deterministic actions ``(N, act)`` for observations ``(N, obs)``."""
-        x = torch.as_tensor(obs, dtype=torch.float32)
-        out = _forward(self._actor, x.reshape(-1, x.shape[-1]), tanh=True)[-1]
-        return out.reshape(x.shape[:-1] + out.shape[-1:]).numpy()
+    def _randn(self, shape: torch.Size) -> torch.Tensor:
+        raise NotImplementedError
 
     def _clip(self, params: FlatParams) -> None:
+        raise NotImplementedError
+
+    def _stat(self, t: torch.Tensor) -> float | np.ndarray:
+        raise NotImplementedError
+
+    def _clip_scales(self, norms: list[torch.Tensor]) -> list[torch.Tensor] | torch.Tensor:
+        """Per tensor: each gradient's scale; global: one scale (per seed)."""
         c = self.config
-        if c.grad_clip <= 0.0 or c.grad_clip_method == 'none':
-            return
-        norms = kernels.foreach_norm(params.grads)
         if c.grad_clip_method == 'global-l2norm':
-            total = torch.linalg.vector_norm(torch.stack(norms))
-            params.grad.mul_((c.grad_clip / (total + 1e-6)).clamp_(max=1.0))
-        else:  # per tensor, as torch.nn.utils.clip_grad_norm_ on each tensor alone
-            scale = [(c.grad_clip / (n + 1e-6)).clamp_(max=1.0) for n in norms]
-            kernels.foreach_mul_(params.grads, scale)
+            total = torch.linalg.vector_norm(torch.stack(norms), dim=0)
+            return (c.grad_clip / (total + 1e-6)).clamp_(max=1.0)
+        return [(c.grad_clip / (n + 1e-6)).clamp_(max=1.0) for n in norms]
 
     @torch.no_grad()
     def update(self, batch: Batch, stats: bool = True) -> dict[str, float]:
@@ -459,31 +497,33 @@ class Agent:
         obs, actions, rewards, next_obs, dones = batch
         # the actor's columns (the critic also sees the privileged ones after them)
         na = self.obs_size
-        obs_a, next_obs_a = (obs, next_obs) if not c.critic_extra else (obs[:, :na],
-                                                                         next_obs[:, :na])
+        obs_a, next_obs_a = (obs, next_obs) if not c.critic_extra else (obs[..., :na],
+                                                                         next_obs[..., :na])
         # target: r + gamma (1 - done) min_k Q'_k(s', mu'(s') [+ clipped noise])
         next_actions = _forward(self._actor_t, next_obs_a, tanh=True)[-1]
         if c.algo == 'td3':
-            noise = torch.randn(next_actions.shape, generator=self.generator)
+            noise = self._randn(next_actions.shape)
             noise.mul_(c.target_noise).clamp_(-c.target_noise_clip, c.target_noise_clip)
             next_actions = next_actions.add_(noise).clamp_(-1.0, 1.0)
-        next_x = torch.cat([next_obs, next_actions], dim=1)
+        next_x = torch.cat([next_obs, next_actions], dim=-1)
         target_q = _forward(self._qfs_t[0], next_x)[-1]
         for layers in self._qfs_t[1:]:
             target_q = torch.minimum(target_q, _forward(layers, next_x)[-1])
         not_done = torch.rsub(dones, 1.0).mul_(c.gamma)
-        next_q_value = torch.addcmul(rewards, not_done, target_q.view(-1)).view(-1, 1)
+        next_q_value = torch.addcmul(rewards, not_done, target_q[..., 0]).unsqueeze(-1)
         # critic(s): mean squared TD error, summed over the critics
-        x = torch.cat([obs, actions], dim=1)
-        scale = 2.0 / len(obs)
-        qf_loss = qf1_values = math.nan
+        x = torch.cat([obs, actions], dim=-1)
+        n = obs.shape[-2]
+        scale = 2.0 / n
+        qf_loss: float | np.ndarray = math.nan
+        qf1_values: float | np.ndarray = math.nan
         for k, layers in enumerate(self._qfs):
             acts = _forward(layers, x)
             if stats and k == 0:
-                qf1_values, qf_loss = float(acts[-1].mean()), 0.0
+                qf1_values, qf_loss = self._stat(acts[-1].mean((-2, -1))), 0.0
             diff = acts[-1].sub_(next_q_value)
             if stats:
-                qf_loss += float(torch.dot(diff.view(-1), diff.view(-1))) / len(obs)
+                qf_loss = qf_loss + self._stat(diff.square().sum((-2, -1))) / n
             _backward(layers, acts, diff.mul_(scale))
         self._clip(self.critic_params)
         self.critic_optimizer.step()
@@ -492,38 +532,37 @@ class Agent:
         if self.updates > c.actor_warmup and self.updates % c.resolved_policy_delay == 0:
             # actor: maximise Q_1(s, mu(s)) with the critic just updated (and the CAPS
             # terms: one forward pass on the rows [s; s'; s~], one backward pass)
-            n = len(obs)
             caps = [w for w in (c.caps_temporal, c.caps_spatial) if w > 0.0]
             rows = [obs_a]
             if c.caps_temporal > 0.0:
                 rows.append(next_obs_a)
             if c.caps_spatial > 0.0:
-                noise = torch.randn(obs_a.shape, generator=self.generator)
+                noise = self._randn(obs_a.shape)
                 rows.append(noise.mul_(c.caps_sigma).add_(obs_a))
-            pi = _forward(self._actor, torch.cat(rows) if caps else obs_a, tanh=True)
-            mu = pi[-1][:n] if caps else pi[-1]
-            q_acts = _forward(self._qfs[0], torch.cat([obs, mu], dim=1))
+            pi = _forward(self._actor, torch.cat(rows, dim=-2) if caps else obs_a, tanh=True)
+            mu = pi[-1][..., :n, :] if caps else pi[-1]
+            q_acts = _forward(self._qfs[0], torch.cat([obs, mu], dim=-1))
             if stats:
-                self.last_actor_loss = -float(q_acts[-1].mean())
+                self.last_actor_loss = -self._stat(q_acts[-1].mean((-2, -1)))
             grad_q = torch.full_like(q_acts[-1], -1.0 / n)
             grad_a = _backward(self._qfs[0], q_acts, grad_q, params=False,
                                input_cols=self._act_cols)
             if c.action_penalty > 0.0:  # d/d mu of w mean ||mu||^2 is 2 w mu / n
                 if stats:
-                    self.last_actor_loss += c.action_penalty * float(
-                        torch.dot(mu.reshape(-1), mu.reshape(-1))) / n
+                    self.last_actor_loss = self.last_actor_loss + c.action_penalty * self._stat(
+                        mu.square().sum((-2, -1))) / n
                 grad_a = torch.add(grad_a, mu, alpha=2.0 * c.action_penalty / n)
             if caps:  # d/d mu of w mean ||mu - mu_k||^2 is 2 w (mu - mu_k) / n, -that for mu_k
                 grad_pi = torch.empty_like(pi[-1])
-                grad_pi[:n] = grad_a
+                grad_pi[..., :n, :] = grad_a
                 for k, w in enumerate(caps, start=1):
-                    diff = torch.sub(mu, pi[-1][k * n:(k + 1) * n])
+                    diff = torch.sub(mu, pi[-1][..., k * n:(k + 1) * n, :])
                     if stats:
-                        self.last_actor_loss += w * float(torch.dot(diff.view(-1),
-                                                                    diff.view(-1))) / n
+                        self.last_actor_loss = self.last_actor_loss + w * self._stat(
+                            diff.square().sum((-2, -1))) / n
                     diff.mul_(2.0 * w / n)
-                    grad_pi[:n] += diff
-                    torch.neg(diff, out=grad_pi[k * n:(k + 1) * n])
+                    grad_pi[..., :n, :] += diff
+                    torch.neg(diff, out=grad_pi[..., k * n:(k + 1) * n, :])
                 grad_a = grad_pi
             _backward(self._actor, pi, _tanh_backward(grad_a, pi[-1]))
             self._clip(self.actor_params)
@@ -535,6 +574,66 @@ class Agent:
     @torch.no_grad()
     def _soft_update(self) -> None:
         kernels.foreach_lerp_(self._targets, self._sources, self.config.tau)
+
+
+class Agent(_Learner):
+    """DDPG or TD3 learner on normalised actions.
+
+    The networks are ordinary modules (`Actor`, `QNetwork`) whose parameters live in
+    flat tensors (`FlatParams`), one for the actor and one for the critic(s), each with
+    its target copy. `update` runs the forward and backward passes written out for these
+    MLPs (no autograd graph), `FlatAdam` steps each flat tensor at once and the soft
+    target update is one ``lerp`` per flat tensor: the same mathematics as the textbook
+    autograd update (the tests compare the two), in a fraction of the tensor calls.
+
+    :param obs_size: observation length. :param act_size: action length.
+    :param config: the settings. :param seed: seeds the networks' initialisation.
+    """
+
+    def __init__(self, obs_size: int, act_size: int, config: AgentConfig,
+                 seed: int = 0) -> None:
+        self.config = config
+        self.seed = seed
+        h = config.hidden
+        self.actor, self.actor_target, self.qfs, self.qf_targets = make_networks(
+            obs_size, act_size, config, seed)
+        n_critics = len(self.qfs)
+        wd = config.weight_decay
+        self.actor_params = FlatParams([self.actor], wd)
+        self.critic_params = FlatParams(list(self.qfs), wd)
+        self.actor_target_params = FlatParams([self.actor_target])
+        self.critic_target_params = FlatParams(list(self.qf_targets))
+        self.actor_optimizer = FlatAdam(self.actor_params, config.actor_lr)
+        self.critic_optimizer = FlatAdam(self.critic_params, config.critic_lr)
+        n = len(h) + 1
+        self._wire(n, n_critics)
+        self.obs_size, self.act_size = obs_size, act_size
+        critic_in = obs_size + config.critic_extra
+        self._act_cols = slice(critic_in, critic_in + act_size)
+        self.generator = torch.Generator().manual_seed(seed + 1)
+        self.updates = 0
+        self.last_actor_loss = float('nan')
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic actions ``(N, act)`` for observations ``(N, obs)``."""
+        return _act(self._actor, obs)
+
+    def _randn(self, shape: torch.Size) -> torch.Tensor:
+        return torch.randn(shape, generator=self.generator)
+
+    def _stat(self, t: torch.Tensor) -> float:
+        return float(t)
+
+    def _clip(self, params: FlatParams) -> None:
+        c = self.config
+        if c.grad_clip <= 0.0 or c.grad_clip_method == 'none':
+            return
+        scales = self._clip_scales(kernels.foreach_norm(params.grads))
+        if isinstance(scales, torch.Tensor):
+            params.grad.mul_(scales)
+        else:  # per tensor, as torch.nn.utils.clip_grad_norm_ on each tensor alone
+            kernels.foreach_mul_(params.grads, scales)
 
     def state_dict(self) -> dict:
         return {'actor': self.actor.state_dict(), 'actor_target': self.actor_target.state_dict(),
@@ -552,3 +651,250 @@ class Agent:
         self.critic_optimizer.load_state_dict(state['critic_optimizer'])
         self.generator.set_state(state['generator'])
         self.updates = int(state['updates'])
+
+
+class StackedParams:
+    """K seeds' copies of the same networks in one flat float32 tensor: each parameter a
+    block of K slots (seed-major, each slot `ALIGN`-ed), with a gradient tensor of the same
+    layout: the batched twin of `FlatParams`.
+
+    Every seed's module keeps working (its parameters become views of its slots), so a
+    seed's actor exports and loads as a lone learner's does; the optimiser and the soft
+    target update stay one call each on ``flat``, now for all K seeds, and `layers` gives
+    the blocks as ``(K, out, in)`` weights and ``(K, 1, out)`` biases (strided views, the
+    slot size apart) for batched matrix products.
+
+    :param seeds_modules: per seed, its modules in order (the same architecture for all).
+    :param weight_decay: L2 factor on the weight matrices (the biases get none).
+    """
+
+    def __init__(self, seeds_modules: list[list[nn.Module]], weight_decay: float = 0.0) -> None:
+        per_seed = [[(n, p) for m in modules for n, p in m.named_parameters()]
+                    for modules in seeds_modules]
+        self.k = k = len(per_seed)
+        names = [n for n, _ in per_seed[0]]
+        self.shapes = [p.shape for _, p in per_seed[0]]
+        self._starts, offset = [], 0
+        for shape in self.shapes:
+            self._starts.append((offset, _aligned(shape.numel())))
+            offset += k * _aligned(shape.numel())
+        self.size = k * sum(shape.numel() for shape in self.shapes)
+        self.flat = torch.zeros(offset)
+        self.grad = torch.zeros_like(self.flat)
+        self.decay = torch.zeros_like(self.flat) if weight_decay > 0.0 else None
+        self.blocks, self.grads = [], []
+        for j, (name, shape) in enumerate(zip(names, self.shapes, strict=True)):
+            for s, seed in enumerate(per_seed):
+                p, sl = seed[j][1], self._slot(j, s)
+                self.flat[sl] = p.detach().reshape(-1)
+                p.data = self.flat[sl].view(shape)
+                p.requires_grad_(False)
+                if self.decay is not None and name.endswith('weight'):
+                    self.decay[sl] = weight_decay
+            self.blocks.append(self._block(self.flat, j))
+            self.grads.append(self._block(self.grad, j))
+
+    def _slot(self, j: int, seed: int) -> slice:
+        start, stride = self._starts[j]
+        return slice(start + seed * stride, start + seed * stride + self.shapes[j].numel())
+
+    def _block(self, tensor: torch.Tensor, j: int) -> torch.Tensor:
+        """Parameter ``j`` of every seed, ``(K, *shape)``, a view of ``tensor``."""
+        start, stride = self._starts[j]
+        shape = self.shapes[j]
+        inner = torch.empty(shape).stride()
+        return tensor.as_strided((self.k, *shape), (stride, *inner), tensor.storage_offset()
+                                 + start)
+
+    def layers(self, first: int, count: int) -> list[tuple[torch.Tensor, ...]]:
+        """(weight, bias, weight gradient, bias gradient) of ``count`` linear layers from
+        parameter pair ``first`` on, every seed at once: ``(K, out, in)`` and ``(K, 1, out)``."""
+        b, g = self.blocks, self.grads
+        return [(b[2 * i], b[2 * i + 1].unsqueeze(1), g[2 * i], g[2 * i + 1].unsqueeze(1))
+                for i in range(first, first + count)]
+
+    def seed_layers(self, seed: int, first: int, count: int) -> list[tuple[torch.Tensor, ...]]:
+        """Seed ``seed``'s (weight, bias) of those layers, as `FlatParams.layers` gives them."""
+        b = self.blocks
+        return [(b[2 * i][seed], b[2 * i + 1][seed]) for i in range(first, first + count)]
+
+    def gather(self, tensor: torch.Tensor, seed: int) -> torch.Tensor:
+        """Seed ``seed``'s part of a tensor of ``flat``'s layout (its optimiser state, say)
+        in `FlatParams.pack`'s format: what a lone learner saves."""
+        return torch.cat([tensor[self._slot(j, seed)] for j in range(len(self.shapes))])
+
+    def scatter(self, tensor: torch.Tensor, seed: int, values: torch.Tensor) -> None:
+        """Write `FlatParams.pack`-format ``values`` into seed ``seed``'s part of ``tensor``."""
+        offset = 0
+        for j, shape in enumerate(self.shapes):
+            n = shape.numel()
+            tensor[self._slot(j, seed)] = values[offset:offset + n]
+            offset += n
+
+    def pack(self, tensor: torch.Tensor) -> torch.Tensor:
+        """Every seed's `gather`, one after another."""
+        return torch.cat([self.gather(tensor, s) for s in range(self.k)])
+
+    def unpack(self, tensor: torch.Tensor, values: torch.Tensor) -> None:
+        n = self.size // self.k
+        for s in range(self.k):
+            self.scatter(tensor, s, values[s * n:(s + 1) * n])
+
+
+class BatchedAgent(_Learner):
+    """K seeds' DDPG or TD3 learners as one (``omni-train --seeds``): their actors,
+    critics, targets and optimiser states stacked along a leading seed axis
+    (`StackedParams`), one update step training all K with batched matrix products.
+
+    Every seed keeps its own generator, and each takes a minibatch of its own
+    (``(K, B, ...)``), so that seed k's run is the run its `Agent` would have alone: the
+    elementwise steps (Adam, the soft update, clipping's scales) are the same arithmetic,
+    and the batched products round as the lone ones do or within float32 rounding (the
+    tests state the tolerance). `seed_view` gives each seed the interface of a lone
+    `Agent` for its trainer (acting, exporting, checkpoints in the lone format).
+
+    :param agents: the lone learners to stack (same sizes and settings; their current
+        weights, optimiser states, generators and update counts are taken over, and their
+        modules' parameters become views of the stacked ones).
+    """
+
+    def __init__(self, agents: list[Agent]) -> None:
+        if not agents:
+            raise ValueError('a batched learner needs at least one seed')
+        first = agents[0]
+        for a in agents[1:]:
+            if a.config != first.config or (a.obs_size, a.act_size) != (first.obs_size,
+                                                                         first.act_size):
+                raise ValueError('the seeds of a batched learner must share their settings '
+                                 'and sizes')
+        if len({a.updates for a in agents}) != 1:
+            raise ValueError('the seeds of a batched learner must stand at the same update '
+                             f'(they are at {[a.updates for a in agents]})')
+        self.agents = agents
+        self.config, self.obs_size, self.act_size = first.config, first.obs_size, first.act_size
+        self._act_cols = first._act_cols
+        self.updates = first.updates
+        n_critics, n = len(first.qfs), len(first.config.hidden) + 1
+        wd = self.config.weight_decay
+        self.actor_params = StackedParams([[a.actor] for a in agents], wd)
+        self.critic_params = StackedParams([list(a.qfs) for a in agents], wd)
+        self.actor_target_params = StackedParams([[a.actor_target] for a in agents])
+        self.critic_target_params = StackedParams([list(a.qf_targets) for a in agents])
+        self.actor_optimizer = FlatAdam(self.actor_params, self.config.actor_lr)
+        self.critic_optimizer = FlatAdam(self.critic_params, self.config.critic_lr)
+        for opt, params, name in ((self.actor_optimizer, self.actor_params, 'actor_optimizer'),
+                                  (self.critic_optimizer, self.critic_params,
+                                   'critic_optimizer')):
+            opt.steps = getattr(first, name).steps
+            if any(getattr(a, name).steps != opt.steps for a in agents):
+                raise ValueError('the seeds of a batched learner must stand at the same '
+                                 'optimiser step')
+            for k, a in enumerate(agents):
+                lone = getattr(a, name)
+                state = lone.state_dict()
+                params.scatter(opt.exp_avg, k, state['exp_avg'])
+                params.scatter(opt.exp_avg_sq, k, state['exp_avg_sq'])
+            opt.lr = getattr(first, name).lr
+        self._wire(n, n_critics)
+        self.generators = [a.generator for a in agents]
+        self.last_actor_loss = np.full(len(agents), np.nan)
+
+    @property
+    def seeds(self) -> int:
+        return len(self.agents)
+
+    def _randn(self, shape: torch.Size) -> torch.Tensor:
+        return torch.stack([torch.randn(shape[1:], generator=g) for g in self.generators])
+
+    def _stat(self, t: torch.Tensor) -> np.ndarray:
+        return t.numpy().astype(np.float64)
+
+    def _clip(self, params: FlatParams) -> None:
+        c = self.config
+        if c.grad_clip <= 0.0 or c.grad_clip_method == 'none':
+            return
+        k = self.seeds  # each seed's tensors' norms as a lone learner takes them
+        each = kernels.foreach_norm([g[s] for g in params.grads for s in range(k)])
+        norms = [torch.stack(each[i:i + k]) for i in range(0, len(each), k)]
+        scales = self._clip_scales(norms)
+        for i, g in enumerate(params.grads):
+            s = scales if isinstance(scales, torch.Tensor) else scales[i]
+            g.mul_(s.view(-1, *[1] * (g.dim() - 1)))
+
+    def updates_per_seed(self, batch: Batch, stats: bool = True) -> list[dict[str, float]]:
+        """`update` on a ``(K, B, ...)`` batch, its statistics split per seed."""
+        out = self.update(batch, stats)
+        return [{k: float(np.broadcast_to(v, (self.seeds,))[i]) for k, v in out.items()}
+                for i in range(self.seeds)]
+
+    def seed_view(self, k: int) -> SeedAgent:
+        return SeedAgent(self, k)
+
+    def split(self) -> list[Agent]:
+        """The seeds as lone learners again, each as it stands now (a fresh `Agent` loaded
+        with its seed's state): how a seed leaves the batch."""
+        out = []
+        for k, a in enumerate(self.agents):
+            lone = Agent(self.obs_size, self.act_size, self.config, seed=a.seed)
+            lone.load_state_dict(self.seed_view(k).state_dict())
+            out.append(lone)
+        return out
+
+
+class SeedAgent:
+    """Seed ``k`` of a `BatchedAgent` with a lone `Agent`'s interface (its trainer acts,
+    exports and checkpoints through it; the update is the batch's): ``act``, the modules,
+    ``config``, ``updates``, the optimisers (shared: their learning rate is every seed's)
+    and ``state_dict`` in the lone learner's format, so that a seed's checkpoint resumes
+    alone or batched."""
+
+    def __init__(self, batch: BatchedAgent, k: int) -> None:
+        self.batch, self.k = batch, k
+        lone = batch.agents[k]
+        self.actor, self.actor_target = lone.actor, lone.actor_target
+        self.qfs, self.qf_targets = lone.qfs, lone.qf_targets
+        self.config, self.obs_size, self.seed = batch.config, batch.obs_size, lone.seed
+        self._actor = batch.actor_params.seed_layers(k, 0, len(batch.config.hidden) + 1)
+
+    @property
+    def updates(self) -> int:
+        return self.batch.updates
+
+    @property
+    def actor_optimizer(self) -> FlatAdam:
+        return self.batch.actor_optimizer
+
+    @property
+    def critic_optimizer(self) -> FlatAdam:
+        return self.batch.critic_optimizer
+
+    @property
+    def last_actor_loss(self) -> float:
+        return float(self.batch.last_actor_loss[self.k])
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return _act(self._actor, obs)
+
+    def _optimizer_state(self, opt: FlatAdam, params: StackedParams) -> dict:
+        return {'exp_avg': params.gather(opt.exp_avg, self.k),
+                'exp_avg_sq': params.gather(opt.exp_avg_sq, self.k), 'steps': opt.steps}
+
+    def state_dict(self) -> dict:
+        """This seed's state in `Agent.state_dict`'s format (copies, not views)."""
+        b = self.batch
+
+        def copied(module: nn.Module) -> dict:
+            return {name: t.clone() for name, t in module.state_dict().items()}
+
+        return {'actor': copied(self.actor), 'actor_target': copied(self.actor_target),
+                'qfs': copied(self.qfs), 'qf_targets': copied(self.qf_targets),
+                'actor_optimizer': self._optimizer_state(b.actor_optimizer, b.actor_params),
+                'critic_optimizer': self._optimizer_state(b.critic_optimizer,
+                                                          b.critic_params),
+                'generator': b.generators[self.k].get_state(), 'updates': b.updates}
+
+
+def stack_batches(batches: list[Batch]) -> Batch:
+    """K seeds' minibatches as one ``(K, B, ...)`` batch for `BatchedAgent.update`."""
+    return Batch(*(torch.stack(parts) for parts in zip(*batches, strict=True)))

@@ -432,8 +432,12 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
             group.add_argument(flag, type=int, nargs='+', **kw)
         else:
             group.add_argument(flag, type=type(default), **kw)
-    run.add_argument('--resume', metavar='DIR', default=None,
-                     help='continue the run in DIR from its checkpoint')
+    run.add_argument('--seeds', metavar='SEED', type=int, nargs='+', default=None,
+                     help='train these seeds of the recipe in one process, as one batched '
+                          'learner (each seed as it would be alone; run folders OUT-sSEED)')
+    run.add_argument('--resume', metavar='DIR', nargs='+', default=None,
+                     help='continue the run in DIR from its checkpoint (several: the seeds '
+                          'of a --seeds run, as one batched learner again)')
     return ap
 
 
@@ -488,6 +492,8 @@ def settings_from_flags(flags: str, prog: str = 'omni-train') -> TrainSettings:
     if args.resume is not None:
         raise ValueError(f'{prog}: --resume is not one of these flags (a resume is its own '
                          'setting)')
+    if args.seeds is not None:
+        raise ValueError(f'{prog}: --seeds is not one of these flags (one seed: --seed)')
     return settings_from_args(args)
 
 

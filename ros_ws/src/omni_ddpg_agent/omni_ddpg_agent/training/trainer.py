@@ -355,9 +355,11 @@ class Trainer:
 
     # --- the pieces of the loop (also driven by the OnlineLearner, the benchmarks) ----------
 
-    def open_logs(self) -> None:
-        """Open the scalar logs and the progress bar (`RunLog`); `close_logs` closes them."""
-        self._log = RunLog(self.out, self.s.progress, self.s.steps, self.global_step)
+    def open_logs(self, progress: bool | None = None) -> None:
+        """Open the scalar logs and the progress bar (`RunLog`; ``progress`` None: as the
+        settings say); `close_logs` closes them."""
+        self._log = RunLog(self.out, self.s.progress if progress is None else progress,
+                           self.s.steps, self.global_step)
 
     def close_logs(self) -> None:
         if self._log is not None:
@@ -391,21 +393,32 @@ class Trainer:
         if self._log is not None:
             self._log.advance(len(obs))
 
-    def learn(self) -> None:
-        """The gradient updates owed for the steps so far; stops on a non-finite loss."""
+    def owed_updates(self) -> int:
+        """Count the gradient updates owed for the steps so far (and set the learning
+        rates of a linear schedule for this step): how many `learn` runs now."""
         if self.global_step < self.s.learning_starts:
-            return
+            return 0
         self.update_debt += self.s.updates_per_step * self.s.envs
         if self.s.lr_schedule == 'linear':  # from the step count alone: a resume continues it
             left = max(0.0, 1.0 - self.global_step / self.s.steps)
             self.agent.actor_optimizer.lr = self.agent.config.actor_lr * left
             self.agent.critic_optimizer.lr = self.agent.config.critic_lr * left
-        while self.update_debt >= 1.0:
-            self.update_debt -= 1.0
-            last = self.update_debt < 1.0  # the losses of the last update are checked
+        owed = math.floor(self.update_debt)
+        self.update_debt -= owed
+        return owed
+
+    def learn(self) -> None:
+        """The gradient updates owed for the steps so far; stops on a non-finite loss."""
+        owed = self.owed_updates()
+        for u in range(owed):
+            last = u == owed - 1  # the losses of the last update are checked
             losses = self.agent.update(self.buffer.sample(self.s.batch_size), stats=last)
             if last:
                 self.last_losses = losses
+        self.check_losses()
+
+    def check_losses(self) -> None:
+        """TrainingDiverged if the last checked losses are not finite."""
         losses = self.last_losses
         if losses and not all(math.isfinite(v) for k, v in losses.items()
                               if k != 'actor_loss'  # NaN until the actor's first update
@@ -467,6 +480,12 @@ class Trainer:
 
     def step(self) -> None:
         """One vector step of the robots, its transitions stored, the updates owed."""
+        self.step_robots()
+        self.learn()
+
+    def step_robots(self) -> None:
+        """One vector step of the robots and its transitions stored (`step` without the
+        updates: a `SeedGroup` runs them for all its seeds at once)."""
         action = self.explore(self.obs)
         extra = self.s.critic_extra
         seen = np.hstack([self.obs, self.base_env.privileged()]) if extra else self.obs
@@ -482,7 +501,6 @@ class Trainer:
         self.record(seen, action, reward, real_next, term, term | trunc,
                     info.get('episode_return', ()))
         self.obs = next_obs
-        self.learn()
 
     def run(self) -> dict[str, Any]:
         self.open_logs()
@@ -516,10 +534,11 @@ class Trainer:
 
 
 @contextlib.contextmanager
-def report_on_sigusr1(trainer: Trainer) -> Iterator[None]:
+def report_on_sigusr1(trainer: Any) -> Iterator[None]:
     """``kill -USR1 PID`` prints ``{"omni_train_status": trainer.status()}`` on stderr
     (as ``dd`` reports on a signal), the run going on; nothing where signals cannot be
-    taken (not the main thread, no SIGUSR1)."""
+    taken (not the main thread, no SIGUSR1). ``trainer``: a `Trainer`, or anything with a
+    ``status`` (a `SeedGroup`)."""
     if not hasattr(signal, 'SIGUSR1') or \
             threading.current_thread() is not threading.main_thread():
         yield
