@@ -22,7 +22,7 @@ PKG = ROOT / 'ros_ws' / 'src' / 'omni_sim'
 URDF = PKG / 'urdf' / 'omni_robot.urdf'
 RVIZ = PKG / 'rviz' / 'omni.rviz'
 P = RobotParams()
-SIM = yaml.safe_load((PKG / 'config' / 'sim.yaml').read_text())['sim_node']['ros__parameters']
+SIM = yaml.safe_load((PKG / 'config' / 'sim.yaml').read_text())['/**/sim_node']['ros__parameters']
 
 # urdfdom 4 (Jazzy): joint types it knows, and the geometry attributes it requires.
 JOINT_TYPES = {'revolute', 'continuous', 'prismatic', 'floating', 'planar', 'fixed'}

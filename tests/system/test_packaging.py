@@ -39,7 +39,7 @@ def test_config_files_hold_every_parameter_with_the_node_defaults(ros_context, n
                                                                   config):
     path = Path(get_package_share_directory(pkg)) / 'config' / config
     node = node_cls(context=ros_context)
-    values = yaml.safe_load(path.read_text())[node.get_name()]['ros__parameters']
+    values = yaml.safe_load(path.read_text())[f'/**/{node.get_name()}']['ros__parameters']
     builtin = ('use_sim_time', 'start_type_description_service')
     declared = {name: p.value for name, p in node._parameters.items() if name not in builtin}
     assert set(values) == set(declared)

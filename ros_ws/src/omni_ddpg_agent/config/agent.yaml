@@ -1,5 +1,7 @@
 # agent_node parameters; see the package README.
-agent_node:
+# The section key /**/agent_node matches a node named agent_node under any namespace (rcl matches
+# keys against the fully qualified name: a bare "agent_node:" would reach only /agent_node).
+/**/agent_node:
   ros__parameters:
     policy: general         # general (the shipped general tracker), pid, computed-torque, mpc, a controller file (.json), or an actor file
     drive: ''               # velocity or voltage (the simulator's drive_mode); '': the policy's own

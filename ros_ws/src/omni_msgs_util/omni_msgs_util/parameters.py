@@ -227,9 +227,10 @@ def parameter_files(files: Sequence[str]):
 
 
 def _shared_keys(args: Sequence[str]) -> set[str]:
-    """Parameter names set in wildcard sections (``/**``, ``/**/name``) of the
-    ``--params-file`` files among ``args``: a file shared by several nodes, where each node
-    takes what it knows."""
+    """Parameter names set in sections of the ``--params-file`` files among ``args`` whose
+    node name is a wildcard (``/**``, ``/ns/*``): a section shared by several nodes, where
+    each node takes what it knows. ``/**/name`` is node ``name``'s own section under any
+    namespace, checked as its own."""
     files, it, in_ros = [], iter(args), False
     for arg in it:
         if arg == '--ros-args':
@@ -245,7 +246,9 @@ def _shared_keys(args: Sequence[str]) -> set[str]:
         except (OSError, yaml.YAMLError):
             continue  # rcl has read it already, or refused it
         for section, body in (data.items() if isinstance(data, dict) else ()):
-            if '*' in str(section) and isinstance(body, dict):
+            # shared: a section whose node name is a wildcard (/**, /robot1/*), not one
+            # that names its node under any namespace (/**/sim_node: that node's own)
+            if '*' in str(section).rsplit('/', 1)[-1] and isinstance(body, dict):
                 keys.update(_flatten(body.get('ros__parameters') or {}))
     return keys
 

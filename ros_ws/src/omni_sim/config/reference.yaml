@@ -1,5 +1,7 @@
 # reference_node parameters; see the package README (table of kinds and of these parameters).
-reference_node:
+# The section key /**/reference_node matches a node named reference_node under any namespace (rcl matches
+# keys against the fully qualified name: a bare "reference_node:" would reach only /reference_node).
+/**/reference_node:
   ros__parameters:
     task: circle            # trajectory kind: point, circle, step, figure8, ..., waypoints, random
     trajectory: ''          # the kind's parameters, a YAML mapping, e.g. "{radius: 0.3, omega: 2.0}"

@@ -1,6 +1,8 @@
 # sim_node parameters (ros2 run omni_sim sim_node --ros-args --params-file sim.yaml).
 # Defaults are the paper's Table 1; see the package README for units and meaning.
-sim_node:
+# The section key /**/sim_node matches a node named sim_node under any namespace (rcl matches
+# keys against the fully qualified name: a bare "sim_node:" would reach only /sim_node).
+/**/sim_node:
   ros__parameters:
     # Robot (paper, Table 1)
     I_v: 11.25          # robot moment of inertia, kg m^2
