@@ -45,6 +45,29 @@ def test_a_body_velocity_command_drives_the_robot_at_that_velocity(runner, stamp
     np.testing.assert_allclose(sim.sim.wheel_speeds, w, rtol=0.02)
 
 
+def test_a_twist_past_the_wheels_bound_keeps_its_direction(runner):
+    """(1.2, 0, 0) m/s asks a wheel for more than its bound: the three wheel speeds are
+    scaled by one factor (the robot goes straight, slower), not clipped wheel by wheel
+    (which turned it: about -0.4 rad/s)."""
+    sim = runner.add(SimNode(context=runner.context, parameter_overrides=params(lockstep=True)))
+    probe = runner.add(Probe(runner.context))
+    pub = probe.create_publisher(Twist, topics.CMD_VEL, RELIABLE)
+    assert runner.spin_until(lambda: pub.get_subscription_count() == 1, 5.0)
+    asked = np.array([1.2, 0.0, 0.0])
+    w = wheel_speeds(asked, sim.params.r, sim.params.L)
+    bound = sim.filter.bound
+    assert np.abs(w).max() > bound  # the case: past the bound
+    for i in range(150):
+        pub.publish(twist(*asked))
+        assert runner.spin_until(lambda n=i: sim.tick >= n + 1, 5.0)
+    assert runner.spin_until(lambda: len(probe.odom) >= 150, 5.0)
+    scale = bound / np.abs(w).max()
+    np.testing.assert_allclose(sim.sim.wheel_speeds, w * scale, rtol=0.02)
+    _, state = conv.odometry_state(probe.odom[-1])
+    np.testing.assert_allclose(state[3:], asked * scale, atol=0.02)  # straight, slower
+    assert sim.filter.clipped == 150
+
+
 def test_a_non_finite_twist_is_rejected_and_counted(runner):
     sim = runner.add(SimNode(context=runner.context, parameter_overrides=params(lockstep=True)))
     probe = runner.add(Probe(runner.context))

@@ -660,3 +660,25 @@ def test_a_bag_reads_back_what_was_written_in_log_time_order(entries, compressio
         for topic in TOPICS:  # one topic at a time: the same, filtered
             only = [(m.topic, m.data, m.log_time_ns) for m in bag.read_messages(path, [topic])]
             assert only == [(m[0], m[2], m[3]) for m in want if m[0] == topic]
+
+
+@bounded(300)
+@given(st.floats(0.0, 1e300) | st.sampled_from([0.0, 5e-324, 40.0]),
+       st.lists(command_values.filter(math.isfinite), min_size=3, max_size=3))
+def test_command_filter_scaling_keeps_the_direction(bound, values):
+    """With ``scale`` (a body twist's wheel speeds) a command past the bound is scaled by
+    one factor, bound / max |v|: every value within the bound, their ratios kept, the
+    largest at the bound; one within the bound passes unchanged, bit for bit."""
+    f = CommandFilter(bound, 3)
+    out, reason = f.check(values, scale=True)
+    assert reason is None and all(-bound <= o <= bound for o in out)
+    peak = max(abs(v) for v in values)
+    if peak <= bound:
+        assert [np.float64(o).tobytes() for o in out] == [np.float64(v).tobytes()
+                                                          for v in values]
+        assert f.clipped == 0
+        return
+    assert f.clipped == 1
+    for v, o in zip(values, out):
+        assert o == pytest.approx(v / peak * bound, rel=1e-12, abs=1e-300)
+    assert max(abs(o) for o in out) == pytest.approx(bound, rel=1e-12, abs=1e-300)

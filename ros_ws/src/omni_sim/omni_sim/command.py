@@ -1,7 +1,10 @@
 """Checking of incoming wheel commands (ROS-free): what the simulator does with bad input.
 
 A command is rejected when it does not have exactly three values or any value is NaN or
-infinite; otherwise values past the bound are clipped. Both are counted. A node counts here
+infinite; otherwise values past the bound are clipped, each to the bound, or (``scale``,
+for the wheel speeds of a body twist) all three by the one factor that brings the largest
+to the bound, so that the robot keeps the twist's direction and its rotation to
+translation ratio. Both are counted. A node counts here
 too the commands it refused before conversion (`CommandFilter.refuse`: over its size limit,
 or not decodable).
 """
@@ -33,10 +36,11 @@ class CommandFilter:
     def rejected_total(self) -> int:
         return sum(self.rejected.values())
 
-    def check(self, values: Sequence[float]) -> tuple[list[float] | None, str | None]:
-        """Return ``(command, None)`` for a usable command (clipped to the bound) or
-        ``(None, reason)`` for a rejected one. Plain Python on purpose: this runs once
-        per message, on three numbers."""
+    def check(self, values: Sequence[float],
+              scale: bool = False) -> tuple[list[float] | None, str | None]:
+        """Return ``(command, None)`` for a usable command (clipped to the bound, or with
+        ``scale`` scaled to it as a whole) or ``(None, reason)`` for a rejected one. Plain
+        Python on purpose: this runs once per message, on three numbers."""
         if len(values) != self.size:
             reason = 'wrong_length'
         elif not all(math.isfinite(v) for v in values):
@@ -47,7 +51,11 @@ class CommandFilter:
             out = [float(v) for v in values]
             if any(v > b or v < -b for v in out):
                 self.clipped += 1
-                out = [min(max(v, -b), b) for v in out]
+                if scale:
+                    peak = max(abs(v) for v in out)  # (v / peak first: no subnormal factor)
+                    out = [min(max(v / peak * b, -b), b) for v in out]
+                else:
+                    out = [min(max(v, -b), b) for v in out]
             return out, None
         self.rejected[reason] += 1
         return None, reason

@@ -2,7 +2,8 @@
 
 Subscribes ``wheel_cmd`` (std_msgs/Float64MultiArray, 3 wheel speeds, rad/s), ``cmd_vel``
 (geometry_msgs/Twist, or TwistStamped with ``cmd_vel_stamped``: the body velocity, turned
-into wheel speeds by the inverse kinematics; velocity drive only) and ``initialpose``
+into wheel speeds by the inverse kinematics and, past the wheels' bound, scaled down as a
+whole so that the robot keeps the twist's direction; velocity drive only) and ``initialpose``
 (geometry_msgs/PoseWithCovarianceStamped: reset at that pose); publishes
 ``odom``, ``joint_states``, ``episode_start``, ``/diagnostics``, ``odom -> base_link`` on
 ``/tf`` (``publish_tf``; frames prefixed by ``frame_prefix``, as robot_state_publisher's,
@@ -392,12 +393,13 @@ class SimNode(Node):
 
     def _on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
         """A body velocity: wheel speeds by the inverse kinematics (w = J v), then the same
-        path as a /wheel_cmd."""
+        path as a /wheel_cmd, but a twist past the wheels' bound is scaled down as a whole
+        (the robot keeps its direction at a lower speed), not clipped wheel by wheel."""
         self.cmd_vel_received += 1
         self._command(self._wheel_matrix @ conv.twist_array(msg), 'cmd_vel')
 
     def _command(self, wheels: np.ndarray, source: str) -> None:
-        cmd, reason = self.filter.check(wheels)
+        cmd, reason = self.filter.check(wheels, scale=source == 'cmd_vel')
         if cmd is None:
             self.get_logger().warn(
                 f'rejected {source} ({reason}); {self.filter.rejected_total} so far',
