@@ -113,6 +113,41 @@ def test_a_best_effort_publisher_of_a_subscribed_system_topic_gets_recorded(
     assert channel_qos(out, '/odom')[0]['reliability'] == 'best_effort'
 
 
+def test_by_default_the_recorder_also_takes_what_a_replay_needs(ros_context, executor,
+                                                                 tmp_path):
+    """/tf, /tf_static (latched, published before the recorder started), the namespaced
+    robot_description (latched) and cmd_vel, with the types their publishers use
+    (TwistStamped here): RViz or Foxglove then has the robot and its frames."""
+    from geometry_msgs.msg import TransformStamped, TwistStamped
+    from tf2_msgs.msg import TFMessage
+    node = rclpy.create_node('replay_extras', namespace='robot1', context=ros_context)
+    static = node.create_publisher(TFMessage, '/tf_static', LATCHED)
+    description = node.create_publisher(String, 'robot_description', LATCHED)
+    tf = node.create_publisher(TFMessage, '/tf', RELIABLE)
+    cmd = node.create_publisher(TwistStamped, 'cmd_vel', RELIABLE)
+    static.publish(TFMessage(transforms=[TransformStamped(child_frame_id='robot1/wheel')]))
+    description.publish(String(data='<robot name="omni"/>'))
+    node.create_timer(0.02, lambda: (tf.publish(TFMessage(transforms=[TransformStamped()])),
+                                     cmd.publish(TwistStamped())))
+    executor.add_node(node)
+    spin_for(executor, 0.3)
+    out = tmp_path / 'extras.mcap'
+    rec = RecorderNode(context=ros_context, namespace='robot1',
+                       parameter_overrides=params(output=str(out)))
+    executor.add_node(rec)
+    want = ['/tf', '/tf_static', '/robot1/robot_description', '/robot1/cmd_vel']
+    assert spin_until(executor, lambda: all(rec.received.get(t, 0) >= 1 for t in want), 20.0)
+    rec.close()
+    with RecordedBag(out) as b:
+        types = {t: b.topics[t].type for t in want}
+    assert '/robot1/odom' in rec.wanted  # the system's topics stay the default too
+    assert types == {'/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage',
+                     '/robot1/robot_description': 'std_msgs/msg/String',
+                     '/robot1/cmd_vel': 'geometry_msgs/msg/TwistStamped'}
+    assert texts(out, '/robot1/robot_description') == ['<robot name="omni"/>']
+    assert channel_qos(out, '/tf_static')[0]['durability'] == 'transient_local'
+
+
 def test_topics_by_regex_and_exclusion(ros_context, executor, tmp_path):
     names = ['/arm/joint', '/arm/gripper', '/arm/tool', '/arm/_hidden', '/base/scan']
     talkers = [Talker(ros_context, executor, n, RELIABLE, name=f't{k}')

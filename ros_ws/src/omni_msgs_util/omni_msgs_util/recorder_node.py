@@ -8,8 +8,11 @@ the node at start-up with a clear message; a full disk during the run is logged 
 error and ends the recording (the node shuts down with exit status 1).
 
 Which topics: those of ``topics`` (default: the system's topics in the node's namespace,
-``/robot1/odom`` under ``__ns:=/robot1``, with the global ``/clock`` and ``/diagnostics``;
-relative names resolve there too), those that discovery
+``/robot1/odom`` under ``__ns:=/robot1``, with the global ``/clock`` and ``/diagnostics``,
+and what a replay in RViz or Foxglove needs, `topics.REPLAY_EXTRAS`: ``/tf``,
+``/tf_static``, ``robot_description`` and ``cmd_vel``, recorded once discovery reports
+them, with the type it reports, and skipped with one warning where they cannot be
+recorded; relative names resolve there too), those that discovery
 reports and ``regex`` matches (a Python regular expression, matched against the whole
 name), less those of ``exclude_topics`` and those ``exclude_regex`` matches; hidden topics
 (a name part starting with ``_``) only when named. The system's topics are subscribed at
@@ -158,8 +161,12 @@ class RecorderNode(Node):
         # the system's topics in this node's namespace (/clock and /diagnostics stay global)
         self.system_topics = {topics.absolute(name, ns): type_name
                               for name, type_name in topics.TYPES.items()}
+        #: topics recorded by default once discovered (not an error where they cannot be)
+        self.extras: set[str] = set()
         if not named and self.regex is None:
             named = list(self.system_topics)
+            self.extras = {topics.absolute(t, ns) for t in topics.REPLAY_EXTRAS}
+            named += sorted(self.extras)
         self.excluded = {topics.absolute(t, ns) for t in excluded}
         self.wanted = [t for t in dict.fromkeys(topics.absolute(t, ns) for t in named)
                        if not self._is_excluded(t)]
@@ -222,7 +229,7 @@ class RecorderNode(Node):
         try:
             cls = self._check_recordable(topic, type_name)
         except RecordError as err:
-            if topic in self.wanted:
+            if topic in self.wanted and topic not in self.extras:
                 self._fail(str(err))
             else:  # selected by the regex only: skipped, said once
                 self._skipped.add(topic)

@@ -36,6 +36,8 @@ DIAGNOSTICS = '/diagnostics'
 #: TransformBroadcaster's; written by `omni_msgs_util.tf_out`. Not in `TYPES`: tf2_msgs is
 #: optional (its message package may be missing on a machine with the ROS 2 wheels).
 TF = '/tf'
+#: tf2's latched static transforms (robot_state_publisher's fixed joints), global as ``/tf``.
+TF_STATIC = '/tf_static'
 #: The realistic plant's sensors (sim_node ``plant:=realistic|mujoco``): the IMU
 #: (sensor_msgs/Imu), the external pose fix (geometry_msgs/PoseWithCovarianceStamped,
 #: stamped when it was true), and the ground truth (nav_msgs/Odometry in the map frame),
@@ -79,6 +81,11 @@ TYPES = {
     ODOMETRY_FILTERED: 'nav_msgs/msg/Odometry',
     SET_POSE: 'geometry_msgs/msg/PoseWithCovarianceStamped',
 }
+#: What a replay in RViz or Foxglove needs besides `TYPES`, published by other nodes
+#: (robot_state_publisher, teleop, nav2) with types this package does not fix (cmd_vel
+#: may be Twist or TwistStamped): recorder_node records them by default once discovery
+#: reports them, with the type reported.
+REPLAY_EXTRAS = (TF, TF_STATIC, ROBOT_DESCRIPTION, CMD_VEL)
 #: Topics published with `LATCHED`.
 LATCHED_NAMES = frozenset({REFERENCE_PATH, EPISODE_START})
 
