@@ -16,6 +16,8 @@
     odom_topic: odom        # the odometry acted on (the realistic plant: odometry/filtered, the estimator's)
     reset_service: sim_node/reset
     wheel_speed_max: 40.0   # command bound, rad/s
+    output: wheel_cmd       # wheel_cmd, cmd_vel (the body twist, velocity drive) or both
+    cmd_vel_stamped: false  # cmd_vel as TwistStamped, stamped like the odometry it answers
     max_input_bytes: 4096   # larger serialized /odom, /reference are refused unconverted
     pid_kp: 4.0             # 1/s
     pid_ki: 1.0             # 1/s^2

@@ -40,7 +40,14 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Quaternion, Transform, Twist
+from geometry_msgs.msg import (
+    PoseStamped,
+    PoseWithCovarianceStamped,
+    Quaternion,
+    Transform,
+    Twist,
+    TwistStamped,
+)
 from nav_msgs.msg import Odometry, Path
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
@@ -435,6 +442,20 @@ def twist_array(msg: Any) -> np.ndarray:
     components (z, roll and pitch rates) mean nothing for a planar robot and are not read."""
     t = getattr(msg, 'twist', msg)
     return np.array([t.linear.x, t.linear.y, t.angular.z], dtype=np.float64)
+
+
+def twist(velocity: Sequence[float], stamp_ns: int | None = None,
+          frame_id: str = 'base_link') -> Any:
+    """A ``cmd_vel`` of the body velocity ``[vx (m/s), vy (m/s), omega (rad/s)]`` in the
+    robot frame: a geometry_msgs/Twist, or with ``stamp_ns`` a TwistStamped of that stamp
+    in ``frame_id`` (what nav2 sends with ``enable_stamped_cmd_vel``)."""
+    t = Twist()
+    t.linear.x, t.linear.y, t.angular.z = (float(v) for v in velocity)
+    if stamp_ns is None:
+        return t
+    out = TwistStamped(twist=t)
+    out.header.stamp, out.header.frame_id = ns_to_time(stamp_ns), frame_id
+    return out
 
 
 # --- reference ------------------------------------------------------------------------

@@ -1,9 +1,13 @@
 """agent_node: a tracking controller on ROS 2 topics.
 
 Subscribes ``odom``, ``reference`` and ``episode_start``; publishes ``wheel_cmd`` (see
-`omni_msgs_util.topics`). It acts only on an odometry and a reference of the same stamp
-and episode (`control.EpisodeGate`). At a fixed rate a steady-clock watchdog publishes
-zero wheel speeds and warns when no such pair has arrived for ``stale_timeout`` s. In
+`omni_msgs_util.topics`) or, with ``output:=cmd_vel`` (or ``both``), the body twist those
+wheel speeds make on ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with
+``cmd_vel_stamped``, stamped like the odometry it answers): what a base controller
+(ros2_control's omni_wheel_drive_controller), twist_mux or a robot's driver takes. It
+acts only on an odometry and a reference of the same stamp and episode
+(`control.EpisodeGate`). At a fixed rate a steady-clock watchdog publishes zero wheel
+speeds (a zero twist) and warns when no such pair has arrived for ``stale_timeout`` s. In
 lockstep (``lockstep:=true``) each command advances the simulator: the watchdog is off
 and, with ``reset_on_start``, the agent starts by calling the simulator's reset service.
 
@@ -30,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -53,10 +58,11 @@ from omni_msgs_util.parameters import (
     positive,
 )
 from omni_msgs_util.reset_protocol import ResetReplyError, parse_reset_reply
-from omni_sim.params import DRIVE_MODES
+from omni_sim.kinematics import wheel_matrix
+from omni_sim.params import DRIVE_MODES, RobotParams
 from omni_sim.trajectories import RefSample
 
-from ..actors.loading import actor_tracker
+from ..actors.loading import actor_tracker, commanded_drive
 from ..actors.record import is_onnx
 from ..actors.shipped import GENERAL_NAME, GENERAL_ONNX_NAME, resolve
 from ..control.controllers import (
@@ -82,6 +88,8 @@ PID_PARAMETERS = (
 )
 #: s without a reply to a reset before the agent asks again (`AgentNode._retry_reset`).
 RESET_RETRY_S = 2.0
+#: what agent_node can publish (parameter ``output``)
+OUTPUTS = ('wheel_cmd', 'cmd_vel', 'both')
 
 
 class AgentNode(Node):
@@ -125,6 +133,16 @@ class AgentNode(Node):
         reset_service = declare(self, 'reset_service', topics.SIM_RESET_DEFAULT,
                                 'the simulator reset service (std_srvs/Trigger)')
         wheel_speed_max = declare(self, 'wheel_speed_max', 40.0, 'command bound, rad/s')
+        self.output = declare(self, 'output', 'wheel_cmd',
+                              "what the agent publishes: 'wheel_cmd' (the drive's wheel "
+                              "speeds, or u), 'cmd_vel' (the body twist those wheel speeds "
+                              "make, velocity drive: for a base controller, twist_mux or a "
+                              "robot's driver) or 'both'")
+        ensure(self.output in OUTPUTS, 'output', f'must be one of {list(OUTPUTS)}')
+        self.cmd_vel_stamped = declare(
+            self, 'cmd_vel_stamped', False,
+            'cmd_vel is geometry_msgs/TwistStamped, stamped like the odometry it answers, '
+            "in that odometry's child frame (else Twist)")
         max_input_bytes = declare(self, 'max_input_bytes', MAX_INPUT_BYTES,
                                   'largest serialized /odom or /reference taken, bytes')
         ensure(max_input_bytes > 0, 'max_input_bytes', 'must be positive')
@@ -183,6 +201,12 @@ class AgentNode(Node):
             except (ValueError, FileNotFoundError) as err:  # PolicyFileError
                 raise ParameterError(f"parameter 'policy': {err}") from None
 
+        if self.output != 'wheel_cmd':
+            own = self.trainer.s.drive if self.trainer is not None else commanded_drive(
+                policy)
+            ensure(own == 'velocity', 'output',
+                   f"is '{self.output}', but the policy commands the '{own}' drive (u, not "
+                   'wheel speeds: no body twist); use output:=wheel_cmd')
         self.pairer = StampPairer()
         self.gate = EpisodeGate(awaiting_reset=reset_on_start or self.learner is not None)
         self.latency = LatencyMeter()
@@ -197,7 +221,16 @@ class AgentNode(Node):
         self._held = None  # a pair that came while a reset was awaited (`_maybe_act`)
 
         self.cmd_pub = self.create_publisher(Float64MultiArray, topics.WHEEL_CMD,
-                                             topics.RELIABLE)
+                                             topics.RELIABLE) \
+            if self.output != 'cmd_vel' else None
+        self.cmd_vel_pub = self.create_publisher(
+            TwistStamped if self.cmd_vel_stamped else Twist, topics.CMD_VEL,
+            topics.RELIABLE) if self.output != 'wheel_cmd' else None
+        #: body twist of wheel speeds: the inverse of the kinematics the controllers and
+        #: the simulator use (w = J v, the nominal r and L)
+        nominal = RobotParams()
+        self._twist_of_wheels = np.linalg.inv(wheel_matrix(nominal.r, nominal.L))
+        self._child_frame = 'base_link'  # the last odometry's
         self.create_subscription(Header, topics.EPISODE_START, self._on_episode_start,
                                  topics.LATCHED)
         self.odom_input = BoundedInput(self, Odometry, odom_topic, self._on_odom,
@@ -345,6 +378,7 @@ class AgentNode(Node):
 
     def _on_odom(self, msg: Odometry) -> None:
         stamp, state = conv.odometry_state(msg)
+        self._child_frame = msg.child_frame_id or self._child_frame
         if not np.isfinite(state).all():
             self.bad_odometry += 1
             self.get_logger().warn(f'rejected a non-finite /odom; {self.bad_odometry} so far',
@@ -387,7 +421,7 @@ class AgentNode(Node):
                                    throttle_duration_sec=1.0)
             command = np.zeros(3)
         if command is not None:
-            self.cmd_pub.publish(conv.wheel_command(command))
+            self._send(command, stamp)
             self.latency.acted(stamp)
             self.commands += 1
             self._last_pair_steady = self._steady.now().nanoseconds
@@ -405,8 +439,28 @@ class AgentNode(Node):
                 self.get_logger().warn(f'no odometry/reference pair for {age:.2f} s: '
                                        'commanding zero wheel speeds')
             self._stale = True
-            self.cmd_pub.publish(conv.wheel_command(np.zeros(3)))
+            self._send(np.zeros(3), None)
             self.stale_zeros += 1
+
+    def command_subscribers(self) -> int:
+        """How many subscriptions the agent's commands reach (both outputs counted)."""
+        return sum(p.get_subscription_count() for p in (self.cmd_pub, self.cmd_vel_pub)
+                   if p is not None)
+
+    def _send(self, command: np.ndarray, stamp_ns: int | None) -> None:
+        """``command`` (wheel speeds, or u) on ``wheel_cmd`` and/or as the body twist on
+        ``cmd_vel``, as ``output`` says; a stamped twist carries ``stamp_ns`` (the odometry
+        it answers; None, the watchdog's zero: the clock's now)."""
+        if self.cmd_pub is not None:
+            self.cmd_pub.publish(conv.wheel_command(command))
+        if self.cmd_vel_pub is not None:
+            velocity = self._twist_of_wheels @ command
+            if self.cmd_vel_stamped:
+                stamp = stamp_ns if stamp_ns is not None else \
+                    self.get_clock().now().nanoseconds
+                self.cmd_vel_pub.publish(conv.twist(velocity, stamp, self._child_frame))
+            else:
+                self.cmd_vel_pub.publish(conv.twist(velocity))
 
 
 def main(args: list[str] | None = None) -> int:

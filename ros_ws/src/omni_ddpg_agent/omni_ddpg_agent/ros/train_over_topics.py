@@ -131,7 +131,7 @@ def train_fleet(out: Path, task: str, train_args: str, robots: int, processes: b
             def matched() -> bool:
                 return all(a.odom_input.subscription.get_publisher_count() > 0
                            and a.reference_input.subscription.get_publisher_count() > 0
-                           and a.cmd_pub.get_subscription_count() > 0 for a in agents)
+                           and a.command_subscribers() > 0 for a in agents)
 
             if not r.spin_until(lambda: ended() or matched(), timeout):
                 raise TimeoutError(f'the agents did not find their robots in {timeout} s')
