@@ -333,9 +333,10 @@ def test_agent_commands_zero_when_odometry_stops(ros_context, executor):
                          Probe(ros_context))
     got = []
     probe.create_subscription(Float64MultiArray, 'wheel_cmd', got.append, 10)
-    spin_for(executor, 0.6)
-    assert agent.stale_zeros > 0 and agent.commands == 0
-    assert got and all(list(m.data) == [0.0, 0.0, 0.0] for m in got)
+    spin_for(executor, 1.0)  # 50 watchdog ticks, 4 stale timeouts
+    # one zero, then silence (zeros at 50 Hz would drown out any other command source)
+    assert agent.stale_zeros == 1 and agent.commands == 0 and agent.watchdog_ticks > 30
+    assert [list(m.data) for m in got] == [[0.0, 0.0, 0.0]]
 
 
 def test_closed_loop_tracks_the_circle_with_the_pid_controller():

@@ -242,7 +242,7 @@ def test_agent_stops_commanding_while_the_simulator_is_gone_and_resumes(runner, 
     acting = agent.commands
     zeros_before = agent.stale_zeros
     runner.spin_for(1.0)
-    assert agent.stale_zeros > zeros_before and agent.commands == acting
+    assert agent.stale_zeros == zeros_before + 1 and agent.commands == acting
     sim_side.add(SimNode(context=sim_side.context))  # and comes back: the agent resumes
     spin(1.5)
     assert agent.commands > acting + 20

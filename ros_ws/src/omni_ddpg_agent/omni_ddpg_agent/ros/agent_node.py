@@ -6,8 +6,9 @@ wheel speeds make on ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with
 ``cmd_vel_stamped``, stamped like the odometry it answers): what a base controller
 (ros2_control's omni_wheel_drive_controller), twist_mux or a robot's driver takes. It
 acts only on an odometry and a reference of the same stamp and episode
-(`control.EpisodeGate`). At a fixed rate a steady-clock watchdog publishes zero wheel
-speeds (a zero twist) and warns when no such pair has arrived for ``stale_timeout`` s. In
+(`control.EpisodeGate`). A steady-clock watchdog (at the control rate) publishes one zero
+command (a zero twist), warns, and then stays silent when no such pair has arrived for
+``stale_timeout`` s, until pairs come again. In
 lockstep (``lockstep:=true``) each command advances the simulator: the watchdog is off
 and, with ``reset_on_start``, the agent starts by calling the simulator's reset service.
 
@@ -277,7 +278,8 @@ class AgentNode(Node):
                                     'outputs replaced by zero wheel speeds'))
         if self._stale and not self.lockstep:
             problems.append((WARN, f'stale inputs: no fresh odometry/reference pair for '
-                                   f'{self.stale_timeout:g} s, wheels commanded to zero'))
+                                   f'{self.stale_timeout:g} s, one zero command sent, then '
+                                   'none'))
         refused = sum(grew.get(k, 0) for k in (
             'bad_odometry', 'bad_references', 'odom_oversize', 'odom_malformed',
             'reference_oversize', 'reference_malformed'))
@@ -434,10 +436,12 @@ class AgentNode(Node):
     def _watchdog(self) -> None:
         self.watchdog_ticks += 1
         age = (self._steady.now().nanoseconds - self._last_pair_steady) * 1e-9
-        if age > self.stale_timeout:
-            if not self._stale:
-                self.get_logger().warn(f'no odometry/reference pair for {age:.2f} s: '
-                                       'commanding zero wheel speeds')
+        if age > self.stale_timeout and not self._stale:
+            # one zero command, then silence: a stale agent must not drown out another
+            # command source (teleop, a twist_mux input) with zeros; the simulator's (the
+            # base's) own command watchdog keeps the robot stopped
+            self.get_logger().warn(f'no odometry/reference pair for {age:.2f} s: one zero '
+                                   'command, then silence until the inputs come back')
             self._stale = True
             self._send(np.zeros(3), None)
             self.stale_zeros += 1
