@@ -182,6 +182,21 @@ def test_timeout_stops_the_wheels(ros_context, executor):
     assert np.abs(sim.sim.wheel_speeds).max() < 1e-2 * moving
 
 
+def test_stamps_stay_on_the_clock_after_a_stall(ros_context, executor):
+    """A stall of 25 periods (more than the 10 the simulator catches up): the backlog is
+    dropped and the stamps' time base moves with it, so that odometry stamps stay within a
+    few periods of the node's clock (before, they stayed 0.3 s behind it for good)."""
+    import time as _time
+    sim, probe = start(executor, ros_context, SimNode(context=ros_context), Probe(ros_context))
+    spin_for(executor, 0.5)
+    _time.sleep(0.5)  # the process stalls
+    spin_for(executor, 0.5)
+    lag = (sim.get_clock().now().nanoseconds
+           - conv.time_to_ns(probe.odom[-1].header.stamp)) * 1e-9
+    assert sim.stalls_dropped_ns > 0.2e9  # the backlog was dropped
+    assert -0.01 < lag < 0.1, lag
+
+
 def test_fixed_rate_publishes_at_its_rate(ros_context, executor):
     sim, probe = start(executor, ros_context, SimNode(context=ros_context), Probe(ros_context))
     spin_for(executor, 1.0)

@@ -239,6 +239,7 @@ class SimNode(Node):
         self._timed_out = True
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.epoch_ns = 0 if self.lockstep else self.get_clock().now().nanoseconds
+        self.stalls_dropped_ns = 0  # time skipped after stalls (the stamps moved with it)
 
         self._odom = conv.OdometryWriter(self.odom_frame, self.base_frame, self.pose_cov,
                                          self.twist_cov)
@@ -462,8 +463,14 @@ class SimNode(Node):
             self._cmd = np.zeros(3)
         else:
             self._timed_out = False
-        if due > MAX_CATCH_UP_TICKS:  # far behind (process stalled): drop the backlog
-            self._start_steady_ns += (due - 1) * self.period_ns
+        if due > MAX_CATCH_UP_TICKS:  # far behind (process stalled): drop the backlog,
+            # and move the stamps' time base by as much, so that they stay on the clock
+            # (stamps behind now() for good would fail every TF lookup against it): the
+            # robot stood still during the stall, the reference went on
+            dropped = (due - 1) * self.period_ns
+            self._start_steady_ns += dropped
+            self.epoch_ns += dropped
+            self.stalls_dropped_ns += dropped
             due = 1
         for _ in range(due):
             self._advance(self._cmd)
