@@ -73,7 +73,8 @@ def test_a_non_finite_twist_is_rejected_and_counted(runner):
     probe = runner.add(Probe(runner.context))
     pub = probe.create_publisher(Twist, topics.CMD_VEL, RELIABLE)
     assert runner.spin_until(lambda: pub.get_subscription_count() == 1, 5.0)
-    pub.publish(twist(math.nan, 0.0, 0.0))
+    pub.publish(twist(math.nan, 0.0, 0.0))  # (commands are taken at depth 1: one by one)
+    assert runner.spin_until(lambda: sim.cmd_vel_received == 1, 5.0)
     pub.publish(twist(0.1, 0.0, 0.0))
     assert runner.spin_until(lambda: sim.cmd_vel_received == 2, 5.0)
     assert sim.filter.rejected['non_finite'] == 1 and sim.tick == 1

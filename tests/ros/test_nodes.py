@@ -52,6 +52,14 @@ def call(executor, node, name: str, srv=Trigger):
 
 # --- sim_node -----------------------------------------------------------------------------
 
+def taken(executor, sim, publish) -> None:
+    """``publish()`` one command and wait until the simulator has taken it: commands are
+    sent and taken at depth 1 (`topics.COMMAND`), so a burst keeps only the newest."""
+    before = sim.cmd_input.received
+    publish()
+    assert spin_until(executor, lambda: sim.cmd_input.received == before + 1, 5.0)
+
+
 def test_lockstep_answers_each_command_with_one_odometry(ros_context, executor):
     sim, probe = start(executor, ros_context,
                        SimNode(context=ros_context, parameter_overrides=params(lockstep=True)),
@@ -110,8 +118,8 @@ def test_bad_commands_are_rejected_and_the_node_keeps_running(ros_context, execu
                        Probe(ros_context))
     wait_matched(executor, probe)
     for _ in range(5):
-        probe.send(bad)
-    assert spin_until(executor, lambda: sim.filter.rejected[reason] == 5, 5.0)
+        taken(executor, sim, lambda: probe.send(bad))
+    assert sim.filter.rejected[reason] == 5
     assert sim.tick == 0 and np.isfinite(sim.sim.state).all()
     probe.send([1.0, 1.0, 1.0])  # still alive: a valid command is answered
     assert spin_until(executor, lambda: len(probe.odom) == 1, 5.0)
@@ -127,10 +135,10 @@ def test_oversize_and_malformed_input_is_refused_before_conversion(ros_context, 
     big.layout.dim = [MultiArrayDimension(label='x' * 1000)]
     size = len(serialize_message(big))
     assert size > 512 and len(serialize_message(Float64MultiArray(data=[1.0] * 3))) == 44
-    probe.cmd_pub.publish(big)  # 3 valid values, but over 1 kB serialized
-    probe.cmd_pub.publish(b'\x00\x01\x00\x00\xff\xff\xff\x7f')  # CDR that does not decode
-    assert spin_until(executor, lambda: sim.filter.rejected['oversize'] == 1
-                      and sim.filter.rejected['malformed'] == 1, 5.0)
+    taken(executor, sim, lambda: probe.cmd_pub.publish(big))  # over 1 kB serialized
+    taken(executor, sim, lambda: probe.cmd_pub.publish(
+        b'\x00\x01\x00\x00\xff\xff\xff\x7f'))  # CDR that does not decode
+    assert sim.filter.rejected['oversize'] == 1 and sim.filter.rejected['malformed'] == 1
     assert sim.tick == 0 and sim.cmd_input.largest_bytes == size
     assert sim.filter.counts()['rejected'] == 2
     probe.send([1.0, 1.0, 1.0])  # 44 bytes: taken
@@ -155,8 +163,8 @@ def test_commands_past_the_bound_are_clipped_and_counted(ros_context, executor):
                        SimNode(context=ros_context, parameter_overrides=params(lockstep=True)),
                        Probe(ros_context))
     wait_matched(executor, probe)
-    probe.send([1e300, -1e300, 50.0])
-    probe.send([10.0, 0.0, 0.0])
+    taken(executor, sim, lambda: probe.send([1e300, -1e300, 50.0]))
+    taken(executor, sim, lambda: probe.send([10.0, 0.0, 0.0]))
     assert spin_until(executor, lambda: sim.tick == 2, 5.0)
     assert sim.filter.clipped == 1 and sim.filter.accepted == 2
     assert np.isfinite(sim.sim.state).all()

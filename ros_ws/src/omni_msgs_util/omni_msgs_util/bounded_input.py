@@ -7,12 +7,14 @@ from collections.abc import Callable
 from typing import Any
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 #: Default bound on one serialized input message, bytes (`BoundedInput`): far above a
 #: legitimate command or pose (44 bytes for three wheel speeds, about 370 for a pose).
 MAX_INPUT_BYTES = 4096
+#: s between a node's checks for a best-effort publisher (`BoundedInput.accept_best_effort`)
+QOS_CHECK_S = 0.5
 
 
 class BoundedInput:
@@ -36,8 +38,34 @@ class BoundedInput:
         self._logger = node.get_logger()
         self.received = self.oversize = self.malformed = 0
         self.largest_bytes = 0  # the largest message seen, refused or not
+        self._node, self._topic, self.qos = node, topic, qos
         self.subscription = node.create_subscription(msg_type, topic, self._on_raw, qos,
                                                      raw=True)
+
+    def accept_best_effort(self) -> bool:
+        """If a publisher of the topic offers best effort, which a reliable subscription
+        never receives from (DDS matches no such pair, silently), subscribe again best
+        effort (it receives from reliable publishers too) and say so; True if it did. For
+        sensor streams: a node calls it on a timer (rosbag2's recorder adapts the same
+        way)."""
+        if self.qos.reliability != ReliabilityPolicy.RELIABLE:
+            return False
+        try:
+            offered = self._node.get_publishers_info_by_topic(self.subscription.topic_name)
+        except RuntimeError:  # the context is shutting down
+            return False
+        if not any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                   for i in offered):
+            return False
+        self.qos = QoSProfile(depth=self.qos.depth, reliability=ReliabilityPolicy.BEST_EFFORT,
+                              durability=self.qos.durability)
+        old, topic = self.subscription, self.subscription.topic_name
+        self.subscription = self._node.create_subscription(self.msg_type, self._topic,
+                                                           self._on_raw, self.qos, raw=True)
+        self._node.destroy_subscription(old)
+        self._logger.info(f'{topic}: a publisher offers best effort; subscribed again best '
+                          'effort to receive from it')
+        return True
 
     def _on_raw(self, data: bytes) -> None:
         self.received += 1

@@ -8,8 +8,12 @@ relative: they resolve in the node's namespace (``/robot1/odom`` for a node in
 a frame prefix). Profiles:
 
 * `RELIABLE`: reliable, volatile, keep the last 10: the data streams (odometry, joint
-  states, references, wheel commands). A command topic keeps the last few rather than
-  queueing a backlog.
+  states, references). A subscription to a sensor stream (odometry) also takes a
+  best-effort publisher (SensorDataQoS, micro-ROS): `omni_msgs_util.bounded_input`
+  subscribes again best effort when one appears.
+* `COMMAND`: reliable, volatile, keep the last 1: the commands (``wheel_cmd``,
+  ``cmd_vel``), sent and taken: a command that waited behind a newer one is stale (depth
+  10 could queue 200 ms of them at 50 Hz).
 * `LATCHED`: reliable, transient local, depth 1: state that a late subscriber must still
   get (`EPISODE_START`, `REFERENCE_PATH`).
 * `CLOCK_QOS`, `DIAGNOSTICS_QOS`: depth 1 and 10, reliable, volatile.
@@ -114,6 +118,7 @@ def is_latched(name: str) -> bool:
 
 
 RELIABLE = reliable()
+COMMAND = reliable(1)
 LATCHED = latched()
 CLOCK_QOS = reliable(1)
 DIAGNOSTICS_QOS = reliable(10)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 from nav_msgs.msg import Odometry, Path
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Header
 from std_srvs.srv import Trigger
@@ -37,7 +38,12 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from omni_msgs_util import conversions as conv
 from omni_msgs_util import topics
-from omni_msgs_util.bounded_input import MAX_INPUT_BYTES, BoundedInput, input_counts
+from omni_msgs_util.bounded_input import (
+    MAX_INPUT_BYTES,
+    QOS_CHECK_S,
+    BoundedInput,
+    input_counts,
+)
 from omni_msgs_util.diagnostics import publish_counts
 from omni_msgs_util.node_main import run_node
 from omni_msgs_util.parameters import (
@@ -131,6 +137,9 @@ class ReferenceNode(Node):
         self.create_subscription(Header, topics.EPISODE_START, self._on_episode_start, LATCHED)
         self.odom_input = BoundedInput(self, Odometry, topics.ODOM, self._on_odom, RELIABLE,
                                        max_input_bytes)
+        # a best-effort odometry publisher (SensorDataQoS, micro-ROS) is taken too
+        self.create_timer(QOS_CHECK_S, self.odom_input.accept_best_effort,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.path_input = BoundedInput(self, Path, topics.PATH, self._on_path, topics.PATH_QOS,
                                        max_path_bytes)
         self.create_service(Trigger, topics.REFERENCE_RESTART, self._on_restart)

@@ -75,7 +75,7 @@ from omni_msgs_util.parameters import (
     positive,
 )
 from omni_msgs_util.reset_protocol import reset_reply
-from omni_msgs_util.topics import LATCHED, RELIABLE
+from omni_msgs_util.topics import COMMAND, LATCHED, RELIABLE
 
 from .command import CommandFilter
 from .dynamics import OmniSim
@@ -272,12 +272,12 @@ class SimNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                               topics.DIAGNOSTICS_QOS)
         self.cmd_input = BoundedInput(self, Float64MultiArray, topics.WHEEL_CMD, self._on_cmd,
-                                      RELIABLE, max_input_bytes, self._on_cmd_refused)
+                                      COMMAND, max_input_bytes, self._on_cmd_refused)
         self.cmd_vel_input = None
         if self.config.drive_mode == 'velocity':
             self.cmd_vel_input = BoundedInput(
                 self, TwistStamped if cmd_vel_stamped else Twist, topics.CMD_VEL,
-                self._on_cmd_vel, RELIABLE, max_input_bytes, self._on_cmd_refused)
+                self._on_cmd_vel, COMMAND, max_input_bytes, self._on_cmd_refused)
         self.pose_input = BoundedInput(self, PoseWithCovarianceStamped, topics.INITIALPOSE,
                                        self._on_initialpose, RELIABLE, max_input_bytes,
                                        self._on_pose_refused)

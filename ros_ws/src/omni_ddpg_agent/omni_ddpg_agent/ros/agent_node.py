@@ -45,7 +45,12 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from omni_msgs_util import conversions as conv
 from omni_msgs_util import topics
-from omni_msgs_util.bounded_input import MAX_INPUT_BYTES, BoundedInput, input_counts
+from omni_msgs_util.bounded_input import (
+    MAX_INPUT_BYTES,
+    QOS_CHECK_S,
+    BoundedInput,
+    input_counts,
+)
 from omni_msgs_util.diagnostics import ERROR, WARN, Problems, publish_counts
 from omni_msgs_util.node_main import run_node
 from omni_msgs_util.pairing import StampPairer
@@ -222,11 +227,11 @@ class AgentNode(Node):
         self._held = None  # a pair that came while a reset was awaited (`_maybe_act`)
 
         self.cmd_pub = self.create_publisher(Float64MultiArray, topics.WHEEL_CMD,
-                                             topics.RELIABLE) \
+                                             topics.COMMAND) \
             if self.output != 'cmd_vel' else None
         self.cmd_vel_pub = self.create_publisher(
             TwistStamped if self.cmd_vel_stamped else Twist, topics.CMD_VEL,
-            topics.RELIABLE) if self.output != 'wheel_cmd' else None
+            topics.COMMAND) if self.output != 'wheel_cmd' else None
         #: body twist of wheel speeds: the inverse of the kinematics the controllers and
         #: the simulator use (w = J v, the nominal r and L)
         nominal = RobotParams()
@@ -241,6 +246,8 @@ class AgentNode(Node):
             topics.RELIABLE, max_input_bytes)
         if not self.lockstep:
             self.create_timer(1.0 / rate_hz, self._watchdog, clock=self._steady)
+        # a best-effort odometry publisher (SensorDataQoS, micro-ROS) is taken too
+        self.create_timer(QOS_CHECK_S, self.odom_input.accept_best_effort, clock=self._steady)
         self._reset_client = self.create_client(Trigger, reset_service)
         self.rate_hz = rate_hz
         self._latency_seen = 0

@@ -1,0 +1,53 @@
+"""QoS a real robot's stack needs: a best-effort odometry publisher (SensorDataQoS, as
+micro-ROS and many drivers publish) reaches agent_node and reference_node, which subscribe
+reliable (DDS matches no reliable subscription with a best-effort publisher, silently)
+and subscribe again best effort when one appears; commands are sent and taken at depth 1
+(a command that waited behind a newer one is stale)."""
+
+from __future__ import annotations
+
+import time
+
+import rclpy
+from helpers import params
+from nav_msgs.msg import Odometry
+from rclpy.qos import ReliabilityPolicy, qos_profile_sensor_data
+
+from omni_ddpg_agent.ros.agent_node import AgentNode
+from omni_msgs_util import conversions as conv
+from omni_msgs_util import topics
+from omni_sim.reference_node import ReferenceNode
+from omni_sim.sim_node import SimNode
+
+
+def test_a_best_effort_odometry_reaches_the_agent_and_the_reference(runner):
+    agent = runner.add(AgentNode(context=runner.context, parameter_overrides=params(
+        policy='pid')))
+    ref = runner.add(ReferenceNode(context=runner.context))
+    assert agent.odom_input.qos.reliability == ReliabilityPolicy.RELIABLE
+    driver = runner.add(rclpy.create_node('sensor_driver', context=runner.context))
+    pub = driver.create_publisher(Odometry, topics.ODOM, qos_profile_sensor_data)
+    driver.create_timer(0.02, lambda: pub.publish(conv.odometry(time.time_ns(), [0.0] * 6)))
+    assert runner.spin_until(lambda: agent.odom_input.received >= 10
+                             and ref.odom_input.received >= 10, 10.0)
+    assert agent.odom_input.qos.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert ref.odom_input.qos.reliability == ReliabilityPolicy.BEST_EFFORT
+
+
+def test_a_reliable_odometry_keeps_a_reliable_subscription(runner):
+    agent = runner.add(AgentNode(context=runner.context, parameter_overrides=params(
+        policy='pid')))
+    sim = runner.add(SimNode(context=runner.context))
+    assert runner.spin_until(lambda: agent.odom_input.received >= 30, 10.0)
+    assert agent.odom_input.qos.reliability == ReliabilityPolicy.RELIABLE
+    assert sim.cmd_input.qos.depth == 1
+
+
+def test_commands_are_sent_and_taken_at_depth_1(runner):
+    agent = runner.add(AgentNode(context=runner.context, parameter_overrides=params(
+        policy='pid', output='both')))
+    sim = runner.add(SimNode(context=runner.context))
+    for pub in (agent.cmd_pub, agent.cmd_vel_pub):
+        assert pub.qos_profile.depth == 1
+        assert pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    assert sim.cmd_input.qos.depth == sim.cmd_vel_input.qos.depth == 1
