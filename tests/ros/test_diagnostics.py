@@ -123,3 +123,19 @@ def test_recorder_node_reports_what_it_wrote(runner, tmp_path):
     s = diag.of('recorder_node')[-1]
     assert s.level == OK and int(diag.values(s)['bytes_received']) >= 50 * 700
     assert diag.values(s)['lost'] == '0'
+
+
+def test_statuses_name_their_robot_under_a_namespace(runner):
+    """Under /robot1 a status is named ``robot1/sim_node: ...`` with hardware_id
+    ``omni_sim/robot1``, so that an aggregator tells the robots apart; at the root the
+    names stay ``sim_node: ...``."""
+    runner.add(SimNode(context=runner.context, namespace='robot1'))
+    runner.add(SimNode(context=runner.context))
+    runner.add(AgentNode(context=runner.context, namespace='robot1',
+                         parameter_overrides=params(policy='pid')))
+    diag = runner.add(Diagnostics(runner.context))
+    assert runner.spin_until(lambda: diag.of('robot1/sim_node: ') and diag.of('sim_node: ')
+                             and diag.of('robot1/agent_node: '), 5.0)
+    assert {s.hardware_id for s in diag.of('robot1/sim_node: ')} == {'omni_sim/robot1'}
+    assert {s.hardware_id for s in diag.of('sim_node: ')} == {'omni_sim'}
+    assert {s.hardware_id for s in diag.of('robot1/agent_node: ')} == {'omni/robot1'}

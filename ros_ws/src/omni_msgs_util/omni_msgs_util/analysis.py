@@ -199,8 +199,9 @@ def _load_run(recorded: RecordedBag) -> dict[str, Any]:
         elif m.topic == '/episode_start':
             episodes.append(int(msg.stamp.sec) * NS + int(msg.stamp.nanosec))
         elif m.topic == '/diagnostics':
-            for st in msg.status:
-                if st.hardware_id == 'omni_sim':
+            for st in msg.status:  # the simulator of this namespace (`diagnostics.qualified`;
+                # bags recorded before the namespace was in the hardware_id: 'omni_sim')
+                if st.hardware_id in ('omni_sim' + recorded.namespace, 'omni_sim'):
                     diag = {kv.key: kv.value for kv in st.values}
                     diag_ns = _stamp(msg.header)
                     stated = [_positive(diag[k]) for k in _BOUND_KEYS if k in diag]

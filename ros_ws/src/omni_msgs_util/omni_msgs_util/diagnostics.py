@@ -32,6 +32,20 @@ def status(name: str, values: dict[str, Any], problems: Problems,
         values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
 
 
+def qualified(node: Node, name: str, hardware_id: str = 'omni') -> tuple[str, str]:
+    """A status's name and hardware_id that tell robots apart: ``NODE: task`` becomes
+    ``robot1/NODE: task`` and the hardware_id ``omni/robot1`` for a node under
+    ``/robot1`` (as they are at the root namespace otherwise), so that an aggregator or
+    rqt_runtime_monitor shows one status per robot."""
+    ns = node.get_namespace().strip('/')
+    if not ns:
+        return name, hardware_id
+    own = f'{node.get_name()}:'
+    if name.startswith(own):
+        name = f'{ns}/{name}'
+    return name, f'{hardware_id}/{ns}'
+
+
 class Growth:
     """How much each count grew since the last look (`grew`): a diagnostic's level says
     what happened in its last period, not since the start."""
@@ -62,6 +76,7 @@ def publish_counts(node: Node, name: str, values: Callable[[], dict[str, Any]],
         now = values()
         problems = judge(now, growth.grew(now)) if judge is not None else []
         msg = DiagnosticArray(status=[status(name, now, problems)])
+        msg.status[0].name, msg.status[0].hardware_id = qualified(node, name)
         msg.header.stamp = node.get_clock().now().to_msg()
         pub.publish(msg)
 

@@ -62,7 +62,7 @@ from std_srvs.srv import Trigger
 from omni_msgs_util import conversions as conv
 from omni_msgs_util import tf_out, topics
 from omni_msgs_util.bounded_input import MAX_INPUT_BYTES, BoundedInput
-from omni_msgs_util.diagnostics import ERROR, WARN, Growth, Problems
+from omni_msgs_util.diagnostics import ERROR, WARN, Growth, Problems, qualified
 from omni_msgs_util.diagnostics import status as node_status
 from omni_msgs_util.node_main import run_node
 from omni_msgs_util.parameters import (
@@ -515,7 +515,7 @@ class SimNode(Node):
         status = node_status('sim_node: wheel commands', values,
                              self._judge(values, self._growth.grew(values)),
                              'lockstep' if self.lockstep else 'fixed rate')
-        status.hardware_id = 'omni_sim'
+        status.name, status.hardware_id = qualified(self, status.name, 'omni_sim')
         self.diag_pub.publish(DiagnosticArray(header=conv.header(self.stamp_ns(), ''),
                                               status=[status]))
 
