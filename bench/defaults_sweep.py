@@ -9,6 +9,7 @@ counted in the wall time, two runs at a time on one core each). A seed that miss
 threshold within the budget counts as the budget in the median.
 
     python bench/defaults_sweep.py [--quick] [--budget 60] [--seeds 10 11 12 13 14 15]
+        [--only VARIANT ... [--tag TAG]]
 """
 
 from __future__ import annotations
@@ -26,7 +27,21 @@ VARIANTS: dict[str, dict] = {
     'batch 256 (the earlier default)': {'batch_size': 256},
     'actor and targets every second critic update': {'policy_delay': 2},
     'batch 64': {'batch_size': 64},
+    # the time-to-track recipe search against rl-baselines3-zoo's settings (their gamma,
+    # more updates per step, an earlier start); run with --only
+    'gamma 0.98': {'gamma': 0.98},
+    'updates per step 0.5': {'updates_per_step': 0.5},
+    'gamma 0.98, updates per step 0.5': {'gamma': 0.98, 'updates_per_step': 0.5},
+    'learning_starts 2500': {'learning_starts': 2_500},
+    'gamma 0.98, learning_starts 2500': {'gamma': 0.98, 'learning_starts': 2_500},
+    'gamma 0.97': {'gamma': 0.97},
+    'gamma 0.95': {'gamma': 0.95},
+    'gamma 0.98, tau 0.01': {'gamma': 0.98, 'tau': 0.01},
+    'gamma 0.98, 16 robots': {'gamma': 0.98, 'envs': 16},
 }
+#: the variants a run without --only sweeps (the defaults' own record)
+DEFAULT_SWEEP = ('defaults (batch 128)', 'batch 256 (the earlier default)',
+                 'actor and targets every second critic update', 'batch 64')
 
 
 def _worker(job: tuple[str, int, float]) -> tuple[str, int, dict]:
@@ -45,13 +60,20 @@ def main() -> None:
     ap.add_argument('--budget', type=float, default=60.0, help='training wall s per run')
     ap.add_argument('--seeds', type=int, nargs='+', default=[10, 11, 12, 13, 14, 15])
     ap.add_argument('--jobs', type=int, default=2, help='runs in parallel (one core each)')
+    ap.add_argument('--only', nargs='+', choices=list(VARIANTS), metavar='VARIANT',
+                    help='these variants (and the defaults, the baseline of the same run); '
+                    'results in defaults_sweep.TAG.json')
+    ap.add_argument('--tag', default='only', help="the results' name with --only")
     args = ap.parse_args()
-    names = list(VARIANTS)[:2] if args.quick else list(VARIANTS)
+    if args.only:
+        names = ['defaults (batch 128)'] + [n for n in args.only if n != 'defaults (batch 128)']
+    else:
+        names = list(DEFAULT_SWEEP)[:2] if args.quick else list(DEFAULT_SWEEP)
     seeds, budget = ([10], 5.0) if args.quick else (args.seeds, args.budget)
     jobs = [(n, s, budget) for n in names for s in seeds]
     runs = run_jobs(_worker, jobs, args.jobs)
     figures = summarize(runs, budget)
-    write('defaults_sweep', {
+    write('defaults_sweep' + (f'.{args.tag}' if args.only else ''), {
         'description': 'wall time to RMSE thresholds on the circle: defaults vs variants',
         'versions': versions('torch'), 'budget_s': budget, 'seeds': seeds,
         'parallel_jobs': args.jobs, 'variants': {n: VARIANTS[n] for n in names},

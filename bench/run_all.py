@@ -166,6 +166,12 @@ def table() -> str:
                       if not p.stem.endswith('.quick'))
     for tt in filter(None, map(load, ['time_to_track', *variants])):
         changed = ''.join(f', both with {k}={v}' for k, v in tt.get('overrides', {}).items())
+        changed += ''.join(f', ours with {k}={v}'
+                           for k, v in tt.get('ours_overrides', {}).items())
+        if tt.get('sb3_settings', 'ours') != 'ours':
+            changed += ", SB3 with rl-baselines3-zoo's settings"
+        goal = f">= {tt.get('target', {}).get('speedup_min', 5.0):g}x"
+        at = tt.get('target', {}).get('at')  # the one threshold the target is set at
         budget = tt['budget_s']
         for thr, f in tt['figures'].items():
             sp = f.get('speedup_vs_faster_peer')
@@ -176,7 +182,8 @@ def table() -> str:
             rows.append(f"| time to track{changed}, {where} {thr}, {len(tt['seeds'])} seeds | "
                         f"median training wall time | {wall_cell(f['ours'], budget)} | "
                         f"{wall_cell(f['sb3_ddpg'], budget)} (SB3 DDPG), "
-                        f"{wall_cell(f['sb3_td3'], budget)} (SB3 TD3) | {sp_txt} | >= 5x |")
+                        f"{wall_cell(f['sb3_td3'], budget)} (SB3 TD3) | {sp_txt} | "
+                        f"{goal if at in (None, thr) else ''} |")
     ds = load('defaults_sweep')
     if ds:
         base_name, *others = ds['figures']

@@ -29,6 +29,10 @@ code) are not counted in the wall time.
 simulator's voltage drive, and both are evaluated on it (results:
 ``time_to_track.drive-voltage.json``).
 
+``--ours-set FIELD=VALUE``: omni-train's settings changed on our side only: the recipe
+chosen for the task on the tuning seeds (10-15) of ``bench/defaults_sweep.py``, never on
+these seeds (``--ours-set gamma=0.98`` beside ``--sb3 zoo``: each side its tuned settings).
+
 ``--sb3 zoo``: SB3's learners get rl-baselines3-zoo's tuned hyperparameters instead of ours
 (`ZOO`: the set its ``hyperparams/td3.yml`` and ``ddpg.yml`` give the low-dimensional
 continuous-control tasks, Pendulum-v1, LunarLanderContinuous-v3 and BipedalWalker-v3: gamma
@@ -228,10 +232,15 @@ def summarize(table: dict[str, dict], budget: float) -> dict[str, dict]:
 
 
 def target(figures: dict[str, dict]) -> dict[str, Any]:
-    """The issue's target: at least 5x sooner than the faster peer at each threshold."""
+    """The target (issue 35; 5x at both thresholds before it): at least 10x sooner than the
+    faster peer to 2 cm, neither median a lower bound (the 5 cm ratio is reported beside)."""
     ratios = {thr: f['speedup_vs_faster_peer'] for thr, f in figures.items()}
-    return {'speedup_min': 5.0, 'measured': ratios,
-            'met': all(r is not None and r >= 5.0 for r in ratios.values())}
+    at = f'rmse<={min(THRESHOLDS):g}m'
+    f = figures[at]
+    peer = min((f[k] for k in ('sb3_ddpg', 'sb3_td3')), key=lambda v: v['median_wall_s'])
+    bounded = peer['median_is_lower_bound'] or f['ours']['median_is_lower_bound']
+    return {'speedup_min': 10.0, 'at': at, 'measured': ratios, 'lower_bound': bounded,
+            'met': not bounded and ratios[at] >= 10.0}
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
@@ -267,9 +276,9 @@ def run_jobs(worker, jobs: list[tuple], parallel: int) -> dict[str, dict[str, di
 
 
 def _worker(args):
-    kind, seed, budget, overrides, task, zoo = args
+    kind, seed, budget, overrides, task, zoo, ours_overrides = args
     if kind == 'ours':
-        return kind, seed, run_ours(seed, budget, overrides, task)
+        return kind, seed, run_ours(seed, budget, {**overrides, **ours_overrides}, task)
     return kind, seed, run_sb3(kind.split('_')[1], seed, budget, overrides=overrides,
                                task=task, zoo=zoo)
 
@@ -284,6 +293,11 @@ def main() -> None:
     ap.add_argument('--set', nargs='+', default=[], metavar='FIELD=VALUE',
                     help='change omni-train settings on both sides (e.g. batch_size=256); '
                     'the results go to time_to_track.FIELD-VALUE.json')
+    ap.add_argument('--ours-set', nargs='+', default=[], metavar='FIELD=VALUE',
+                    help="change omni-train's settings on our side only (a recipe tuned for "
+                    'the task on the tuning seeds of bench/defaults_sweep.py, as --sb3 zoo '
+                    "gives SB3 its tuned one); the results go to "
+                    'time_to_track.ours-FIELD-VALUE.json')
     ap.add_argument('--task', choices=sorted(EVAL_EVERY), default='circle',
                     help="'circle' (RMSE on the circle) or 'random' (training on random "
                          "references, the evaluation suite's median RMSE)")
@@ -301,13 +315,15 @@ def main() -> None:
         path.write_text(json.dumps(d, indent=2) + '\n')
         print(json.dumps(d['figures'], indent=2))
         return
-    overrides = parse_overrides(args.set)
+    overrides, ours_overrides = parse_overrides(args.set), parse_overrides(args.ours_set)
     name = 'time_to_track' + ('.random' if args.task == 'random' else '') + \
         ''.join('.' + item.replace('=', '-') for item in args.set) + \
+        ''.join('.ours-' + item.replace('=', '-') for item in args.ours_set) + \
         ('.sb3-zoo' if args.sb3 == 'zoo' else '')
     seeds = [0] if args.quick else args.seeds
     budget = args.budget or (10.0 if args.quick else 300.0)
-    jobs = [(k, s, budget, overrides, args.task, args.sb3 == 'zoo') for s in seeds
+    jobs = [(k, s, budget, overrides, args.task, args.sb3 == 'zoo', ours_overrides)
+            for s in seeds
             for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
     table = run_jobs(_worker, jobs, args.jobs)
     figures = summarize(table, budget)
@@ -318,7 +334,7 @@ def main() -> None:
         'task': args.task,
         'versions': versions('torch', 'stable-baselines3', 'gymnasium'),
         'budget_s': budget, 'seeds': seeds, 'parallel_jobs': args.jobs,
-        'overrides': overrides,
+        'overrides': overrides, 'ours_overrides': ours_overrides,
         'sb3_settings': {'source': 'rl-baselines3-zoo hyperparams (td3.yml, ddpg.yml)',
                          **ZOO} if args.sb3 == 'zoo' else 'ours',
         'figures': figures, 'target': target(figures),

@@ -51,6 +51,7 @@ declare -A CMD=(
   [circle_ddpg_voltage_paper_full]='--task circle --drive voltage --observation paper --reward r2 --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_voltage_paper_full]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
   [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --steps 1000000 --eval-every 50000 --checkpoint-every 100000'
+  [general_ddpg_fast]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --steps 200000 --eval-every 25000 --checkpoint-every 100000'
   [realistic_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --plant-family both --residual pid --residual-base-file ros_ws/src/omni_ddpg_agent/policies/baselines/pid.json --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --envs 8 --steps 150000 --eval-every 50000 --checkpoint-every 50000 --max-minutes 14'
 )
 # The deployment step of a policy trained on one residual base and shipped on another
@@ -62,6 +63,7 @@ declare -A CMD=(
 # actor; docs/general_tracker.md, "The standstill mode").
 declare -A DEPLOY=(
   [general_ddpg]='--residual pid --ki 0 --ki-body 20 --integral-zone 0.01 --standstill-after 1 --standstill-gain 0.5'
+  [general_ddpg_fast]='--residual pid --ki 0 --ki-body 20 --integral-zone 0.01 --standstill-after 1 --standstill-gain 0.5'
 )
 # An ensemble policy (omni-actor ensemble): the command above runs once per seed, the
 # runs side by side (runs/policies/NAME-sSEED), and the shipped actor is the mean of the
@@ -73,6 +75,7 @@ declare -A DEPLOY=(
 # (docs/learning_vs_baselines.md); it is evaluated on the protocol (omni-eval --protocol).
 declare -A SEEDS=(
   [general_ddpg]='0 1 2'
+  [general_ddpg_fast]='0 1 2'
   [realistic_ddpg]='0 1 2'
 )
 eval_only=0 suite=0
@@ -86,9 +89,14 @@ if [ ${#names[@]} -eq 0 ] && [ $suite = 0 ]; then
          point_ddpg_voltage_paper circle_ddpg_voltage_paper_obs point_ddpg_voltage_paper_obs
          circle_ddpg_voltage_paper_reward point_ddpg_voltage_paper_reward
          circle_ddpg_voltage_paper_obs_reward point_ddpg_voltage_paper_obs_reward
-         circle_ddpg_voltage_paper_full point_ddpg_voltage_paper_full general_ddpg
+         circle_ddpg_voltage_paper_full point_ddpg_voltage_paper_full general_ddpg general_ddpg_fast
          realistic_ddpg)
 fi
+# general_ddpg_fast is the general tracker's recipe cut to 200k steps per seed, an attempt
+# at the recipe in minutes (docs/general_tracker.md, "The recipe in minutes"): it took
+# 346 s on 2 cores and its suite median is worse than its base's alone. It is judged on the
+# suite as soon as it is trained.
+SUITE_AFTER=' general_ddpg_fast '
 # the actors the nodes and the docs' headline use are installed (policies/); the others are
 # ablations, kept in the repository (policies/ablations/)
 INSTALLED=' circle_ddpg point_ddpg general_ddpg '
@@ -102,6 +110,8 @@ for name in "${names[@]+"${names[@]}"}"; do
   if [ $eval_only = 0 ] && [ -n "$seeds" ]; then
     deploy=${DEPLOY[$name]:-}
     members=() pids=()
+    start=$(date +%s.%N)  # the recipe's wall time: the runs, the rebases, the ensemble
+    mkdir -p runs/policies  # the runs' logs go beside them
     for seed in $seeds; do
       out=runs/policies/$name-s$seed
       rm -rf "$out"
@@ -129,9 +139,12 @@ for name in "${names[@]+"${names[@]}"}"; do
     done
     "$bin/omni-actor" ensemble "$dest/$name.pt" "${members[@]}"
     "$bin/omni-export" "$dest/$name.pt" --onnx "$dest/$name.onnx"
-    "$bin/python" - "$name" "$args" "$dest" "$deploy" $seeds <<'PY'
+    wall=$("$bin/python" -c "import sys; print(round(float(sys.argv[2]) - float(sys.argv[1]), 1))" \
+      "$start" "$(date +%s.%N)")
+    echo "   $name: trained, rebased and folded in $wall s"
+    "$bin/python" - "$name" "$args" "$dest" "$deploy" "$wall" $seeds <<'PY'
 import json, sys
-name, args, here, deploy, *seeds = sys.argv[1:]
+name, args, here, deploy, wall, *seeds = sys.argv[1:]
 runs = [f'runs/policies/{name}-s{seed}' for seed in seeds]
 members = [{'seed': int(seed), 'out': run,
             'settings': json.load(open(f'{run}/settings.json')),
@@ -140,7 +153,10 @@ record = {'command': f'omni-train {args} --seed SEED', 'seeds': [int(s) for s in
           # the recipe (seed {seeds[0]}'s; the members differ in seed and out only)
           'settings': members[0]['settings'], 'members': members,
           'ensemble': f"omni-actor ensemble {here}/{name}.pt "
-                      + ' '.join(f'{run}/member.pt' for run in runs)}
+                      + ' '.join(f'{run}/member.pt' for run in runs),
+          # wall time of the seeds' runs side by side, their rebases, the ensemble and its
+          # ONNX export (not the evaluation after it)
+          'wall_time_s': float(wall), 'cpus': __import__('os').cpu_count()}
 if deploy:  # the base each member runs on, set after training
     record['deploy'] = f'omni-actor rebase RUN/actor.pt RUN/member.pt {deploy}'
 json.dump(record, open(f'{here}/{name}.train.json', 'w'), indent=2)
@@ -174,6 +190,11 @@ PY
   MKL_CBWR=COMPATIBLE "$bin/omni-eval" --policy "$dest/$name.pt" --task "$task" --robust \
     --record "$dest/$name.eval.json" --png "$dest/$name.png" > /dev/null
   echo "   $(grep -m1 -o '"rmse_m": [0-9.e-]*' "$dest/$name.eval.json")"
+  if [[ $SUITE_AFTER == *" $name "* ]]; then  # a recipe judged on the suite
+    echo "== suite: $name"
+    MKL_CBWR=COMPATIBLE "$bin/omni-eval" --suite --policy "$dest/$name.pt" --robust \
+      --out "$here/suite/$name" > /dev/null
+  fi
 done
 if [ $suite = 1 ]; then
   for policy in pid computed-torque "$here/circle_ddpg.pt" "$here/general_ddpg.pt"; do

@@ -383,11 +383,8 @@ def odometry_state(msg: Odometry) -> tuple[int, np.ndarray]:
 # --- wheels ---------------------------------------------------------------------------
 
 def _signed(values: Sequence[float]) -> list[float]:
+    """`wheels_to_message` as the list of floats a message's float64[] field takes."""
     return [float(v) for v in wheels_to_message(values)]
-
-
-def _signed_array(values: Sequence[float]) -> np.ndarray:
-    return wheels_from_message(values)
 
 
 class JointStateWriter:
@@ -434,8 +431,8 @@ def joint_state_arrays(msg: JointState) -> tuple[int, list[str], np.ndarray, np.
                                                  np.ndarray]:
     """Stamp, names, and the model's wheel angles, speeds and torques (`WHEEL_SIGN`)."""
     return (time_to_ns(msg.header.stamp), list(msg.name),
-            _signed_array(msg.position), _signed_array(msg.velocity),
-            _signed_array(msg.effort))
+            wheels_from_message(msg.position), wheels_from_message(msg.velocity),
+            wheels_from_message(msg.effort))
 
 
 def wheel_command(speeds: Sequence[float]) -> Float64MultiArray:
@@ -449,7 +446,7 @@ def wheel_command(speeds: Sequence[float]) -> Float64MultiArray:
 def wheel_command_array(msg: Float64MultiArray) -> np.ndarray:
     """The model's wheel speeds (or u) of a ``/wheel_cmd`` as float64 (`WHEEL_SIGN`;
     length and values unchecked)."""
-    return _signed_array(msg.data)
+    return wheels_from_message(msg.data)
 
 
 def twist_array(msg: Any) -> np.ndarray:

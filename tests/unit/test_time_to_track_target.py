@@ -1,0 +1,69 @@
+"""bench/time_to_track.py's verdict: the ratio to the faster SB3 learner at 2 cm, a median
+that is the budget (a seed that never arrived) never counted as a result, and ours' own
+settings read as settings fields, and the sweep's variants valid recipes."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / 'bench'))
+import defaults_sweep  # noqa: E402
+import time_to_track as ttt  # noqa: E402
+
+
+def _runs(walls_5cm: list[float | None], walls_2cm: list[float | None]) -> dict:
+    def hit(w):
+        return None if w is None else {'wall_s': w, 'steps': int(w * 1000), 'updates': 1}
+    return {str(i): {'evals': [], 'hits': {'0.05': hit(a), '0.02': hit(b)}}
+            for i, (a, b) in enumerate(zip(walls_5cm, walls_2cm))}
+
+
+def _verdict(ours_2cm, ddpg_2cm, td3_2cm, budget=600.0, ours_5cm=(10, 10, 10)):
+    table = {'ours': _runs(list(ours_5cm), ours_2cm),
+             'sb3_ddpg': _runs([100, 100, 100], ddpg_2cm),
+             'sb3_td3': _runs([200, 200, 200], td3_2cm)}
+    return ttt.target(ttt.summarize(table, budget))
+
+
+def test_ten_times_the_faster_learner_to_2_cm_meets_the_target():
+    v = _verdict([20, 24, 50], [240, 269, 283], [330, 340, 480])
+    assert v['at'] == 'rmse<=0.02m' and v['measured']['rmse<=0.02m'] == pytest.approx(269 / 24)
+    assert v['met'] and not v['lower_bound']
+
+
+def test_the_faster_peer_sets_the_ratio_and_nine_times_is_short():
+    # TD3 is the faster peer here: 216 / 24 = 9x
+    v = _verdict([20, 24, 50], [300, 310, 320], [200, 216, 230])
+    assert v['measured']['rmse<=0.02m'] == pytest.approx(9.0)
+    assert not v['met']
+
+
+def test_the_5_cm_ratio_is_reported_but_does_not_decide():
+    v = _verdict([20, 24, 50], [240, 269, 283], [330, 340, 480], ours_5cm=(30, 30, 30))
+    assert v['measured']['rmse<=0.05m'] == pytest.approx(100 / 30) and v['met']
+
+
+def test_a_median_that_is_the_budget_is_a_lower_bound_not_a_result():
+    # two of three SB3 seeds never arrive: their median is the budget, the ratio only a bound
+    v = _verdict([20, 24, 50], [None, 269, None], [None, None, 480])
+    assert v['lower_bound'] and not v['met']
+    assert v['measured']['rmse<=0.02m'] == pytest.approx(600 / 24)
+    # nor may ours be the budget
+    assert _verdict([None, None, 50], [None, None, None], [None, None, None])['lower_bound']
+
+
+def test_overrides_are_settings_fields_with_their_types():
+    assert ttt.parse_overrides(['gamma=0.98', 'envs=16']) == {'gamma': 0.98, 'envs': 16}
+    with pytest.raises(SystemExit, match='TrainSettings field'):
+        ttt.parse_overrides(['gama=0.98'])
+
+
+def test_every_sweep_variant_is_a_valid_recipe_and_the_default_sweep_is_unchanged():
+    from omni_ddpg_agent.training.settings import TrainSettings
+    for fields in defaults_sweep.VARIANTS.values():
+        TrainSettings(task='circle', **fields).validate()
+    assert set(defaults_sweep.DEFAULT_SWEEP) <= set(defaults_sweep.VARIANTS)
+    assert defaults_sweep.VARIANTS[defaults_sweep.DEFAULT_SWEEP[0]] == {}
