@@ -66,7 +66,8 @@ def main() -> None:
     ap.add_argument('--tag', default='only', help="the results' name with --only")
     args = ap.parse_args()
     if args.only:
-        names = ['defaults (batch 128)'] + [n for n in args.only if n != 'defaults (batch 128)']
+        base = DEFAULT_SWEEP[0]  # the defaults, the same run's baseline
+        names = [base] + [n for n in args.only if n != base]
     else:
         names = list(DEFAULT_SWEEP)[:2] if args.quick else list(DEFAULT_SWEEP)
     seeds, budget = ([10], 5.0) if args.quick else (args.seeds, args.budget)

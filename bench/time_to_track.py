@@ -236,9 +236,8 @@ def target(figures: dict[str, dict]) -> dict[str, Any]:
     faster peer to 2 cm, neither median a lower bound (the 5 cm ratio is reported beside)."""
     ratios = {thr: f['speedup_vs_faster_peer'] for thr, f in figures.items()}
     at = f'rmse<={min(THRESHOLDS):g}m'
-    f = figures[at]
-    peer = min((f[k] for k in ('sb3_ddpg', 'sb3_td3')), key=lambda v: v['median_wall_s'])
-    bounded = peer['median_is_lower_bound'] or f['ours']['median_is_lower_bound']
+    f = figures[at]  # the faster peer's median a bound, or ours (`summarize`)
+    bounded = f['speedup_is_lower_bound'] or f['ours']['median_is_lower_bound']
     return {'speedup_min': 10.0, 'at': at, 'measured': ratios, 'lower_bound': bounded,
             'met': not bounded and ratios[at] >= 10.0}
 

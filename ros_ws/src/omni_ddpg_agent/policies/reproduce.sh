@@ -51,7 +51,6 @@ declare -A CMD=(
   [circle_ddpg_voltage_paper_full]='--task circle --drive voltage --observation paper --reward r2 --algo ddpg --preset paper --seed 0 --steps 200000 --max-minutes 8'
   [point_ddpg_voltage_paper_full]='--task point --drive voltage --observation paper --reward r1 --algo ddpg --preset paper --seed 0 --steps 150000 --max-minutes 8'
   [general_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --steps 1000000 --eval-every 50000 --checkpoint-every 100000'
-  [general_ddpg_fast]='--task random --trajectory {"max_yaw_rate":2.5} --domain-randomization --residual pd --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --steps 200000 --eval-every 25000 --checkpoint-every 100000'
   [realistic_ddpg]='--task random --trajectory {"max_yaw_rate":2.5} --plant-family both --residual pid --residual-base-file ros_ws/src/omni_ddpg_agent/policies/baselines/pid.json --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01 --reward-weights {"w_heading":0.5,"w_heading_log":0.125} --algo ddpg --envs 8 --steps 150000 --eval-every 50000 --checkpoint-every 50000 --max-minutes 14'
 )
 # The deployment step of a policy trained on one residual base and shipped on another
@@ -63,7 +62,6 @@ declare -A CMD=(
 # actor; docs/general_tracker.md, "The standstill mode").
 declare -A DEPLOY=(
   [general_ddpg]='--residual pid --ki 0 --ki-body 20 --integral-zone 0.01 --standstill-after 1 --standstill-gain 0.5'
-  [general_ddpg_fast]='--residual pid --ki 0 --ki-body 20 --integral-zone 0.01 --standstill-after 1 --standstill-gain 0.5'
 )
 # An ensemble policy (omni-actor ensemble): the command above runs once per seed, the
 # runs side by side (runs/policies/NAME-sSEED), and the shipped actor is the mean of the
@@ -73,6 +71,9 @@ declare -A DEPLOY=(
 # (policies/baselines/pid.json) trained on 8 training draws of the realistic plant, both
 # bases (--plant-family both), the three seeds side by side (150k steps, at most 14 minutes)
 # (docs/learning_vs_baselines.md); it is evaluated on the protocol (omni-eval --protocol).
+# general_ddpg's recipe and deployment, cut to 200k steps per seed (below)
+CMD[general_ddpg_fast]=${CMD[general_ddpg]/--steps 1000000 --eval-every 50000/--steps 200000 --eval-every 25000}
+DEPLOY[general_ddpg_fast]=${DEPLOY[general_ddpg]}
 declare -A SEEDS=(
   [general_ddpg]='0 1 2'
   [general_ddpg_fast]='0 1 2'
@@ -143,7 +144,7 @@ for name in "${names[@]+"${names[@]}"}"; do
       "$start" "$(date +%s.%N)")
     echo "   $name: trained, rebased and folded in $wall s"
     "$bin/python" - "$name" "$args" "$dest" "$deploy" "$wall" $seeds <<'PY'
-import json, sys
+import json, os, sys
 name, args, here, deploy, wall, *seeds = sys.argv[1:]
 runs = [f'runs/policies/{name}-s{seed}' for seed in seeds]
 members = [{'seed': int(seed), 'out': run,
@@ -156,7 +157,7 @@ record = {'command': f'omni-train {args} --seed SEED', 'seeds': [int(s) for s in
                       + ' '.join(f'{run}/member.pt' for run in runs),
           # wall time of the seeds' runs side by side, their rebases, the ensemble and its
           # ONNX export (not the evaluation after it)
-          'wall_time_s': float(wall), 'cpus': __import__('os').cpu_count()}
+          'wall_time_s': float(wall), 'cpus': os.cpu_count()}
 if deploy:  # the base each member runs on, set after training
     record['deploy'] = f'omni-actor rebase RUN/actor.pt RUN/member.pt {deploy}'
 json.dump(record, open(f'{here}/{name}.train.json', 'w'), indent=2)
