@@ -99,7 +99,7 @@ def table() -> str:
                             f"{uf['peak_gflop_per_s']:.0f} (peak), "
                             f"{100 * f['lone_fraction_of_peak_same_repeats']:.0f} % lone in "
                             f"the same repeats | "
-                            f"{100 * f['fraction_of_peak_all_seeds']:.0f} % of peak, "
+                            f"{100 * f['fraction_of_peak_all_seeds']:.1f} % of peak, "
                             f"{f['seed_updates_vs_lone']:.2f}x lone per seed | >= 40 % |")
                 continue
             rows.append(f"| update FLOP rate, {key.replace('_', ' ')}, batch 128 | GFLOP/s "
@@ -107,7 +107,8 @@ def table() -> str:
                         f"{f['achieved_gflop_per_s']:.1f} | {uf['peak_gflop_per_s']:.0f} "
                         f"(one-core FP32 matmul peak), {f['mm_at_update_shape_gflop_per_s']:.0f} "
                         f"(matmul at the update's shapes) | "
-                        f"{100 * f['fraction_of_peak']:.0f} % of peak | |")
+                        f"{100 * f['fraction_of_peak']:.1f} % of peak | "
+                        f"{'>= 40 %' if key in ('ddpg_128x128', 'shipped_128x128') else ''} |")
     sg = load('seed_group')
     if sg:
         w = sg['wall_s']

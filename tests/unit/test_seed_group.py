@@ -79,6 +79,8 @@ def test_the_batched_learner_equals_its_seeds_alone_bit_for_bit(name):
         _equal_states(a.state_dict(), view.state_dict())
         obs_now = np.random.default_rng(0).standard_normal((5, obs)).astype(np.float32)
         np.testing.assert_array_equal(a.act(obs_now), view.act(obs_now))
+        # the learner the batch took over acts with its seed's current weights
+        np.testing.assert_array_equal(batched.agents[k].act(obs_now), view.act(obs_now))
     # and back to lone learners that go on as the others do
     for a, back in zip(lone, batched.split()):
         _equal_states(a.state_dict(), back.state_dict())

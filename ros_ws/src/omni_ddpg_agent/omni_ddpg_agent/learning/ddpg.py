@@ -301,11 +301,11 @@ class FlatParams:
                 self.decay[sl] = weight_decay
             self.grads.append(self.grad[sl].view_as(p))
 
-    def layers(self, first: int, count: int) -> list[tuple[torch.Tensor, ...]]:
-        """(weight, bias, weight gradient, bias gradient) of ``count`` linear layers from
+    def layers(self, first: int, count: int) -> list[Layer]:
+        """The `Layer` (weight, bias, their gradients) of ``count`` linear layers from
         parameter pair ``first`` on."""
         p, g = self.params, self.grads
-        return [(p[2 * i], p[2 * i + 1], g[2 * i], g[2 * i + 1])
+        return [Layer(p[2 * i], p[2 * i + 1], g[2 * i], g[2 * i + 1], p[2 * i].t())
                 for i in range(first, first + count)]
 
     def pack(self, tensor: torch.Tensor) -> torch.Tensor:
@@ -380,26 +380,37 @@ _relu_backward = kernels.relu_backward
 _tanh_backward = kernels.tanh_backward
 
 
-def _affine(b: torch.Tensor, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-    """``x w^T + b``: one matrix product, or one batched product over a leading seed axis
-    (x ``(K, B, in)``, w ``(K, out, in)``, b ``(K, 1, out)``), which rounds as the K lone
-    products do (checked at the learners' shapes; a one-output layer is K lone products)."""
-    if x.dim() == 2:
-        return torch.addmm(b, x, w.t())
-    if w.shape[1] == 1:  # a one-output layer: MKL's batched product rounds it otherwise
-        return torch.stack([torch.addmm(b[k], x[k], w[k].t()) for k in range(len(w))])
-    return torch.baddbmm(b, x, w.transpose(1, 2))
+class Layer(NamedTuple):
+    """A linear layer as the update runs it: weight ``(out, in)`` and bias, their gradients
+    (None where only the forward pass runs), and the weight's transpose, a view made once
+    so that the forward product does not make it on every call. With a leading seed axis
+    (`StackedParams.layers`) each is K seeds' at once."""
+
+    w: torch.Tensor
+    b: torch.Tensor
+    gw: torch.Tensor | None
+    gb: torch.Tensor | None
+    wt: torch.Tensor
 
 
-def _forward(layers: list[tuple[torch.Tensor, ...]], x: torch.Tensor,
-             tanh: bool = False) -> list[torch.Tensor]:
+def _batched_affine(b: torch.Tensor, x: torch.Tensor, wt: torch.Tensor) -> torch.Tensor:
+    """``x w^T + b`` over a leading seed axis (x ``(K, B, in)``, w^T ``(K, in, out)``, b
+    ``(K, 1, out)``): one batched product, which rounds as the K lone products do (checked
+    at the learners' shapes; a one-output layer is K lone products)."""
+    if wt.shape[2] == 1:  # a one-output layer: MKL's batched product rounds it otherwise
+        return torch.stack([torch.addmm(b[k], x[k], wt[k]) for k in range(len(wt))])
+    return torch.baddbmm(b, x, wt)
+
+
+def _forward(layers: list[Layer], x: torch.Tensor, tanh: bool = False) -> list[torch.Tensor]:
     """An MLP's forward pass (ReLU between layers, ``tanh`` on the output if asked); returns
     the input and every layer's activated output, which the backward pass needs. With a
     leading seed axis (`StackedParams.layers`) it runs K networks at once."""
     acts = [x]
     last = len(layers) - 1
-    for i, (w, b, *_) in enumerate(layers):
-        x = _affine(b, x, w)
+    lone = x.dim() == 2
+    for i, (_, b, _, _, wt) in enumerate(layers):
+        x = torch.addmm(b, x, wt) if lone else _batched_affine(b, x, wt)
         if i < last:
             x.relu_()
         elif tanh:
@@ -408,7 +419,7 @@ def _forward(layers: list[tuple[torch.Tensor, ...]], x: torch.Tensor,
     return acts
 
 
-def _backward(layers: list[tuple[torch.Tensor, ...]], acts: list[torch.Tensor],
+def _backward(layers: list[Layer], acts: list[torch.Tensor],
               grad_out: torch.Tensor, params: bool = True,
               input_cols: slice | None = None) -> torch.Tensor | None:
     """Back-propagate ``grad_out`` (the loss gradient at the pre-activation output of the
@@ -418,7 +429,7 @@ def _backward(layers: list[tuple[torch.Tensor, ...]], acts: list[torch.Tensor],
     d = grad_out
     stacked = d.dim() == 3
     for i in range(len(layers) - 1, -1, -1):
-        w, _, gw, gb = layers[i]
+        w, _, gw, gb, _ = layers[i]
         if params:
             if stacked:
                 torch.bmm(d.transpose(1, 2), acts[i], out=gw)
@@ -433,7 +444,7 @@ def _backward(layers: list[tuple[torch.Tensor, ...]], acts: list[torch.Tensor],
     return None
 
 
-def _act(layers: list[tuple[torch.Tensor, ...]], obs: np.ndarray) -> np.ndarray:
+def _act(layers: list[Layer], obs: np.ndarray) -> np.ndarray:
     """An actor's deterministic actions ``(N, act)`` for observations ``(N, obs)``."""
     x = torch.as_tensor(obs, dtype=torch.float32)
     out = _forward(layers, x.reshape(-1, x.shape[-1]), tanh=True)[-1]
@@ -708,17 +719,19 @@ class StackedParams:
         return tensor.as_strided((self.k, *shape), (stride, *inner), tensor.storage_offset()
                                  + start)
 
-    def layers(self, first: int, count: int) -> list[tuple[torch.Tensor, ...]]:
-        """(weight, bias, weight gradient, bias gradient) of ``count`` linear layers from
-        parameter pair ``first`` on, every seed at once: ``(K, out, in)`` and ``(K, 1, out)``."""
+    def layers(self, first: int, count: int) -> list[Layer]:
+        """The `Layer` of ``count`` linear layers from parameter pair ``first`` on, every
+        seed at once: weights ``(K, out, in)``, biases ``(K, 1, out)``."""
         b, g = self.blocks, self.grads
-        return [(b[2 * i], b[2 * i + 1].unsqueeze(1), g[2 * i], g[2 * i + 1].unsqueeze(1))
-                for i in range(first, first + count)]
+        return [Layer(b[2 * i], b[2 * i + 1].unsqueeze(1), g[2 * i], g[2 * i + 1].unsqueeze(1),
+                      b[2 * i].transpose(1, 2)) for i in range(first, first + count)]
 
-    def seed_layers(self, seed: int, first: int, count: int) -> list[tuple[torch.Tensor, ...]]:
-        """Seed ``seed``'s (weight, bias) of those layers, as `FlatParams.layers` gives them."""
+    def seed_layers(self, seed: int, first: int, count: int) -> list[Layer]:
+        """Seed ``seed``'s layers (weight and bias, no gradients), as `FlatParams.layers`
+        gives a lone learner's."""
         b = self.blocks
-        return [(b[2 * i][seed], b[2 * i + 1][seed]) for i in range(first, first + count)]
+        return [Layer(b[2 * i][seed], b[2 * i + 1][seed], None, None, b[2 * i][seed].t())
+                for i in range(first, first + count)]
 
     def gather(self, tensor: torch.Tensor, seed: int) -> torch.Tensor:
         """Seed ``seed``'s part of a tensor of ``flat``'s layout (its optimiser state, say)
@@ -757,8 +770,8 @@ class BatchedAgent(_Learner):
 
     :param agents: the lone learners to stack (same sizes and settings; their current
         weights, optimiser states, generators and update counts are taken over, and their
-        modules' parameters become views of the stacked ones).
-    """
+        modules' parameters become views of the stacked ones: they act with the batch's
+        weights, and train only through it)."""
 
     def __init__(self, agents: list[Agent]) -> None:
         if not agents:
@@ -798,6 +811,8 @@ class BatchedAgent(_Learner):
                 params.scatter(opt.exp_avg_sq, k, state['exp_avg_sq'])
             opt.lr = getattr(first, name).lr
         self._wire(n, n_critics)
+        for k, a in enumerate(agents):  # a taken-over learner acts with its seed's slots
+            a._actor = self.actor_params.seed_layers(k, 0, n)
         self.generators = [a.generator for a in agents]
         self.last_actor_loss = np.full(len(agents), np.nan)
 
