@@ -38,6 +38,13 @@ VARIANTS: dict[str, dict] = {
     'gamma 0.95': {'gamma': 0.95},
     'gamma 0.98, tau 0.01': {'gamma': 0.98, 'tau': 0.01},
     'gamma 0.98, 16 robots': {'gamma': 0.98, 'envs': 16},
+    # fewer, larger updates on the same samples per step (batch x updates per step = 32),
+    # the learning rates scaled by the square root of the batch's growth
+    'batch 256, updates per step 0.125, learning rates 1.41e-3': {
+        'batch_size': 256, 'updates_per_step': 0.125, 'actor_lr': 1.41e-3,
+        'critic_lr': 1.41e-3},
+    'batch 512, updates per step 0.0625, learning rates 2e-3': {
+        'batch_size': 512, 'updates_per_step': 0.0625, 'actor_lr': 2e-3, 'critic_lr': 2e-3},
 }
 #: the variants a run without --only sweeps (the defaults' own record)
 DEFAULT_SWEEP = ('defaults (batch 128)', 'batch 256 (the earlier default)',

@@ -205,13 +205,15 @@ def run_sb3(algo: str, seed: int, budget: float, eval_every: int | None = None,
 
 def threshold_figures(runs: dict[str, dict], thr: str, budget: float) -> dict[str, Any]:
     """One learner's seeds at threshold ``thr``: wall times, steps and updates per seed,
-    and the median wall time with a seed that missed counting as the budget (a censored
-    median: reported as '>=')."""
+    and the median wall time with a seed that missed counting as the budget: a censored
+    median, reported as '>=', wherever a missed seed enters it (with an even number of
+    seeds, half of them missing makes it the mean of a time and the budget)."""
     hits = [r['hits'][thr] for r in runs.values()]
     walls = [h['wall_s'] if h else None for h in hits]
     med = statistics.median(budget if w is None else w for w in walls)
-    return {'wall_s': walls, 'reached': f'{sum(w is not None for w in walls)}/{len(walls)}',
-            'median_wall_s': med, 'median_is_lower_bound': med >= budget,
+    reached = sum(w is not None for w in walls)
+    return {'wall_s': walls, 'reached': f'{reached}/{len(walls)}', 'median_wall_s': med,
+            'median_is_lower_bound': reached < len(walls) // 2 + 1,
             'steps': [h['steps'] if h else None for h in hits],
             'updates': [(h or {}).get('updates') for h in hits]}
 

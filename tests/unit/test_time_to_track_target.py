@@ -67,3 +67,13 @@ def test_every_sweep_variant_is_a_valid_recipe_and_the_default_sweep_is_unchange
         TrainSettings(task='circle', **fields).validate()
     assert set(defaults_sweep.DEFAULT_SWEEP) <= set(defaults_sweep.VARIANTS)
     assert defaults_sweep.VARIANTS[defaults_sweep.DEFAULT_SWEEP[0]] == {}
+
+
+@pytest.mark.parametrize('walls, bound', [
+    ([20, 30, None], False), ([20, None, None], True),  # three seeds: the second decides
+    ([20, 30, 40, None, None, None], True),  # six: the mean of 40 and the budget
+    ([20, 30, 40, 50, None, None], False), ([None], True), ([20], False)])
+def test_a_median_a_missed_seed_enters_is_a_lower_bound(walls, bound):
+    f = ttt.threshold_figures(_runs(walls, walls), '0.02', budget=60.0)
+    assert f['median_is_lower_bound'] is bound
+    assert f['reached'] == f'{sum(w is not None for w in walls)}/{len(walls)}'
