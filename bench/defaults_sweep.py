@@ -38,6 +38,8 @@ VARIANTS: dict[str, dict] = {
     'gamma 0.95': {'gamma': 0.95},
     'gamma 0.98, tau 0.01': {'gamma': 0.98, 'tau': 0.01},
     'gamma 0.98, 16 robots': {'gamma': 0.98, 'envs': 16},
+    'updates per step 0.125': {'updates_per_step': 0.125},
+    'gamma 0.98, updates per step 0.125': {'gamma': 0.98, 'updates_per_step': 0.125},
     # fewer, larger updates on the same samples per step (batch x updates per step = 32),
     # the learning rates scaled by the square root of the batch's growth
     'batch 256, updates per step 0.125, learning rates 1.41e-3': {
