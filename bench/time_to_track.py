@@ -64,6 +64,9 @@ from _common import versions, write  # noqa: E402
 ZOO = {'gamma': 0.98, 'buffer_size': 200_000, 'learning_starts': 10_000, 'learning_rate': 1e-3,
        'train_freq': 1, 'gradient_steps': 1, 'net_arch': [400, 300], 'noise_std': 0.1}
 THRESHOLDS = (0.05, 0.02)
+#: the learners, ours and the two SB3 peers (``--learners`` runs some of them)
+LEARNERS = ('ours', 'sb3_ddpg', 'sb3_td3')
+PEERS = LEARNERS[1:]
 #: Environment steps between evaluations, per task (the suite's 12 rollouts cost more).
 EVAL_EVERY = {'circle': 2_500, 'random': 25_000}
 
@@ -219,25 +222,36 @@ def threshold_figures(runs: dict[str, dict], thr: str, budget: float) -> dict[st
 
 
 def summarize(table: dict[str, dict], budget: float) -> dict[str, dict]:
-    """Per threshold and learner: `threshold_figures`, and ours against the faster peer."""
+    """Per threshold and learner: `threshold_figures`, and ours against the faster peer
+    (against the faster of those that ran, named in ``peers``; no ratio without ours or
+    without a peer)."""
     figures = {}
     for thr in (f'{t:g}' for t in THRESHOLDS):
         row: dict[str, Any] = {kind: threshold_figures(runs, thr, budget)
                                for kind, runs in table.items()}
-        peer = min((row[k] for k in ('sb3_ddpg', 'sb3_td3')), key=lambda v: v['median_wall_s'])
+        figures[f'rmse<={thr}m'] = row
+        peers = [k for k in PEERS if k in row]
+        if 'ours' not in row or not peers:
+            continue
+        row['peers'] = peers
+        peer = min((row[k] for k in peers), key=lambda v: v['median_wall_s'])
         ours = row['ours']
         row['speedup_vs_faster_peer'] = peer['median_wall_s'] / ours['median_wall_s']
         row['speedup_is_lower_bound'] = peer['median_is_lower_bound'] and not \
             ours['median_is_lower_bound']
-        figures[f'rmse<={thr}m'] = row
     return figures
 
 
 def target(figures: dict[str, dict]) -> dict[str, Any]:
     """The target (issue 35; 5x at both thresholds before it): at least 10x sooner than the
     faster peer to 2 cm, neither median a lower bound (the 5 cm ratio is reported beside)."""
-    ratios = {thr: f['speedup_vs_faster_peer'] for thr, f in figures.items()}
     at = f'rmse<={min(THRESHOLDS):g}m'
+    row = figures[at]  # files from before --learners name no peers: both ran
+    ran = row.get('peers', list(PEERS)) if 'speedup_vs_faster_peer' in row else []
+    if ran != list(PEERS):
+        return {'speedup_min': 10.0, 'at': at, 'met': False,
+                'why': 'ours and both SB3 learners did not all run'}
+    ratios = {thr: f['speedup_vs_faster_peer'] for thr, f in figures.items()}
     f = figures[at]  # the faster peer's median a bound, or ours (`summarize`)
     bounded = f['speedup_is_lower_bound'] or f['ours']['median_is_lower_bound']
     return {'speedup_min': 10.0, 'at': at, 'measured': ratios, 'lower_bound': bounded,
@@ -305,6 +319,9 @@ def main() -> None:
     ap.add_argument('--sb3', choices=('ours', 'zoo'), default='ours',
                     help="SB3's hyperparameters: ours (the same values on both sides) or "
                          "rl-baselines3-zoo's tuned ones (ZOO)")
+    ap.add_argument('--learners', nargs='+', choices=LEARNERS, default=list(LEARNERS),
+                    help='run only these (a pilot: no ratio unless ours and both SB3 '
+                    'learners ran); the results go to time_to_track...learners-A-B.json')
     ap.add_argument('--resummarize', metavar='JSON',
                     help='recompute the figures of a results file')
     args = ap.parse_args()
@@ -320,12 +337,13 @@ def main() -> None:
     name = 'time_to_track' + ('.random' if args.task == 'random' else '') + \
         ''.join('.' + item.replace('=', '-') for item in args.set) + \
         ''.join('.ours-' + item.replace('=', '-') for item in args.ours_set) + \
-        ('.sb3-zoo' if args.sb3 == 'zoo' else '')
+        ('.sb3-zoo' if args.sb3 == 'zoo' else '') + \
+        ('' if set(args.learners) == set(LEARNERS) else '.learners-' + '-'.join(args.learners))
     seeds = [0] if args.quick else args.seeds
     budget = args.budget or (10.0 if args.quick else 300.0)
     jobs = [(k, s, budget, overrides, args.task, args.sb3 == 'zoo', ours_overrides)
             for s in seeds
-            for k in ('ours', 'sb3_ddpg', 'sb3_td3')]
+            for k in LEARNERS if k in args.learners]
     table = run_jobs(_worker, jobs, args.jobs)
     figures = summarize(table, budget)
     write(name, {

@@ -77,3 +77,18 @@ def test_a_median_a_missed_seed_enters_is_a_lower_bound(walls, bound):
     f = ttt.threshold_figures(_runs(walls, walls), '0.02', budget=60.0)
     assert f['median_is_lower_bound'] is bound
     assert f['reached'] == f'{sum(w is not None for w in walls)}/{len(walls)}'
+
+
+def test_a_pilot_of_some_learners_gives_their_figures_and_no_ratio():
+    table = {'sb3_ddpg': _runs([100, 120], [300, None])}
+    figures = ttt.summarize(table, 600.0)
+    assert figures['rmse<=0.02m']['sb3_ddpg']['reached'] == '1/2'
+    assert 'speedup_vs_faster_peer' not in figures['rmse<=0.02m']
+    assert ttt.target(figures)['met'] is False
+    # ours against one peer: its ratio, but no verdict on the target
+    table['ours'] = _runs([10, 12], [20, 30])
+    figures = ttt.summarize(table, 600.0)
+    assert figures['rmse<=0.02m']['peers'] == ['sb3_ddpg']
+    assert figures['rmse<=0.02m']['speedup_vs_faster_peer'] == pytest.approx(450 / 25)
+    assert ttt.target(figures) == {'speedup_min': 10.0, 'at': 'rmse<=0.02m', 'met': False,
+                                   'why': 'ours and both SB3 learners did not all run'}
