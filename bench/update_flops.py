@@ -147,20 +147,6 @@ def timed_batched(learner: BatchedAgent, n: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def timed_shipped(config: AgentConfig, per_step: int, n: int) -> float:
-    """Updates per second of the shipped learner, its losses on one update in ``per_step``
-    (`Trainer.learn`), each on a minibatch sampled inside the timing."""
-    agent = Agent(OBS, ACT, config, seed=0)
-    buf = ReplayBuffer(20_000, OBS, ACT)
-    fill(buf.add)
-    for u in range(20):
-        agent.update(buf.sample(BATCH), stats=u % per_step == per_step - 1)
-    t0 = time.perf_counter()
-    for u in range(n):
-        agent.update(buf.sample(BATCH), stats=u % per_step == per_step - 1)
-    return n / (time.perf_counter() - t0)
-
-
 def shipped_figures(n: int, repeats: int, peaks: Peaks) -> dict:
     """The shipped tracker's training update, as `lone_figures` times the plain one."""
     config, obs, per_step = shipped_learner()
@@ -171,7 +157,7 @@ def shipped_figures(n: int, repeats: int, peaks: Peaks) -> dict:
     rates, same = [], []
     for _ in range(repeats):
         peak = peaks.now()
-        rates.append(timed_shipped(config, per_step, n))
+        rates.append(_timed(Agent(OBS, ACT, config, seed=0), n, losses_every=per_step))
         same.append(flops * rates[-1] / peak)
     return {'settings': {'caps_temporal': config.caps_temporal,
                          'caps_spatial': config.caps_spatial, 'algo': config.algo,

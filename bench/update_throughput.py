@@ -38,15 +38,22 @@ def _config(algo: str, hidden: tuple[int, ...]) -> AgentConfig:
     return AgentConfig(algo=algo, hidden=hidden)  # TD3: actor every 2nd update
 
 
-def _timed(learner: Agent | ReferenceLearner, n: int) -> float:
-    """Updates per second of ``learner`` on minibatches from a full replay buffer."""
+def _timed(learner: Agent | ReferenceLearner, n: int, losses_every: int = 1) -> float:
+    """Updates per second of ``learner`` on minibatches from a full replay buffer, its
+    losses computed on one update in ``losses_every`` (every one by default)."""
     buf = ReplayBuffer(20_000, OBS, ACT)
     fill(buf.add)
-    for _ in range(20):
-        learner.update(buf.sample(BATCH))
+
+    def update(u: int) -> None:
+        if losses_every == 1:
+            learner.update(buf.sample(BATCH))
+        else:
+            learner.update(buf.sample(BATCH), stats=u % losses_every == losses_every - 1)
+    for u in range(20):
+        update(u)
     t0 = time.perf_counter()
-    for _ in range(n):
-        learner.update(buf.sample(BATCH))
+    for u in range(n):
+        update(u)
     return n / (time.perf_counter() - t0)
 
 
