@@ -166,6 +166,8 @@ def table() -> str:
     variants = sorted(p.stem for p in (HERE / 'results').glob('time_to_track.*.json')
                       if not p.stem.endswith('.quick'))
     for tt in filter(None, map(load, ['time_to_track', *variants])):
+        if set(tt['runs']) != {'ours', 'sb3_ddpg', 'sb3_td3'}:
+            continue  # a pilot of some learners (--learners): its figures are in the prose
         changed = ''.join(f', both with {k}={v}' for k, v in tt.get('overrides', {}).items())
         changed += ''.join(f', ours with {k}={v}'
                            for k, v in tt.get('ours_overrides', {}).items())
