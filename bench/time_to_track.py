@@ -252,8 +252,8 @@ def target(figures: dict[str, dict]) -> dict[str, Any]:
         return {'speedup_min': 10.0, 'at': at, 'met': False,
                 'why': 'ours and both SB3 learners did not all run'}
     ratios = {thr: f['speedup_vs_faster_peer'] for thr, f in figures.items()}
-    f = figures[at]  # the faster peer's median a bound, or ours (`summarize`)
-    bounded = f['speedup_is_lower_bound'] or f['ours']['median_is_lower_bound']
+    # the faster peer's median a bound, or ours (`summarize`)
+    bounded = row['speedup_is_lower_bound'] or row['ours']['median_is_lower_bound']
     return {'speedup_min': 10.0, 'at': at, 'measured': ratios, 'lower_bound': bounded,
             'met': not bounded and ratios[at] >= 10.0}
 

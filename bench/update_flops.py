@@ -147,6 +147,17 @@ def timed_batched(learner: BatchedAgent, n: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def timed_repeats(rate, flops: float, repeats: int, peaks: Peaks) -> tuple[list, list]:
+    """``rate()`` (updates/s) over ``repeats``, each after a fresh peak measurement, and
+    each repeat's FLOP rate against that peak."""
+    rates, same = [], []
+    for _ in range(repeats):
+        peak = peaks.now()
+        rates.append(rate())
+        same.append(flops * rates[-1] / peak)
+    return rates, same
+
+
 def shipped_figures(n: int, repeats: int, peaks: Peaks) -> dict:
     """The shipped tracker's training update, as `lone_figures` times the plain one."""
     config, obs, per_step = shipped_learner()
@@ -154,11 +165,8 @@ def shipped_figures(n: int, repeats: int, peaks: Peaks) -> dict:
         raise ValueError(f'the shipped learner ({obs} observations, {config.hidden}) is not '
                          'the shape this benchmark fills its buffer for')
     flops = counted_flops(config.algo, config.hidden, config=config)
-    rates, same = [], []
-    for _ in range(repeats):
-        peak = peaks.now()
-        rates.append(_timed(Agent(OBS, ACT, config, seed=0), n, losses_every=per_step))
-        same.append(flops * rates[-1] / peak)
+    rates, same = timed_repeats(lambda: _timed(Agent(OBS, ACT, config, seed=0), n,
+                                               losses_every=per_step), flops, repeats, peaks)
     return {'settings': {'caps_temporal': config.caps_temporal,
                          'caps_spatial': config.caps_spatial, 'algo': config.algo,
                          'hidden': list(config.hidden), 'losses_every': per_step},
@@ -190,11 +198,8 @@ def lone_figures(algo: str, hidden: tuple[int, ...], n: int, repeats: int,
     """The lone update's rate over ``repeats``, each after a fresh peak measurement (the
     fractions are finished by `finish`, once the run's best peak is known)."""
     flops = counted_flops(algo, hidden)
-    rates, same = [], []
-    for _ in range(repeats):
-        peak = peaks.now()
-        rates.append(_timed(Agent(OBS, ACT, _config(algo, hidden), seed=0), n))
-        same.append(flops * rates[-1] / peak)
+    rates, same = timed_repeats(lambda: _timed(Agent(OBS, ACT, _config(algo, hidden), seed=0),
+                                               n), flops, repeats, peaks)
     return {'updates_per_s': summary(rates), 'flops_per_update': flops,
             'flops_per_update_analytic': analytic_flops(algo, hidden),
             'fraction_of_peak_same_repeat': summary(same)}
