@@ -137,6 +137,62 @@ def test_random_is_consistent_and_reproducible():
                                0.0, atol=1e-12)
 
 
+def _plain_rk4(v, h, inv_r, x0, pull, dt, n):
+    """The textbook form of `paths._integrate`, numpy arrays and tuples."""
+    def rate(i, x, y, th):
+        ex, ey = x0[0] - x, x0[1] - y
+        turn = pull * math.hypot(ex, ey) * (math.cos(th) * ey - math.sin(th) * ex)
+        return v[i] * inv_r * math.tanh(h[i] + turn)
+
+    def f(i, s, k):
+        return (v[i] * math.cos(s[2]), v[i] * math.sin(s[2]), k)
+
+    X, W = np.empty((n + 1, 3)), np.empty(n + 1)
+    X[0] = x0
+    for j in range(n):
+        s1 = tuple(X[j])
+        i = 2 * j
+        W[j] = k1 = rate(i, *s1)
+        f1 = f(i, s1, k1)
+        s2 = tuple(s1[m] + 0.5 * dt * f1[m] for m in range(3))
+        f2 = f(i + 1, s2, rate(i + 1, *s2))
+        s3 = tuple(s1[m] + 0.5 * dt * f2[m] for m in range(3))
+        f3 = f(i + 1, s3, rate(i + 1, *s3))
+        s4 = tuple(s1[m] + dt * f3[m] for m in range(3))
+        f4 = f(i + 2, s4, rate(i + 2, *s4))
+        X[j + 1] = [s1[m] + dt / 6.0 * (f1[m] + 2 * f2[m] + 2 * f3[m] + f4[m]) for m in range(3)]
+    W[n] = rate(2 * n, *X[n])
+    return X, W
+
+
+def test_the_scalar_rk4_of_random_is_the_plain_one_to_the_bit_and_stops_only_outside():
+    """`paths._integrate` (scalar floats, one cosine per stage, an early stop outside the
+    extent) against the plain RK4 it replaced: the same states to the bit, and None only
+    for a path that does leave the extent."""
+    from omni_sim.paths import _integrate
+    rng = np.random.default_rng(0)
+    stopped = kept = 0
+    for _ in range(12):
+        n, dt = 300, 0.02
+        v = rng.uniform(0.0, 1.0, 2 * n + 1)
+        h = rng.uniform(-1.5, 1.5, 2 * n + 1)
+        x0 = (float(rng.uniform(-1, 1)), float(rng.uniform(-1, 1)), float(rng.uniform(0, 6)))
+        X, W = _plain_rk4(v, h, 1.0 / 0.6, x0, 0.3, dt, n)
+        got = _integrate(v, h, 1.0 / 0.6, x0, 0.3, dt, n)
+        np.testing.assert_array_equal(got[0], X)
+        np.testing.assert_array_equal(got[1], W)
+        reach = np.hypot(X[:, 0] - x0[0], X[:, 1] - x0[1]).max()
+        for extent in (0.5 * reach, reach, 2.0 * reach):
+            bounded = _integrate(v, h, 1.0 / 0.6, x0, 0.3, dt, n, extent)
+            if bounded is None:
+                assert reach > extent
+                stopped += 1
+            else:
+                np.testing.assert_array_equal(bounded[0], X)
+                kept += 1
+    assert stopped and kept
+
+
 @pytest.mark.parametrize('seeds', [range(10), pytest.param(range(10, 40), marks=pytest.mark.slow)],
                          ids=['seeds-0-9', 'seeds-10-39'])
 @pytest.mark.parametrize('bounds', [{}, {'max_speed': 0.5, 'max_accel': 0.5, 'min_radius': 0.5,

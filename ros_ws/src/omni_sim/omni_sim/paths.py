@@ -240,39 +240,61 @@ def _quintic(h: float, p0, v0, a0, p1, v1, a1) -> np.ndarray:
 
 
 def _integrate(v: np.ndarray, h: np.ndarray, inv_r: float, x0: tuple[float, float, float],
-               pull: float, dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+               pull: float, dt: float, n: int, extent: float = math.inf
+               ) -> tuple[np.ndarray, np.ndarray] | None:
     """RK4 of ``d(x, y)/dt = v (cos theta, sin theta)``, ``dtheta/dt = v / R tanh(h +
     pull d^2 sin(angle to the start))`` over ``n`` steps of ``dt`` s (``v`` and ``h`` given
-    at the knots and midpoints). Returns the states (n + 1, 3) and dtheta/dt at the knots."""
-    sx, sy = x0[0], x0[1]
+    at the knots and midpoints). Returns the states (n + 1, 3) and dtheta/dt at the knots,
+    or None as soon as a knot lies farther than ``extent`` from the start by more than
+    rounding (a draw `RandomSmooth` would reject: its own test of the extent decides the
+    rest).
 
-    def rate(i: int, x: float, y: float, th: float) -> float:
-        ex, ey = sx - x, sy - y
-        d = math.hypot(ex, ey)
-        turn = pull * d * (math.cos(th) * ey - math.sin(th) * ex)
-        return v[i] * inv_r * math.tanh(h[i] + turn)
-
-    X = np.empty((n + 1, 3))
-    X[0] = x0
-    W = np.empty(n + 1)
+    Scalar floats throughout (a draw integrates 1,000 steps, up to 200 draws per
+    reference): each cosine and sine is taken once per stage, the same operations in the
+    same order as the plain form, so the result is the same to the bit."""
+    sx, sy = float(x0[0]), float(x0[1])
+    vs, hs = v.tolist(), h.tolist()
+    cos, sin, tanh, hypot = math.cos, math.sin, math.tanh, math.hypot
+    half, sixth = 0.5 * dt, dt / 6.0
+    far = extent * (1.0 + 1e-9)
+    x, y, th = (float(c) for c in x0)
+    xs, ys, ths, W = [x], [y], [th], []
     for j in range(n):
-        x, y, th = X[j]
         i = 2 * j
-        W[j] = k1 = rate(i, x, y, th)
-        f1 = (v[i] * math.cos(th), v[i] * math.sin(th), k1)
-        y2 = (x + 0.5 * dt * f1[0], y + 0.5 * dt * f1[1], th + 0.5 * dt * k1)
-        k2 = rate(i + 1, *y2)
-        f2 = (v[i + 1] * math.cos(y2[2]), v[i + 1] * math.sin(y2[2]), k2)
-        y3 = (x + 0.5 * dt * f2[0], y + 0.5 * dt * f2[1], th + 0.5 * dt * k2)
-        k3 = rate(i + 1, *y3)
-        f3 = (v[i + 1] * math.cos(y3[2]), v[i + 1] * math.sin(y3[2]), k3)
-        y4 = (x + dt * f3[0], y + dt * f3[1], th + dt * k3)
-        k4 = rate(i + 2, *y4)
-        f4 = (v[i + 2] * math.cos(y4[2]), v[i + 2] * math.sin(y4[2]), k4)
-        X[j + 1] = [X[j, m] + dt / 6.0 * (f1[m] + 2 * f2[m] + 2 * f3[m] + f4[m])
-                    for m in range(3)]
-    W[n] = rate(2 * n, *X[n])
-    return X, W
+        # k1 at the knot (its distance to the start is the one the extent test sees)
+        c, s_ = cos(th), sin(th)
+        ex, ey = sx - x, sy - y
+        d = hypot(ex, ey)
+        if d > far:
+            return None
+        k1 = vs[i] * inv_r * tanh(hs[i] + pull * d * (c * ey - s_ * ex))
+        W.append(k1)
+        a1, b1 = vs[i] * c, vs[i] * s_
+        x2, y2, t2 = x + half * a1, y + half * b1, th + half * k1
+        c, s_ = cos(t2), sin(t2)
+        ex, ey = sx - x2, sy - y2
+        k2 = vs[i + 1] * inv_r * tanh(hs[i + 1] + pull * hypot(ex, ey) * (c * ey - s_ * ex))
+        a2, b2 = vs[i + 1] * c, vs[i + 1] * s_
+        x3, y3, t3 = x + half * a2, y + half * b2, th + half * k2
+        c, s_ = cos(t3), sin(t3)
+        ex, ey = sx - x3, sy - y3
+        k3 = vs[i + 1] * inv_r * tanh(hs[i + 1] + pull * hypot(ex, ey) * (c * ey - s_ * ex))
+        a3, b3 = vs[i + 1] * c, vs[i + 1] * s_
+        x4, y4, t4 = x + dt * a3, y + dt * b3, th + dt * k3
+        c, s_ = cos(t4), sin(t4)
+        ex, ey = sx - x4, sy - y4
+        k4 = vs[i + 2] * inv_r * tanh(hs[i + 2] + pull * hypot(ex, ey) * (c * ey - s_ * ex))
+        a4, b4 = vs[i + 2] * c, vs[i + 2] * s_
+        x = x + sixth * (a1 + 2 * a2 + 2 * a3 + a4)
+        y = y + sixth * (b1 + 2 * b2 + 2 * b3 + b4)
+        th = th + sixth * (k1 + 2 * k2 + 2 * k3 + k4)
+        xs.append(x)
+        ys.append(y)
+        ths.append(th)
+    c, s_ = cos(th), sin(th)
+    ex, ey = sx - x, sy - y
+    W.append(vs[2 * n] * inv_r * tanh(hs[2 * n] + pull * hypot(ex, ey) * (c * ey - s_ * ex)))
+    return np.array([xs, ys, ths]).T.copy(), np.array(W)
 
 
 @register
@@ -386,7 +408,11 @@ class RandomSmooth(PlanarTrajectory):
             v, dv = k * v, k * dv
             hv = _sines(t_all, *h)[0]
 
-            X, W = _integrate(v, hv, 1.0 / R, (sx, sy, theta), 2.0 / self.extent**2, dt, n)
+            path = _integrate(v, hv, 1.0 / R, (sx, sy, theta), 2.0 / self.extent**2, dt, n,
+                              self.extent)
+            if path is None:
+                continue
+            X, W = path
             if np.hypot(X[:, 0] - sx, X[:, 1] - sy).max() > self.extent:
                 continue
             vk, dvk, th = v[::2], dv[::2], X[:, 2]
