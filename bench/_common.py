@@ -32,6 +32,23 @@ def machine() -> dict[str, object]:
             'load_avg_1m': os.getloadavg()[0] if hasattr(os, 'getloadavg') else None}
 
 
+def mm_rate(m: int, k: int, n: int, seconds: float) -> float:
+    """Best FLOP/s of ``torch.mm`` of (m, k) by (k, n) FP32 over repeats for ``seconds``
+    (the calling thread's torch settings: one thread in the benchmarks)."""
+    import torch
+    gen = torch.Generator().manual_seed(0)  # not the global stream a run seeded
+    a, b = torch.randn(m, k, generator=gen), torch.randn(k, n, generator=gen)
+    out = torch.empty(m, n)
+    reps = max(1, int(2e8 / (2 * m * k * n)))
+    best, end = 0.0, time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            torch.mm(a, b, out=out)
+        best = max(best, reps * 2 * m * k * n / (time.perf_counter() - t0))
+    return best
+
+
 def summary(samples: list[float]) -> dict[str, object]:
     """Median and spread of repeated measurements."""
     s = sorted(samples)

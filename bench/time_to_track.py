@@ -7,8 +7,9 @@ same run.
 (`omni_sim.distribution`, a new seeded reference every episode, ``OmniTrack-v0`` with
 ``task='random', resample=True``, the task omni-train builds for ``--task random``), and
 the figure is the evaluation suite's median RMSE (`omni_ddpg_agent.evaluation.suite`: its 12
-references, never trained on, nominal plant, after 5 s), evaluated every 25,000
-environment steps on both sides (`suite_median`).
+references, never trained on, nominal plant, after 5 s), evaluated every 10,000
+environment steps on both sides (`suite_median`; at SB3's 65-70 steps/s that is about 150 s
+of its training apart, which bounds how late its time to a threshold can be read).
 
 Same values on both sides, read from omni-train's defaults: network 128-128, batch 128,
 gamma 0.99, tau 0.005, learning rates 1e-3, Gaussian action noise of 0.1, critic updates
@@ -18,8 +19,8 @@ observation. SB3 keeps its documented defaults for everything else (one
 environment, one gradient step per environment step, learning_starts 100, buffer 1e6);
 ours keeps its defaults (8 robots, 0.25 updates per step, learning_starts 5000). Both
 run with one torch thread.
-Evaluations (every 2,500 environment steps on both sides, the same deterministic rollout
-code) are not counted in the wall time.
+Evaluations (on the circle every 2,500 environment steps on both sides, the same
+deterministic rollout code) are not counted in the wall time.
 
     python bench/time_to_track.py [--quick] [--budget 300] [--seeds 0 1 2]
         [--task circle|random] [--set FIELD=VALUE ...]   (the same comparison with other
@@ -48,6 +49,7 @@ import dataclasses
 import functools
 import json
 import multiprocessing as mp
+import os
 import statistics
 import sys
 import tempfile
@@ -56,7 +58,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import versions, write  # noqa: E402
+from _common import RESULTS, mm_rate, versions, write  # noqa: E402
 
 #: rl-baselines3-zoo (DLR-RM/rl-baselines3-zoo, hyperparams/td3.yml and ddpg.yml): the tuned
 #: values shared by Pendulum-v1, LunarLanderContinuous-v3 and BipedalWalker-v3, the closest
@@ -68,7 +70,7 @@ THRESHOLDS = (0.05, 0.02)
 LEARNERS = ('ours', 'sb3_ddpg', 'sb3_td3')
 PEERS = LEARNERS[1:]
 #: Environment steps between evaluations, per task (the suite's 12 rollouts cost more).
-EVAL_EVERY = {'circle': 2_500, 'random': 25_000}
+EVAL_EVERY = {'circle': 2_500, 'random': 10_000}
 
 
 @functools.cache
@@ -279,23 +281,110 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def run_jobs(worker, jobs: list[tuple], parallel: int) -> dict[str, dict[str, dict]]:
-    """Run ``worker(job) -> (name, seed, result)`` over ``jobs`` in ``parallel`` spawned
-    processes; the results as ``{name: {seed: result}}``."""
-    with mp.get_context('spawn').Pool(parallel) as pool:
-        results = pool.map(worker, jobs)
+def _indexed(worker, job: tuple[int, tuple]) -> tuple[int, tuple]:
+    i, args = job
+    return i, worker(args)
+
+
+def _progress(done: int, total: int, name: str, seed: int, result: dict, t0: float) -> str:
+    """One finished run, for the log: its first hit of the finest threshold (or its best)."""
+    thr = f'{min(THRESHOLDS):g}'
+    hit = result['hits'][thr]
+    cm = f'{100 * float(thr):g} cm'
+    if hit:
+        said = f"{cm} at {hit['steps']:,} steps, {hit['wall_s']:.0f} s of training"
+    else:
+        best = min((e['rmse_m'] for e in result['evals']), default=float('nan'))
+        said = f'{cm} not reached (best {100 * best:.2f} cm)'
+    return f'[{done}/{total}, {time.monotonic() - t0:.0f} s] {name} seed {seed}: {said}'
+
+
+def run_jobs(worker, jobs: list[tuple], parallel: int, done: dict | None = None,
+             on_done=None) -> dict[str, dict[str, dict]]:
+    """Run ``worker(job) -> (name, seed, result)`` over ``jobs`` (tuples that start with
+    name and seed) in ``parallel`` spawned processes, one job at a time per process in the
+    order given (put the long ones first), a line on stderr as each ends; the results as
+    ``{name: {seed: result}}``, in the order of ``jobs``.
+
+    :param done: results of jobs run before, ``{(name, seed): result}``: not run again.
+    :param on_done: ``f(name, seed, result)``, called here as each job ends (to keep it).
+    """
+    done = done or {}
+    results = {i: (j[0], j[1], done[(j[0], j[1])]) for i, j in enumerate(jobs)
+               if (j[0], j[1]) in done}
+    todo = [(i, j) for i, j in enumerate(jobs) if i not in results]
+    t0 = time.monotonic()
+    if todo:
+        with mp.get_context('spawn').Pool(min(parallel, len(todo))) as pool:
+            # chunksize 1: a process takes the next job when it is free (map's default
+            # hands each a run of jobs at once, and one can be left with two long jobs)
+            for i, (name, seed, r) in pool.imap_unordered(functools.partial(_indexed, worker),
+                                                          todo, chunksize=1):
+                results[i] = (name, seed, r)
+                if on_done is not None:
+                    on_done(name, seed, r)
+                print(_progress(len(results), len(jobs), name, seed, r, t0), file=sys.stderr,
+                      flush=True)
     table: dict[str, dict] = {}
-    for name, seed, r in results:
+    for i in sorted(results):
+        name, seed, r = results[i]
         table.setdefault(name, {})[str(seed)] = r
     return table
 
 
+class PartialRecord:
+    """The runs of a benchmark finished so far, a JSON line each after a header line with
+    the arguments, in ``bench/results/<name>.partial.jsonl``: a run stopped part-way (a
+    crash, a session's end) goes on with ``--resume`` and loses only its unfinished jobs.
+    The benchmark deletes it once its results file is written."""
+
+    def __init__(self, path: Path, args: dict[str, Any]) -> None:
+        self.path, self.args = path, args
+
+    def load(self) -> dict[tuple[str, int], dict]:
+        """The finished runs, ``{(name, seed): result}``; SystemExit if the record was made
+        with other arguments. A last line cut short by a crash is dropped."""
+        lines = self.path.read_text().splitlines()
+        head = json.loads(lines[0]) if lines else {}
+        if head.get('args') != self.args:
+            raise SystemExit(f'{self.path} was made with other arguments '
+                             f"({head.get('args')}), not {self.args}: delete it to start again")
+        done = {}
+        for n, line in enumerate(lines[1:], 2):
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                if n == len(lines):
+                    break  # cut short as it was written
+                raise
+            done[(row['name'], row['seed'])] = row['result']
+        return done
+
+    def start(self) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.path.write_text(json.dumps({'args': self.args}) + '\n')
+
+    def add(self, name: str, seed: int, result: dict) -> None:
+        with self.path.open('a') as f:
+            f.write(json.dumps({'name': name, 'seed': seed, 'result': result,
+                                'finished': time.strftime('%Y-%m-%dT%H:%M:%SZ',
+                                                          time.gmtime())}) + '\n')
+            f.flush()
+            os.fsync(f.fileno())
+
+
 def _worker(args):
+    """One run, with the one-core matrix-product rate measured just before it (512 x 512,
+    GFLOP/s: the machine's speed then, to compare runs made at other times)."""
     kind, seed, budget, overrides, task, zoo, ours_overrides = args
+    import torch
+    torch.set_num_threads(1)
+    peak = mm_rate(512, 512, 512, 0.5) / 1e9
     if kind == 'ours':
-        return kind, seed, run_ours(seed, budget, {**overrides, **ours_overrides}, task)
-    return kind, seed, run_sb3(kind.split('_')[1], seed, budget, overrides=overrides,
-                               task=task, zoo=zoo)
+        r = run_ours(seed, budget, {**overrides, **ours_overrides}, task)
+    else:
+        r = run_sb3(kind.split('_')[1], seed, budget, overrides=overrides, task=task, zoo=zoo)
+    return kind, seed, {**r, 'peak_gflops_at_start': peak}
 
 
 def main() -> None:
@@ -322,6 +411,9 @@ def main() -> None:
     ap.add_argument('--learners', nargs='+', choices=LEARNERS, default=list(LEARNERS),
                     help='run only these (a pilot: no ratio unless ours and both SB3 '
                     'learners ran); the results go to time_to_track...learners-A-B.json')
+    ap.add_argument('--resume', action='store_true',
+                    help='go on with the run its partial record (bench/results/'
+                    '<name>.partial.jsonl) holds: the finished runs are kept, the rest run')
     ap.add_argument('--resummarize', metavar='JSON',
                     help='recompute the figures of a results file')
     args = ap.parse_args()
@@ -341,10 +433,24 @@ def main() -> None:
         ('' if set(args.learners) == set(LEARNERS) else '.learners-' + '-'.join(args.learners))
     seeds = [0] if args.quick else args.seeds
     budget = args.budget or (10.0 if args.quick else 300.0)
+    # the slower learners first, so that the last jobs to start are the short ones
     jobs = [(k, s, budget, overrides, args.task, args.sb3 == 'zoo', ours_overrides)
-            for s in seeds
-            for k in LEARNERS if k in args.learners]
-    table = run_jobs(_worker, jobs, args.jobs)
+            for k in reversed(LEARNERS) if k in args.learners
+            for s in seeds]
+    record = PartialRecord(
+        RESULTS / f"{name}{'.quick' if args.quick else ''}.partial.jsonl",
+        {'task': args.task, 'budget_s': budget, 'seeds': seeds, 'sb3': args.sb3,
+         'set': args.set, 'ours_set': args.ours_set, 'learners': sorted(args.learners)})
+    done = {}
+    if record.path.exists() and not args.quick:  # a smoke run starts afresh
+        if not args.resume:
+            raise SystemExit(f'{record.path} holds an unfinished run of this benchmark: add '
+                             '--resume to go on with it, or delete it')
+        done = record.load()
+        print(f'resuming: {len(done)} of {len(jobs)} runs done', file=sys.stderr)
+    else:
+        record.start()
+    table = run_jobs(_worker, jobs, args.jobs, done, record.add)
     figures = summarize(table, budget)
     write(name, {
         'description': 'wall time to RMSE thresholds on the circle: omni-train vs SB3'
@@ -357,8 +463,12 @@ def main() -> None:
         'sb3_settings': {'source': 'rl-baselines3-zoo hyperparams (td3.yml, ddpg.yml)',
                          **ZOO} if args.sb3 == 'zoo' else 'ours',
         'figures': figures, 'target': target(figures),
+        # runs made by an earlier process of the same run (--resume): their machine
+        # speed is in each run's peak_gflops_at_start
+        'resumed_runs': [f'{kind} {seed}' for kind, seed in done],
         'runs': json.loads(json.dumps(table)),
     }, args.quick)
+    record.path.unlink()
 
 
 if __name__ == '__main__':

@@ -42,7 +42,7 @@ import torch
 from torch.utils.flop_counter import FlopCounterMode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import summary, versions, write  # noqa: E402
+from _common import mm_rate, summary, versions, write  # noqa: E402
 from update_throughput import ACT, BATCH, OBS, _config, _timed, fill  # noqa: E402
 
 from omni_ddpg_agent.actors.torch_actor import safe_load  # noqa: E402
@@ -252,20 +252,6 @@ def finish(figures: dict[str, dict], peak: float, small: dict[tuple[int, ...], f
         f.update({'achieved_gflop_per_s': achieved / 1e9, 'fraction_of_peak': achieved / peak,
                   'mm_at_update_shape_gflop_per_s': shape / 1e9,
                   'fraction_of_mm_at_update_shape': achieved / shape})
-
-
-def mm_rate(m: int, k: int, n: int, seconds: float) -> float:
-    """Best FLOP/s of ``torch.mm`` of (m, k) by (k, n) FP32 over repeats for ``seconds``."""
-    a, b = torch.randn(m, k), torch.randn(k, n)
-    out = torch.empty(m, n)
-    reps = max(1, int(2e8 / (2 * m * k * n)))
-    best, end = 0.0, time.perf_counter() + seconds
-    while time.perf_counter() < end:
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            torch.mm(a, b, out=out)
-        best = max(best, reps * 2 * m * k * n / (time.perf_counter() - t0))
-    return best
 
 
 def main() -> None:

@@ -8,20 +8,17 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import LATCHED, Probe
-from nav_msgs.msg import Path as PathMsg
+from helpers import Probe
 from rclpy.node import Node
 
 from omni_ddpg_agent.ros.runner import Runner, build
 from omni_ddpg_agent.ros.setups import ARGUMENTS, nodes
-from omni_msgs_util import conversions as conv
 from omni_sim.references import make_trajectory
 
 LAUNCH = Path(__file__).resolve().parents[2] / 'ros_ws' / 'src' / 'omni_bringup' / 'launch'
@@ -126,29 +123,20 @@ def test_runner_tears_down_after_an_exception():
 
 def test_ros_train_runs_the_reference_of_its_task(tmp_path):
     """``ros_train --task point`` trains against the point reference (its reference node
-    once ran the default circle while the agent learnt the point task)."""
+    once ran the default circle while the agent learnt the point task). The path is read
+    from the run's own bag: its recorder shares the reference node's context, where a
+    listener in another one could miss the latched path of a run this short (the
+    publisher gone before the two participants discovered each other)."""
     from omni_ddpg_agent.cli import ros_train
+    from omni_msgs_util.analysis import load_run
 
-    paths: list[PathMsg] = []
-
-    def listener(context) -> Node:
-        node = Node('path_listener', context=context)
-        node.create_subscription(PathMsg, 'reference_path', paths.append, LATCHED)
-        return node
-
-    with Runner(extra=[listener]) as r:
-        stop = threading.Event()
-        spinner = threading.Thread(target=lambda: r.spin_until(stop.is_set, 600.0))
-        spinner.start()
-        try:
-            assert ros_train.main(['--task', 'point', '--steps', '300',
-                                   '--out', str(tmp_path / 'run')]) == 0
-        finally:
-            stop.set()
-            spinner.join()
-    assert paths, 'no /reference_path heard while ros_train ran'
-    np.testing.assert_allclose(conv.path_poses(paths[-1]),
-                               make_trajectory('point').path(100), atol=1e-9)
+    bag = tmp_path / 'run.mcap'
+    assert ros_train.main(['--task', 'point', '--steps', '300', '--out', str(tmp_path / 'run'),
+                           '--bag', str(bag)]) == 0
+    paths = load_run(bag)['reference_paths']
+    assert paths, 'no /reference_path in the bag of the run'
+    np.testing.assert_allclose(paths[-1][1], make_trajectory('point').path(100)[:, :2],
+                               atol=1e-9)
 
 
 def test_every_set_up_argument_is_described():

@@ -92,3 +92,30 @@ def test_a_pilot_of_some_learners_gives_their_figures_and_no_ratio():
     assert figures['rmse<=0.02m']['speedup_vs_faster_peer'] == pytest.approx(450 / 25)
     assert ttt.target(figures) == {'speedup_min': 10.0, 'at': 'rmse<=0.02m', 'met': False,
                                    'why': 'ours and both SB3 learners did not all run'}
+
+
+def test_a_partial_record_keeps_finished_runs_and_refuses_other_arguments(tmp_path):
+    args = {'task': 'random', 'budget_s': 2200.0, 'seeds': [0, 1, 2]}
+    record = ttt.PartialRecord(tmp_path / 'run.partial.jsonl', args)
+    record.start()
+    record.add('sb3_td3', 0, {'hits': {'0.02': None}, 'evals': []})
+    record.add('ours', 1, {'hits': {'0.02': {'wall_s': 80.0}}, 'evals': []})
+    with record.path.open('a') as f:
+        f.write('{"name": "ours", "se')  # a crash while the last line was written
+    done = ttt.PartialRecord(record.path, dict(args)).load()
+    assert done == {('sb3_td3', 0): {'hits': {'0.02': None}, 'evals': []},
+                    ('ours', 1): {'hits': {'0.02': {'wall_s': 80.0}}, 'evals': []}}
+    with pytest.raises(SystemExit, match='other arguments'):
+        ttt.PartialRecord(record.path, {**args, 'budget_s': 300.0}).load()
+    lines = record.path.read_text().splitlines()
+    record.path.write_text('\n'.join([lines[0], '{cut', lines[1]]) + '\n')
+    with pytest.raises(ValueError):  # damage inside the record is not passed over
+        ttt.PartialRecord(record.path, args).load()
+
+
+def test_run_jobs_runs_none_of_the_jobs_already_done_and_keeps_their_order():
+    done = {('b', 0): {'x': 2}, ('a', 1): {'x': 1}}
+    calls = []
+    table = ttt.run_jobs(None, [('a', 1, 9.0), ('b', 0, 9.0)], 2, done,
+                         lambda *job: calls.append(job))
+    assert table == {'a': {'1': {'x': 1}}, 'b': {'0': {'x': 2}}} and not calls

@@ -332,6 +332,9 @@ class TrackingVecEnv:
         else:
             self.distribution = None
             self.trajectory = self.task.make_trajectory()
+            #: the last (reference, time, sample): a step and its caller ask for the
+            #: same time (`reference`)
+            self._ref_last: tuple[PlanarTrajectory, Any, RefSample] | None = None
         if self.randomize is not None:
             #: per robot, its plant's factors on `omni_sim.params.PERTURBED`.
             self.param_factors = np.ones((num_envs, 4))
@@ -439,7 +442,10 @@ class TrackingVecEnv:
 
     def reference(self) -> RefSample:
         if self.distribution is None:
-            return self.trajectory.sample(self.sim.time)
+            t, traj, last = self.sim.time, self.trajectory, self._ref_last
+            if last is None or last[0] is not traj or not np.array_equal(last[1], t):
+                last = self._ref_last = (traj, t, traj.sample(t))
+            return last[2]
         k = np.minimum(self.sim.steps, self.max_steps)
         rows = self._ref_table[np.arange(self.num_envs), k]
         return RefSample(rows[:, 0:3], rows[:, 3:6], rows[:, 6:9])

@@ -61,7 +61,10 @@ def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None
     else:
         env = TrackingVecEnv(1, task, plant.params, plant.sim_config, plant.drive_params)
     rng = np.random.default_rng(plant.seed)
-    env.reset()
+    # what the env observes is what the controller sees on the paper's plant without
+    # noise (the same state, reference and last action): its observation is used as is
+    own_obs = plant.realistic is None and plant.odom_noise == 0.0
+    env_obs = env.reset()
     controller.reset()
     _preview(controller, env)
     times, poses, refs, cmds, estimates, ret, slipping = [], [], [], [], [], 0.0, 0
@@ -74,10 +77,10 @@ def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None
             seen = state.copy()
             if plant.odom_noise > 0.0:
                 seen = seen + rng.normal(0.0, plant.odom_noise, size=seen.shape)
-        obs = observe(task.observation, seen, ref, env.prev_action)
+        obs = env_obs if own_obs else observe(task.observation, seen, ref, env.prev_action)
         cmd = np.asarray(controller.act(obs[0], seen[0], RefSample(*(a[0] for a in ref))),
                          dtype=np.float64)
-        _, reward, term, trunc, _ = env.step((cmd / env.action_scale)[None, :])
+        env_obs, reward, term, trunc, _ = env.step((cmd / env.action_scale)[None, :])
         ret += float(reward[0])
         if term[0] or trunc[0]:
             # the env has already restarted the episode (same-step autoreset), so its state
