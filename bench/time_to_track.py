@@ -8,8 +8,9 @@ same run.
 ``task='random', resample=True``, the task omni-train builds for ``--task random``), and
 the figure is the evaluation suite's median RMSE (`omni_ddpg_agent.evaluation.suite`: its 12
 references, never trained on, nominal plant, after 5 s), evaluated every 10,000
-environment steps on both sides (`suite_median`; at SB3's 65-70 steps/s that is about 150 s
-of its training apart, which bounds how late its time to a threshold can be read).
+environment steps on both sides (`suite_median`; at SB3's 50-60 steps/s with the zoo's
+settings that is about 170-200 s of its training apart, which bounds how late its time to
+a threshold can be read).
 
 Same values on both sides, read from omni-train's defaults: network 128-128, batch 128,
 gamma 0.99, tau 0.005, learning rates 1e-3, Gaussian action noise of 0.1, critic updates
