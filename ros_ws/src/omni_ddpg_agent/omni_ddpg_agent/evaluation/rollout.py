@@ -63,7 +63,8 @@ def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None
     rng = np.random.default_rng(plant.seed)
     # what the env observes is what the controller sees on the paper's plant without
     # noise (the same state, reference and last action): its observation is used as is
-    own_obs = plant.realistic is None and plant.odom_noise == 0.0
+    # (not under a task's randomisation, whose odometry noise the env adds)
+    own_obs = plant.realistic is None and plant.odom_noise == 0.0 and env.randomize is None
     env_obs = env.reset()
     controller.reset()
     _preview(controller, env)
