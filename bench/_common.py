@@ -57,11 +57,16 @@ def summary(samples: list[float]) -> dict[str, object]:
             'repeats': len(s), 'samples': s}
 
 
+def utc_now() -> str:
+    """The time now, UTC, as the results files stamp it (ISO 8601, seconds)."""
+    return time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())
+
+
 def write(name: str, payload: dict, quick: bool) -> Path:
     """Write ``bench/results/<name>.json`` (``<name>.quick.json`` for smoke runs)."""
     RESULTS.mkdir(parents=True, exist_ok=True)
     payload = {'benchmark': name, 'quick': quick,
-               'date': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime()),
+               'date': utc_now(),
                'command': 'python ' + ' '.join([f'bench/{Path(sys.argv[0]).name}']
                                                + sys.argv[1:]),
                'machine': machine(), **payload}

@@ -59,7 +59,7 @@ from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import RESULTS, mm_rate, versions, write  # noqa: E402
+from _common import RESULTS, mm_rate, utc_now, versions, write  # noqa: E402
 
 #: rl-baselines3-zoo (DLR-RM/rl-baselines3-zoo, hyperparams/td3.yml and ddpg.yml): the tuned
 #: values shared by Pendulum-v1, LunarLanderContinuous-v3 and BipedalWalker-v3, the closest
@@ -368,8 +368,7 @@ class PartialRecord:
     def add(self, name: str, seed: int, result: dict) -> None:
         with self.path.open('a') as f:
             f.write(json.dumps({'name': name, 'seed': seed, 'result': result,
-                                'finished': time.strftime('%Y-%m-%dT%H:%M:%SZ',
-                                                          time.gmtime())}) + '\n')
+                                'finished': utc_now()}) + '\n')
             f.flush()
             os.fsync(f.fileno())
 
