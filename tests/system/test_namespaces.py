@@ -85,7 +85,10 @@ def test_four_robots_in_one_process_track_without_crosstalk(tmp_path):
 # --- separate processes --------------------------------------------------------------
 
 class Tracks(Node):
-    """Listens to every robot's odometry and reference and pairs them by stamp."""
+    """Listens to every robot's odometry and reference and pairs them by stamp, keeping for
+    each reference the episode it belongs to and its time in that episode."""
+
+    SETTLE_S = 8.0  # PID's wind-up from the 1 m start decays over about 8 s (to ~2 cm)
 
     def __init__(self, context, spaces: list[str]) -> None:
         super().__init__('fleet_probe', context=context)
@@ -103,16 +106,23 @@ class Tracks(Node):
 
     def _ref(self, ns: str, msg: MultiDOFJointTrajectory) -> None:
         ref = conv.reference_arrays(msg)
-        self.refs[ns][ref.stamp_ns] = ref.pose[:2]
+        self.refs[ns][ref.stamp_ns] = (ref.pose[:2], ref.stamp_ns - ref.time_from_start_ns,
+                                       ref.time_from_start_ns / 1e9)
 
-    def rmse(self, ns: str, window_s: float = 4.0) -> tuple[float, float]:
-        """RMSE (m) over the last ``window_s`` s of paired stamps, and how many seconds of
-        pairs there are (the start, the agent's reset and the settling come first)."""
-        stamps = sorted(set(self.odom[ns]) & set(self.refs[ns]))
+    def rmse(self, ns: str) -> tuple[float, float]:
+        """RMSE (m) over the pairs of the latest episode after its first `SETTLE_S` s, and
+        how many seconds of such pairs there are. Pairs from before the agent's reset of the
+        simulator, or from the reset's own transient, never count: under load on 2 cores a
+        robot's reset can come seconds after another's."""
+        refs = self.refs[ns]
+        if not refs:
+            return float('inf'), 0.0
+        episode = refs[max(refs)][1]
+        stamps = sorted(s for s in set(self.odom[ns]) & set(refs)
+                        if refs[s][1] == episode and refs[s][2] >= self.SETTLE_S)
         if not stamps:
             return float('inf'), 0.0
-        keep = [s for s in stamps if stamps[-1] - s <= window_s * 1e9]
-        err = [np.linalg.norm(self.odom[ns][s] - self.refs[ns][s]) for s in keep]
+        err = [np.linalg.norm(self.odom[ns][s] - refs[s][0]) for s in stamps]
         return float(np.sqrt(np.mean(np.square(err)))), (stamps[-1] - stamps[0]) / 1e9
 
 
@@ -140,13 +150,13 @@ def test_four_robots_in_separate_processes_track_without_crosstalk(tmp_path):
                 # reset_on_start: the agent's reset client must find its own simulator
                 start('omni_ddpg_agent.ros.agent_node', ns, 'policy:=pid', 'reset_on_start:=true')
             probe = r.node('fleet_probe')
-            assert r.spin_until(lambda: all(probe.rmse(ns)[1] >= 12.0 for ns in spaces)
+            assert r.spin_until(lambda: all(probe.rmse(ns)[1] >= 6.0 for ns in spaces)
                                 or any(p.poll() is not None for p in procs), 180.0), \
                 {ns: probe.rmse(ns) for ns in spaces}
             assert all(p.poll() is None for p in procs), [p.returncode for p in procs]
             for ns in spaces:
                 rmse, seconds = probe.rmse(ns)
-                assert rmse < 0.05, (ns, rmse, seconds)  # PID on the paper's circle: about 2.4 cm
+                assert rmse < 0.05, (ns, rmse, seconds)  # about 2 cm, decaying
             graph = r.node('fleet_probe')
             for ns in spaces:
                 assert graph.count_publishers(f'{ns}/odom') == 1
