@@ -175,6 +175,7 @@ def test_a_ros2_bag_record_folder_gives_the_same_fit(tmp_path, record):
                                                                     abs=1e-12), name
 
 
+@pytest.mark.slow  # about 14 s; make test keeps the fit and the plant file that loads
 def test_a_bag_to_a_fine_tuned_policy_is_one_command_chain(tmp_path, record):
     """The path a user takes with a robot (docs/sysid.md, "From a bag to a fine-tuned
     policy"): omni-sysid fits the bag, omni-train --init-actor fine-tunes an actor on the

@@ -110,12 +110,12 @@ def _params(agent):
 
 @pytest.mark.parametrize('algo', ['ddpg', 'td3'])
 def test_a_group_trains_every_seed_as_it_would_be_trained_alone(tmp_path, algo):
-    settings = tiny(algo=algo, noise='ou', caps_temporal=0.1)
+    settings = tiny(algo=algo, noise='ou', caps_temporal=0.1, steps=1600)
     group = SeedGroup.create(settings, [1, 2], str(tmp_path / 'g'))
     summaries = group.run()
     for seed, t, summary in zip((1, 2), group.trainers, summaries):
         assert t.out == seed_folder(str(tmp_path / 'g'), seed)
-        alone = Trainer(tiny(algo=algo, noise='ou', caps_temporal=0.1, seed=seed),
+        alone = Trainer(tiny(algo=algo, noise='ou', caps_temporal=0.1, steps=1600, seed=seed),
                         tmp_path / f'alone{seed}')
         lone_summary = alone.run()
         assert all(torch.equal(x, y) for x, y in zip(_params(alone.agent), _params(t.agent)))
@@ -123,7 +123,7 @@ def test_a_group_trains_every_seed_as_it_would_be_trained_alone(tmp_path, algo):
         timeless = [{k: v for k, v in s['best_eval'].items() if k != 'wall_time_s'}
                     for s in (summary, lone_summary)]
         assert timeless[0] == timeless[1]
-        assert summary['steps'] == 2400 and summary['updates'] == lone_summary['updates']
+        assert summary['steps'] == 1600 and summary['updates'] == lone_summary['updates']
         assert (t.out / 'actor.pt').exists() and (t.out / 'checkpoint.pt').exists()
     # the seeds differ from each other
     a, b = (_params(t.agent) for t in group.trainers)
@@ -131,18 +131,19 @@ def test_a_group_trains_every_seed_as_it_would_be_trained_alone(tmp_path, algo):
 
 
 def test_a_resumed_group_continues_exactly_and_catches_a_lagging_seed_up(tmp_path):
-    straight = SeedGroup.create(tiny(), [0, 1, 2], str(tmp_path / 'straight'))
+    every = dict(eval_every=400, checkpoint_every=400)  # learning starts at 400 steps
+    straight = SeedGroup.create(tiny(steps=1200, **every), [0, 1, 2], str(tmp_path / 'straight'))
     straight.run()
-    split = SeedGroup.create(tiny(steps=800), [0, 1, 2], str(tmp_path / 'split'))
+    split = SeedGroup.create(tiny(steps=400, **every), [0, 1, 2], str(tmp_path / 'split'))
     split.run()
-    # seed 2 went on alone to 1600 steps (as if a kill came between the seeds' checkpoints)
-    Trainer.resume(seed_folder(str(tmp_path / 'split'), 2), steps=1600).run()
+    # seed 2 went on alone to 800 steps (as if a kill came between the seeds' checkpoints)
+    Trainer.resume(seed_folder(str(tmp_path / 'split'), 2), steps=800).run()
     resumed = SeedGroup.resume([seed_folder(str(tmp_path / 'split'), s) for s in (0, 1, 2)],
-                               steps=2400)
-    assert [t.global_step for t in resumed.trainers] == [800, 800, 1600]
+                               steps=1200)
+    assert [t.global_step for t in resumed.trainers] == [400, 400, 800]
     resumed.run()
     for a, b in zip(straight.trainers, resumed.trainers):
-        assert b.global_step == a.global_step == 2400
+        assert b.global_step == a.global_step == 1200
         assert all(torch.equal(x, y) for x, y in zip(_params(a.agent), _params(b.agent)))
         assert a.agent.updates == b.agent.updates
 

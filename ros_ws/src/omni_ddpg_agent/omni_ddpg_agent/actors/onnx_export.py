@@ -28,9 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import onnx
 import torch
-from onnx import TensorProto, helper, numpy_helper
 from torch import nn
 
 from .onnx_actor import OnnxPolicy
@@ -69,6 +67,11 @@ def network_layers(policy: ActorPolicy) -> list[Layer]:
 def model_bytes(layers: Sequence[Layer], record: Mapping[str, Any]) -> bytes:
     """The serialized ONNX model of an MLP (``layers`` as `network_layers` gives them) with
     ``record`` (plain values, JSON) and its digest in ``metadata_props``."""
+    # imported here: the onnx package takes about a second to import (ml_dtypes), which every
+    # training process and every --help of a command that trains would otherwise pay
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
     nodes, inits, x = [], [], INPUT_NAME
     linear = [layer for layer in layers if layer[0] == 'linear']
     if not linear:

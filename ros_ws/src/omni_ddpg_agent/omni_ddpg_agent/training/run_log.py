@@ -115,6 +115,8 @@ def plot_learning_curve(out: Path) -> None:
     a2.set_ylabel('evaluation RMSE [cm]')
     a2.set_xlabel('environment steps')
     a2.legend()
-    fig.tight_layout()
+    # fixed margins for the fixed size: tight_layout measured every label again, 0.1 s of
+    # each run's 0.3 s figure
+    fig.subplots_adjust(left=0.12, right=0.98, top=0.98, bottom=0.09, hspace=0.06)
     fig.savefig(out / CURVE, dpi=110)
     plt.close(fig)
