@@ -387,12 +387,30 @@ def _worker(args):
     return kind, seed, {**r, 'peak_gflops_at_start': peak}
 
 
+BENCHMARK_SEEDS = [0, 1, 2]
+
+
+def results_name(args: argparse.Namespace) -> str:
+    """The results' name (``bench/results/<name>.json``) for the command line ``args``:
+    the task, the settings changed, SB3's settings, a subset of learners, and seeds other
+    than the benchmark's (a tuning run on seeds 10-13 never takes a benchmark run's name)."""
+    return 'time_to_track' + ('.random' if args.task == 'random' else '') + \
+        ''.join('.' + item.replace('=', '-') for item in args.set) + \
+        ''.join('.ours-' + item.replace('=', '-') for item in args.ours_set) + \
+        ('.sb3-zoo' if args.sb3 == 'zoo' else '') + \
+        ('' if set(args.learners) == set(LEARNERS) else '.learners-' + '-'.join(args.learners)) + \
+        ('' if args.quick or args.seeds == BENCHMARK_SEEDS
+         else '.seeds-' + '-'.join(map(str, args.seeds)))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--quick', action='store_true', help='one seed, 10 s budget')
     ap.add_argument('--budget', type=float, default=None,
                     help='training wall s per run (300; 10 with --quick)')
-    ap.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2])
+    ap.add_argument('--seeds', type=int, nargs='+', default=BENCHMARK_SEEDS,
+                    help='the benchmark seeds 0 1 2 by default; other seeds (tuning) add '
+                    ".seeds-A-B to the results' name")
     ap.add_argument('--jobs', type=int, default=2, help='runs in parallel (one core each)')
     ap.add_argument('--set', nargs='+', default=[], metavar='FIELD=VALUE',
                     help='change omni-train settings on both sides (e.g. batch_size=256); '
@@ -426,11 +444,7 @@ def main() -> None:
         print(json.dumps(d['figures'], indent=2))
         return
     overrides, ours_overrides = parse_overrides(args.set), parse_overrides(args.ours_set)
-    name = 'time_to_track' + ('.random' if args.task == 'random' else '') + \
-        ''.join('.' + item.replace('=', '-') for item in args.set) + \
-        ''.join('.ours-' + item.replace('=', '-') for item in args.ours_set) + \
-        ('.sb3-zoo' if args.sb3 == 'zoo' else '') + \
-        ('' if set(args.learners) == set(LEARNERS) else '.learners-' + '-'.join(args.learners))
+    name = results_name(args)
     seeds = [0] if args.quick else args.seeds
     budget = args.budget or (10.0 if args.quick else 300.0)
     # the slower learners first, so that the last jobs to start are the short ones

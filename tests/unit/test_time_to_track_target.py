@@ -119,3 +119,21 @@ def test_run_jobs_runs_none_of_the_jobs_already_done_and_keeps_their_order():
     table = ttt.run_jobs(None, [('a', 1, 9.0), ('b', 0, 9.0)], 2, done,
                          lambda *job: calls.append(job))
     assert table == {'a': {'1': {'x': 1}}, 'b': {'0': {'x': 2}}} and not calls
+
+
+def test_a_run_on_other_seeds_never_takes_a_benchmark_runs_name():
+    def name(*words):
+        import argparse
+        ns = argparse.Namespace(task='circle', set=[], ours_set=[], sb3='ours',
+                                learners=list(ttt.LEARNERS), seeds=[0, 1, 2], quick=False)
+        for word in words:
+            key, value = word
+            setattr(ns, key, value)
+        return ttt.results_name(ns)
+    assert name() == 'time_to_track'
+    assert name(('task', 'random'), ('sb3', 'zoo'), ('ours_set', ['gamma=0.98'])) == \
+        'time_to_track.random.ours-gamma-0.98.sb3-zoo'
+    # a tuning pilot of ours alone on seeds 10-13
+    assert name(('task', 'random'), ('learners', ['ours']), ('seeds', [10, 11, 12, 13])) == \
+        'time_to_track.random.learners-ours.seeds-10-11-12-13'
+    assert name(('quick', True), ('seeds', [5])) == 'time_to_track'  # --quick: seed 0 alone
