@@ -50,6 +50,7 @@ $(VENV)/.tf2_msgs: $(VENV)/.deps $(TF2_MSGS_FILES)
 $(VENV)/.installed: $(VENV)/.deps $(VENV)/.tf2_msgs $(PKG_FILES) setup/ament_index.py
 	$(PY) -m pip install -q --no-deps --no-build-isolation $(foreach p,$(PKGS),-e $(p))
 	$(PY) setup/ament_index.py $(VENV) $(PKGS)
+	$(PY) -m omni_sim.compile_kernels  # numba's cache, once: no first run pays ~25 s for it
 	touch $@
 
 # The real-ROS path's pins (docker/constraints-jazzy.txt: the distribution's numpy 1.26) over
