@@ -22,14 +22,15 @@ import time
 
 import numpy as np
 
+from .params import SimConfig
+from .realistic.effects import typical_plant
+from .realistic.plant import realistic_config
+from .tracking import TaskConfig, TrackingVecEnv
+
 
 def compile_kernels() -> dict[str, float]:
     """Step the ideal and the realistic plant (and its sensors and estimator) in both
     drive modes; the seconds each took (compiling, or loading from numba's cache)."""
-    from .realistic.effects import typical_plant
-    from .realistic.plant import realistic_config
-    from .tracking import TaskConfig, TrackingVecEnv
-
     task = TaskConfig(task='circle', episode_length=1.0)
     took = {}
     for realistic in (False, True):
@@ -39,7 +40,6 @@ def compile_kernels() -> dict[str, float]:
                 env = TrackingVecEnv(1, task, None, realistic_config(drive_mode=mode), None,
                                      seed=0, plant=typical_plant('paper'))
             else:
-                from .params import SimConfig
                 env = TrackingVecEnv(1, task, None, SimConfig(drive_mode=mode), None, seed=0)
             env.reset()
             for _ in range(3):
