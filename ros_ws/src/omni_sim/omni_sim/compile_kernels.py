@@ -5,8 +5,8 @@
 The ideal plant's step, the realistic plant's (contacts, slip, motors) and its estimator's
 predict and update are numba functions cached beside their sources (``__pycache__``). The
 first process to use them after an install or a change of their source compiles them:
-about 25 s of one core on the 2-core machine this project is tested on, paid by the first
-simulator node, training run or test that touches a realistic plant. ``make`` runs this
+about 25 s on one core, paid by the first simulator node, training run or test that
+touches a realistic plant. ``make`` runs this
 once when it installs the packages into ``.venv``, so none of those pays it; any later
 change to a kernel's source is compiled again where it is first used, as before.
 
