@@ -55,13 +55,16 @@ RUN apt-get update \
 # colcon run by the virtualenv's interpreter, not as /usr/bin/colcon (#!/usr/bin/python3):
 # it runs each setup.py with its own interpreter, and setuptools writes that interpreter
 # (sys.executable) into the #! line of the installed executables, which then import the
-# virtualenv's torch and numba wherever `ros2 run` or a launch file starts them.
+# virtualenv's torch and numba wherever `ros2 run` or a launch file starts them. Then the
+# simulator's numba kernels are compiled into numba's cache, as `make` does, so that no
+# container's first simulator pays the compile time.
 RUN . /opt/ros/jazzy/setup.bash \
     && /opt/venv/bin/python3 /usr/bin/colcon build --symlink-install \
     && head -n 1 install/omni_sim/lib/omni_sim/sim_node | grep -qx '#!/opt/venv/bin/python3' \
     && . install/setup.bash \
     && python3 -c "import numba, torch; from rclpy.serialization import serialize_message; \
-        from nav_msgs.msg import Odometry; serialize_message(Odometry())"
+        from nav_msgs.msg import Odometry; serialize_message(Odometry())" \
+    && python3 -m omni_sim.compile_kernels
 
 COPY docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]

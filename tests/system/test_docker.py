@@ -67,6 +67,18 @@ def test_colcon_runs_on_the_virtualenvs_interpreter():
                for c in run_steps()[step_index(r'colcon build')])
 
 
+def test_the_image_compiles_the_simulators_kernels_after_the_build_as_make_does():
+    """The numba cache `make` fills when it installs .venv: in the image it is filled by the
+    same module, in the build's RUN step, after the workspace is sourced (so that it is the
+    installed omni_sim whose kernels are cached)."""
+    step = run_steps()[step_index(r'colcon build')]
+    make = (ROOT / 'Makefile').read_text()
+    assert re.search(r'^\t\$\(PY\) -m omni_sim\.compile_kernels\b', make, re.M), \
+        'make no longer runs it'
+    sourced = step.index('. install/setup.bash')
+    assert step.index('python3 -m omni_sim.compile_kernels') > sourced, step
+
+
 def test_pip_installs_the_requirements_with_the_distributions_numpy():
     make_req = command(r'drop_pins\.py \S+ requirements\.txt').split()
     make_con = command(r'drop_pins\.py \S+ constraints\.txt').split()
