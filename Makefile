@@ -19,7 +19,7 @@ all: test
 help:
 	@echo 'make demo       run the closed loop (simulator, reference, controller) and print a table'
 	@echo 'make test       the test suite (about 5 minutes on 2 cores, two pytest workers)'
-	@echo 'make test-slow  the long runs left out of make test (about 25 minutes: floods, five-kill'
+	@echo 'make test-slow  the long runs left out of make test (about 20 minutes: floods, five-kill'
 	@echo '                fault loops, every bench smoke, Ray sweeps, the studies, the long ROS runs)'
 	@echo 'make test-numpy1  a second virtualenv with the pins of the Docker image (numpy 1.26.4,'
 	@echo '                docker/constraints-jazzy.txt) and the core, node, bag and colcon tests in it'

@@ -4,6 +4,7 @@ settings read as settings fields, and the sweep's variants valid recipes."""
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -122,18 +123,14 @@ def test_run_jobs_runs_none_of_the_jobs_already_done_and_keeps_their_order():
 
 
 def test_a_run_on_other_seeds_never_takes_a_benchmark_runs_name():
-    def name(*words):
-        import argparse
-        ns = argparse.Namespace(task='circle', set=[], ours_set=[], sb3='ours',
-                                learners=list(ttt.LEARNERS), seeds=[0, 1, 2], quick=False)
-        for word in words:
-            key, value = word
-            setattr(ns, key, value)
-        return ttt.results_name(ns)
+    def name(**changed):
+        return ttt.results_name(argparse.Namespace(**{
+            'task': 'circle', 'set': [], 'ours_set': [], 'sb3': 'ours',
+            'learners': list(ttt.LEARNERS), 'seeds': [0, 1, 2], 'quick': False, **changed}))
     assert name() == 'time_to_track'
-    assert name(('task', 'random'), ('sb3', 'zoo'), ('ours_set', ['gamma=0.98'])) == \
+    assert name(task='random', sb3='zoo', ours_set=['gamma=0.98']) == \
         'time_to_track.random.ours-gamma-0.98.sb3-zoo'
     # a tuning pilot of ours alone on seeds 10-13
-    assert name(('task', 'random'), ('learners', ['ours']), ('seeds', [10, 11, 12, 13])) == \
+    assert name(task='random', learners=['ours'], seeds=[10, 11, 12, 13]) == \
         'time_to_track.random.learners-ours.seeds-10-11-12-13'
-    assert name(('quick', True), ('seeds', [5])) == 'time_to_track'  # --quick: seed 0 alone
+    assert name(quick=True, seeds=[5]) == 'time_to_track'  # --quick: seed 0 alone

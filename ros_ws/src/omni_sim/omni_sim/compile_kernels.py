@@ -6,8 +6,8 @@ The ideal plant's step, the realistic plant's (contacts, slip, motors) and its e
 predict and update are numba functions cached beside their sources (``__pycache__``). The
 first process to use them after an install or a change of their source compiles them:
 about 25 s on one core, paid by the first simulator node, training run or test that
-touches a realistic plant. ``make`` runs this
-once when it installs the packages into ``.venv``, so none of those pays it; any later
+touches a realistic plant. ``make`` runs this once when it installs the packages into
+``.venv`` (and the Docker image when it builds), so none of those pays it; any later
 change to a kernel's source is compiled again where it is first used, as before.
 
 It runs each kernel through the code that uses it (a few steps of `TrackingVecEnv` on the
