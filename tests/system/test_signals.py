@@ -31,6 +31,9 @@ TOPIC = '/signal_test'
 
 
 def test_a_signal_inside_stop_on_signals_is_a_request_not_an_exception():
+    # the handlers it must put back: Python's own, unless the process was started with a
+    # signal ignored (a job started in the background by a non-interactive shell ignores SIGINT)
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     with StopOnSignals() as stop:
         assert not stop
         os.kill(os.getpid(), signal.SIGTERM)
@@ -39,8 +42,9 @@ def test_a_signal_inside_stop_on_signals_is_a_request_not_an_exception():
         with pytest.raises(KeyboardInterrupt):  # a second signal: stop now
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1.0)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    assert {sig: signal.getsignal(sig) for sig in before} == before
+    assert before[signal.SIGTERM] is signal.SIG_DFL
+    assert before[signal.SIGINT] in (signal.default_int_handler, signal.SIG_IGN)
 
 
 BUSY_NODE = """
