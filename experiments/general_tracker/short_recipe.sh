@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# exp-v, exp-w and exp-x: the general recipe with gamma 0.98 and fewer steps per seed (run
-# from the repository root): three seeds side by side, the shipped deployment base, the
-# ensemble and its suite record in experiments/general_tracker/NAME-ensemble.
+# exp-v, exp-w, exp-x and exp-x2 (exp-x rerun on another host): the general recipe with
+# gamma 0.98 and fewer steps per seed (run from the repository root): three seeds side by
+# side, the shipped deployment base, the ensemble and its suite record in
+# experiments/general_tracker/NAME-ensemble.
 #   bash experiments/general_tracker/short_recipe.sh exp-v-200k-gamma0.98 200000 25000
 #   bash experiments/general_tracker/short_recipe.sh exp-w-400k-gamma0.98 400000 50000
 #   bash experiments/general_tracker/short_recipe.sh exp-x-300k-gamma0.98 300000 50000
+#   bash experiments/general_tracker/short_recipe.sh exp-x2-300k-gamma0.98 300000 50000  (exp-x again)
 set -euo pipefail
 name=$1 steps=$2 every=$3 run=runs/${1%-*-*}  # exp-v-200k-gamma0.98: runs/exp-v
 bin=.venv/bin
