@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -51,6 +53,26 @@ def test_help_shows_defaults_as_a_user_types_them(name):
     if description:
         assert description.count('(') == description.count(')'), description
         assert not re.search(r'\b(with|of|the|and|by|in)$', description), description
+
+
+def test_help_and_a_bad_flag_answer_without_importing_torch():
+    """omni-train, omni-sweep and omni-export import the trainer, ray and the ONNX writer
+    (torch, about 2 s) only once their arguments have parsed."""
+    code = ('import sys\n'
+            'from omni_ddpg_agent.cli import export, sweep, train\n'
+            'for main, argv in ((train.main, ["--help"]), (sweep.main, ["--help"]),\n'
+            '                   (export.main, ["--help"]), (train.main, ["--no-such-flag"])):\n'
+            '    try:\n'
+            '        main(argv)\n'
+            '    except SystemExit:\n'
+            '        pass\n'
+            'print("torch" in sys.modules, file=sys.stderr)\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert 'usage: omni-train' in proc.stdout and 'usage: omni-export' in proc.stdout
+    assert 'unrecognized arguments: --no-such-flag' in proc.stderr
+    assert proc.stderr.splitlines()[-1] == 'False', proc.stderr
 
 
 def test_omni_train_shows_each_default_and_the_choices_of_its_named_settings():

@@ -16,7 +16,6 @@ from pathlib import Path
 
 from omni_msgs_util.cli_help import HelpFormatter
 
-from ..actors.onnx_export import convert
 from ..actors.record import ONNX_SUFFIX, PolicyFileError
 from . import out_folder, pipe_safe
 
@@ -43,6 +42,7 @@ def main(argv: list[str] | None = None) -> int:
         out = out_folder('--out', args.out)
     except ValueError as err:
         ap.error(str(err))
+    from ..actors.onnx_export import convert  # torch and onnx: once the arguments parsed
     for src in args.actors:
         dst = args.onnx or (Path(out) / src.with_suffix(ONNX_SUFFIX).name if out else None)
         try:

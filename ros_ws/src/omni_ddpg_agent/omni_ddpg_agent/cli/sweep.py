@@ -27,7 +27,6 @@ from omni_msgs_util.cli_help import HelpFormatter
 
 from ..sweep.results import metric_name
 from ..sweep.spec import SweepError, load_sweep
-from ..sweep.trials import run_sweep
 from . import out_folder, pipe_safe
 
 
@@ -52,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.cpus is not None and args.cpus < 1:
         ap.error('--cpus must be positive')
+    from ..sweep.trials import run_sweep  # the trainer, torch and ray: once the arguments parsed
     try:
         sweep = load_sweep(args.sweep)
         out = Path(out_folder('--out', args.out) or Path('sweeps') / sweep['name'])

@@ -23,16 +23,19 @@ import sys
 from pathlib import Path
 
 from ..actors.record import PolicyFileError
-from ..training import checkpoint as ckpt
-from ..training.seed_group import SeedGroup, seed_folder
 from ..training.settings import build_parser, settings_from_args
-from ..training.trainer import Trainer, TrainingDiverged, configure_torch, report_on_sigusr1
 from . import out_folder, pipe_safe
 
+# The trainer's modules (torch, about 2 s of imports) come in the functions that run it,
+# once the arguments have parsed: --help and a bad flag answer without them.
 
-def _start(args) -> Trainer | SeedGroup:
-    """The trainer (or, with --seeds or several --resume folders, the seed group) the
-    arguments ask for, resumed or new."""
+
+def _start(args):
+    """The trainer (`omni_ddpg_agent.training.trainer.Trainer`) or, with --seeds or several
+    --resume folders, the seed group (`omni_ddpg_agent.training.seed_group.SeedGroup`)
+    the arguments ask for, resumed or new."""
+    from ..training.seed_group import SeedGroup, seed_folder
+    from ..training.trainer import Trainer, configure_torch
     if args.resume:
         outs = [Path(r) for r in args.resume]
         if args.seeds is not None:
@@ -69,6 +72,7 @@ def _start(args) -> Trainer | SeedGroup:
 
 
 def _fresh(out: Path) -> None:
+    from ..training import checkpoint as ckpt
     if (out / ckpt.FILE).exists():
         raise ValueError(f'{out} already holds a run; use --resume {out} or another --out')
 
@@ -77,6 +81,8 @@ def _fresh(out: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = build_parser('omni-train', __doc__.split('\n')[0])
     args = ap.parse_args(argv)
+    from ..training.seed_group import SeedGroup
+    from ..training.trainer import TrainingDiverged, report_on_sigusr1
     try:
         run = _start(args)
         with report_on_sigusr1(run):
