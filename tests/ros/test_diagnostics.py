@@ -52,6 +52,7 @@ def test_sim_node_warns_of_the_watchdog_rejected_and_saturated_commands(runner):
     first = diag.of('sim_node')[-1]
     assert first.level == WARN and 'watchdog' in first.message  # no command yet
     # commands: one rejected, the others saturated, for a while
+    before = len(diag.of('sim_node'))
     for i in range(60):
         probe.send([float('nan')] * 3 if i == 0 else [100.0, 0.0, 0.0])
         runner.spin_for(0.02)
@@ -59,7 +60,10 @@ def test_sim_node_warns_of_the_watchdog_rejected_and_saturated_commands(runner):
     assert runner.spin_until(lambda: len(diag.seen) > n, 3.0)
     last = diag.of('sim_node')[-1]
     assert last.level == WARN and 'saturated' in last.message, last.message
-    assert any('rejected' in s.message for s in diag.of('sim_node')[-2:])
+    # the rejection in the status of its own second: under load the loop can take more
+    # than two of them, so any status since the loop began, not only the last two
+    assert any('rejected' in s.message for s in diag.of('sim_node')[before:]), \
+        [s.message for s in diag.of('sim_node')[before:]]
     # a steady, valid command: OK again
     for _ in range(150):
         probe.send([1.0, 1.0, 1.0])
