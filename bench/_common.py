@@ -11,6 +11,8 @@ import time
 from importlib import metadata
 from pathlib import Path
 
+from omni_ddpg_agent.training.run_log import cpu_identity
+
 RESULTS = Path(__file__).resolve().parent / 'results'
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -24,32 +26,6 @@ def versions(*dists: str) -> dict[str, str]:
         except metadata.PackageNotFoundError:
             out[d] = 'not installed'
     return out
-
-
-def cpu_identity(cpuinfo: str | None = None) -> dict[str, object] | None:
-    """Which processor this is, from ``/proc/cpuinfo`` (None where there is none): its
-    name, vendor, family and model numbers and the widest vector instructions it offers.
-    Hosts of one machine kind can differ in all of these (an "AMD EPYC" of family 25 or
-    26), and the small products of the update gain more from a newer core than the peak
-    does, so a rate is only compared with one measured on the same identity."""
-    if cpuinfo is None:
-        try:
-            cpuinfo = Path('/proc/cpuinfo').read_text()
-        except OSError:
-            return None
-    fields: dict[str, str] = {}
-    for line in cpuinfo.splitlines():
-        if not line.strip():
-            break  # the first processor's block
-        key, _, value = line.partition(':')
-        fields.setdefault(key.strip(), value.strip())
-    if not fields:
-        return None
-    flags = set(fields.get('flags', '').split())
-    widest = next((f for f in ('avx512f', 'avx2', 'avx', 'sse2') if f in flags), None)
-    return {'model_name': fields.get('model name'), 'vendor': fields.get('vendor_id'),
-            'family': fields.get('cpu family'), 'model': fields.get('model'),
-            'widest_vector': widest}
 
 
 def machine() -> dict[str, object]:

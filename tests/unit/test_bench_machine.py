@@ -1,5 +1,7 @@
-"""bench/_common.py's machine facts: the processor's identity read from /proc/cpuinfo's
-first block, so that results of two hosts of one machine kind are told apart."""
+"""The machine facts of the benchmarks' results (bench/_common.py) and of a training run's
+summary (`omni_ddpg_agent.training.run_log.host`): the processor's identity read from
+/proc/cpuinfo's first block, so that the figures of two hosts of one machine kind are told
+apart."""
 
 from __future__ import annotations
 

@@ -27,6 +27,7 @@ from omni_ddpg_agent.learning.ddpg import (
     OrnsteinUhlenbeckNoise,
     ReplayBuffer,
 )
+from omni_ddpg_agent.training import run_log
 from omni_ddpg_agent.training.settings import PRESETS, build_parser, settings_from_args
 from omni_ddpg_agent.training.trainer import Trainer, configure_torch
 
@@ -313,6 +314,9 @@ def test_train_cli_writes_the_run_folder(tmp_path, capsys):
     assert any(p.name.startswith('events.out.tfevents') for p in (out / 'tb').iterdir())
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['steps'] == 1600 and summary['replay_bytes_per_transition'] == 132
+    # the wall times' machine: the same facts as the benchmarks record
+    assert summary['host']['cpus'] == os.cpu_count()
+    assert summary['host']['cpu'] == run_log.cpu_identity()
     assert train_main(['--out', str(out), '--steps', '10']) == 2  # refuses to overwrite
 
 

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import platform
 import sys
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,39 @@ EVALS = 'eval.jsonl'
 """file name of the evaluation rows in the run folder."""
 CURVE = 'learning_curve.png'
 """file name of the learning-curve plot."""
+
+
+def cpu_identity(cpuinfo: str | None = None) -> dict[str, object] | None:
+    """Which processor this is, from ``/proc/cpuinfo`` (None where there is none): its
+    name, vendor, family and model numbers and the widest vector instructions it offers.
+    Hosts of one machine kind can differ in all of these (an "AMD EPYC" of family 25 or
+    26), and a training step or an update can gain more from a newer core than the matrix
+    products' peak does, so a wall time or a rate is compared with one measured on the same
+    identity."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path('/proc/cpuinfo').read_text()
+        except OSError:
+            return None
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        if not line.strip():
+            break  # the first processor's block
+        key, _, value = line.partition(':')
+        fields.setdefault(key.strip(), value.strip())
+    if not fields:
+        return None
+    flags = set(fields.get('flags', '').split())
+    widest = next((f for f in ('avx512f', 'avx2', 'avx', 'sse2') if f in flags), None)
+    return {'model_name': fields.get('model name'), 'vendor': fields.get('vendor_id'),
+            'family': fields.get('cpu family'), 'model': fields.get('model'),
+            'widest_vector': widest}
+
+
+def host() -> dict[str, Any]:
+    """The machine a run's wall times were measured on: its CPU count, processor
+    (`cpu_identity`) and platform."""
+    return {'cpus': os.cpu_count(), 'cpu': cpu_identity(), 'platform': platform.platform()}
 
 
 class RunLog:

@@ -50,7 +50,7 @@ from ..control.residual import Residual, wrap
 from ..evaluation.rollout import Plant, rollout
 from ..learning.ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, ReplayBuffer
 from . import checkpoint as ckpt
-from .run_log import RunLog, append_eval, plot_learning_curve
+from .run_log import RunLog, append_eval, host, plot_learning_curve
 from .settings import TrainSettings, base_gains
 
 
@@ -519,6 +519,10 @@ class Trainer:
             self.close_logs()
 
     def summary(self) -> dict[str, Any]:
+        """``summary.json``: the run's steps, updates and wall time, its best and last
+        evaluations, when it first came within 5 and 2 cm, the replay's bytes per
+        transition, and the host the wall time was measured on (`run_log.host`: after a
+        resume, the last session's)."""
         best = min(self.evals, key=lambda e: e['rmse_m']) if self.evals else None
         first_below = {}
         for thr in (0.05, 0.02):
@@ -530,7 +534,8 @@ class Trainer:
                 'wall_time_s': self.wall_time(), 'stop_reason': self.stop_reason,
                 'best_eval': best, 'last_eval': self.evals[-1] if self.evals else None,
                 'first_eval_below_m': first_below,
-                'replay_bytes_per_transition': self.buffer.bytes_per_transition}
+                'replay_bytes_per_transition': self.buffer.bytes_per_transition,
+                'host': host()}
 
 
 @contextlib.contextmanager
