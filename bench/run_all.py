@@ -36,6 +36,13 @@ def wall_cell(v: dict, budget: float) -> str:
             f"{v['median_wall_s']:.0f} s ({v['reached']} seeds)")
 
 
+def host_label(result: dict) -> str:
+    """The processor a result was measured on, where its record names one (``machine.cpu``,
+    recorded since hosts of one machine kind were seen to differ): 'family-26 host'."""
+    cpu = result.get('machine', {}).get('cpu')
+    return f"family-{cpu['family']} host" if cpu and cpu.get('family') else ''
+
+
 def table() -> str:
     rows = ['| benchmark | figure | ours (median) | baseline (median) | ratio | target |',
             '|---|---|---|---|---|---|']
@@ -173,6 +180,7 @@ def table() -> str:
                            for k, v in tt.get('ours_overrides', {}).items())
         if tt.get('sb3_settings', 'ours') != 'ours':
             changed += ", SB3 with rl-baselines3-zoo's settings"
+        changed += f', {host_label(tt)}' if host_label(tt) else ''
         goal = f">= {tt.get('target', {}).get('speedup_min', 5.0):g}x"
         at = tt.get('target', {}).get('at')  # the one threshold the target is set at
         budget = tt['budget_s']

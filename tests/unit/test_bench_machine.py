@@ -44,3 +44,11 @@ def test_no_cpuinfo_is_no_identity_and_this_machine_reports_its_own():
         assert here['vendor'] and here['widest_vector'] is not None
     else:
         assert here is None
+
+
+def test_the_results_table_names_the_host_where_the_record_does():
+    import run_all
+    assert run_all.host_label({'machine': {'cpu': _common.cpu_identity(ZEN5)}}) == \
+        'family-26 host'
+    assert run_all.host_label({'machine': {'platform': 'Linux'}}) == ''  # older records
+    assert run_all.host_label({}) == ''
