@@ -78,19 +78,21 @@ def _start(ns: str, peer: str, *args: str) -> subprocess.Popen:
                             text=True)
 
 
-def _loop(pair, seconds: float, during=None) -> tuple[dict, list[subprocess.Popen]]:
+def _loop(pair, seconds: float, during=None,
+          wait: float = 0.0) -> tuple[dict, list[subprocess.Popen]]:
     """sim_node in a, reference_node and agent_node (PID) in b; the probe in a for
-    ``seconds``; ``during()`` runs while it watches. The probe's report, and the nodes
-    (still running: the caller checks and stops them)."""
+    ``seconds`` (from the first odometry, waited for up to ``wait`` s, where given);
+    ``during()`` runs while it watches. The probe's report, and the nodes (still running:
+    the caller checks and stops them)."""
     (a, _, ip_a), (b, _, ip_b) = pair['a'], pair['b']
     nodes = [_start(a, ip_b, '-m', 'omni_sim.sim_node'),
              _start(b, ip_a, '-m', 'omni_sim.reference_node'),
              _start(b, ip_a, '-m', 'omni_ddpg_agent.ros.agent_node', '--ros-args', '-p',
                     'policy:=pid')]
-    probe = _start(a, ip_b, str(PROBE), str(seconds))
+    probe = _start(a, ip_b, str(PROBE), str(seconds), str(wait))
     if during is not None:
         during()
-    out, err = probe.communicate(timeout=seconds + 60)
+    out, err = probe.communicate(timeout=seconds + wait + 60)
     assert probe.returncode == 0, err
     return json.loads(out.strip().splitlines()[-1]), nodes
 
@@ -107,9 +109,11 @@ def _stop(nodes: list[subprocess.Popen]) -> list[int | None]:
 def test_the_loop_runs_across_network_namespaces(netns_pair):
     """The commands reach the simulator from the other namespace over the veth, and the
     robot tracks: the same loop as on one machine, the wire in between."""
-    report, nodes = _loop(netns_pair, 8.0)
+    # 8 s from the first odometry: under load on 2 cores the nodes' start took 5.7 s of a
+    # watch that began with them (114 odometry messages)
+    report, nodes = _loop(netns_pair, 8.0, wait=60.0)
     assert _stop(nodes) == [None, None, None]  # nothing crashed
-    assert report['odometry'] > 200  # 50 Hz, from the start of the probe
+    assert report['odometry'] > 200  # 50 Hz, from the first odometry
     assert report['moved_m'] > 0.2, report  # PID drove it along the circle
     assert int(report['sim'].get('wheel_cmd_received', 0)) > 100, report
     # with the link down nothing crosses it: the traffic does go over the veth

@@ -1,8 +1,10 @@
 """Watch sim_node from inside its network namespace for ``SECONDS`` s and print, as JSON, how
 far the robot moved and the simulator's counts from ``/diagnostics`` (its last report and
-the largest timeouts count seen).
+the largest timeouts count seen). With ``WAIT`` s the watch starts at the first odometry,
+waited for that long at most (the nodes' start-up, seconds on busy cores, then does not
+eat into it); without, at once.
 
-    python tests/tools/netns_probe.py SECONDS
+    python tests/tools/netns_probe.py SECONDS [WAIT]
 """
 
 from __future__ import annotations
@@ -35,6 +37,11 @@ def main() -> None:
                 counts.update({kv.key: kv.value for kv in status.values})
     node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag,
                              topics.DIAGNOSTICS_QOS)
+    wait = float(sys.argv[2]) if len(sys.argv) > 2 else 0.0
+    first = time.monotonic() + wait
+    while not poses and time.monotonic() < first:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    poses[1:] = []  # the watch begins with the first odometry
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
