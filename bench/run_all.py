@@ -180,7 +180,8 @@ def table() -> str:
                            for k, v in tt.get('ours_overrides', {}).items())
         if tt.get('sb3_settings', 'ours') != 'ours':
             changed += ", SB3 with rl-baselines3-zoo's settings"
-        changed += f', {host_label(tt)}' if host_label(tt) else ''
+        host = host_label(tt)
+        changed += f', {host}' if host else ''
         goal = f">= {tt.get('target', {}).get('speedup_min', 5.0):g}x"
         at = tt.get('target', {}).get('at')  # the one threshold the target is set at
         budget = tt['budget_s']
