@@ -252,6 +252,9 @@ def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
         while time.monotonic() < drain:
             executor.spin_once(timeout_sec=0.05)
         rss_after = vm_rss_mb(node.pid)
+        final = diags[-1][1] if diags else {}  # the flood's counts, before the probe below
+        after_flood = command_after_flood(mon, executor, diags, final) if target == 'sim' \
+            else None
         out = flood.stdout.read().strip().splitlines()
         if flood.returncode != 0 or not out:
             raise RuntimeError(f'the flood failed: {tail(flood_log)}')
@@ -276,7 +279,6 @@ def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
             recorded['bag_bytes'] = summary['size_bytes']
         logs.cleanup()
     t0 = t0 if t0 is not None else t_end - report['wall_s'] - 1.0
-    final = diags[-1][1] if diags else {}
 
     def delta(key: str) -> int:
         return final.get(key, 0) - diag_base.get(key, 0)
@@ -322,7 +324,38 @@ def run(seconds: float, mix: str = 'full', seed: int = 1, warmup: float = 10.0,
                                    and output['nonfinite'] == 0)))
     if target == 'sim':
         result['odom'] = result['output']  # the name earlier results use
+        result['after_flood'] = after_flood
     return result
+
+
+def command_after_flood(mon, executor, diags: list, before: dict,
+                        limit_s: float = 10.0) -> dict:
+    """Whether sim_node takes a valid ``/wheel_cmd`` once the flood is over: one every
+    0.1 s until its diagnostics count one more accepted command than ``before`` (or
+    ``limit_s``). During the flood its depth-1 command queue may let none through (on a
+    slow machine the large messages' fragments fill it); a reader that stayed stuck would
+    take none after it either."""
+    from std_msgs.msg import Float64MultiArray
+
+    from omni_msgs_util import topics
+
+    pub = mon.create_publisher(Float64MultiArray, 'wheel_cmd', topics.COMMAND)
+    t_start = time.monotonic()
+    sent, next_send = 0, t_start
+    latest = before
+    while time.monotonic() < t_start + limit_s:
+        if time.monotonic() >= next_send:
+            pub.publish(Float64MultiArray(data=[0.5, -0.5, 0.25]))
+            sent += 1
+            next_send += 0.1
+        executor.spin_once(timeout_sec=0.02)
+        latest = diags[-1][1] if diags else {}
+        if latest.get('accepted', 0) > before.get('accepted', 0):
+            break
+    mon.destroy_publisher(pub)
+    return {'commands_sent': sent, 'seconds': round(time.monotonic() - t_start, 2),
+            **{k: latest.get(k, 0) - before.get(k, 0)
+               for k in ('wheel_cmd_received', 'accepted')}}
 
 
 def count(target: str, report: dict, delta, recorded: dict) -> dict:

@@ -33,8 +33,10 @@ listens to ``/odom`` and ``/diagnostics``. After the warm-up the memory grows by
 at least 45 ``/odom`` a second, no ``/odom`` holds
 a non-finite value, and the node's counts add up: every message it received was accepted
 or rejected for a reason (``oversize``: over ``max_input_bytes``, refused before
-conversion), the rest of what was sent was dropped by the keep-last queue. `make test`
-floods sim_node for 12 s, `make test-slow` every node for 60 s, `make soak` for 10 minutes
+conversion), the rest of what was sent was dropped by the keep-last queue, and a valid
+``/wheel_cmd`` sent after the flood is taken (the depth-1 command queue may pass none of
+the flood's own). `make test-slow`
+floods sim_node for 12 s and every node for 60 s, `make soak` for 10 minutes
 (``bench/results/flood.json``); ``pytest -s`` prints the figures as JSON.
 """
 
@@ -60,7 +62,11 @@ def check(result: dict) -> None:
     assert result['odom']['rate_hz'] >= flood.RATE_MIN_FRACTION * 50.0
     assert result['odom']['received'] > 0 and result['odom']['nonfinite'] == 0
     cmd, pose = counted['wheel_cmd'], counted['initialpose']
-    assert 0 < cmd['received'] <= cmd['sent'] and 0 < pose['received'] <= pose['sent']
+    # the depth-1 command queue may let none of the flood's commands through (a slow
+    # machine took 0 of 20,091 in 12 s: the large messages' fragments fill it), but the
+    # node takes the next valid command after the flood, and the poses got through
+    assert 0 <= cmd['received'] <= cmd['sent'] and 0 < pose['received'] <= pose['sent']
+    assert result['after_flood']['accepted'] >= 1, result['after_flood']
     assert cmd['received'] == cmd['accepted'] + sum(
         cmd[f'rejected_{r}'] for r in ('wrong_length', 'non_finite', 'oversize', 'malformed'))
     # at depth 1 (commands) only a few of the flood's commands get through, and which
