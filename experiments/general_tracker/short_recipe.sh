@@ -11,8 +11,13 @@
 # larger updates on the same samples per step, the learning rates scaled by sqrt 2):
 #   bash experiments/general_tracker/short_recipe.sh exp-y-300k-batch256 300000 50000 \
 #     --batch-size 256 --updates-per-step 0.125 --actor-lr 1.41e-3 --critic-lr 1.41e-3
+# SEEDS (default "0 1 2") names the seeds trained side by side (exp-z: two seeds):
+#   SEEDS="0 1" bash experiments/general_tracker/short_recipe.sh exp-z-300k-2seeds 300000 100000
 set -euo pipefail
 name=$1 steps=$2 every=$3 run=runs/${1%-*-*}  # exp-v-200k-gamma0.98: runs/exp-v
+read -r -a seeds <<< "${SEEDS:-0 1 2}"
+members=()
+for s in "${seeds[@]}"; do members+=("$run-s$s/member.pt"); done
 bin=.venv/bin
 args=(--task random --trajectory '{"max_yaw_rate":2.5}' --domain-randomization --residual pd
       --residual-scale 0.05 --caps-temporal 0.1 --caps-spatial 0.5 --caps-sigma 0.01
@@ -20,13 +25,13 @@ args=(--task random --trajectory '{"max_yaw_rate":2.5}' --domain-randomization -
       --steps "$steps" --eval-every "$every" --checkpoint-every 100000 --no-progress "${@:4}")
 mkdir -p runs
 start=$(date +%s)
-for s in 0 1 2; do "$bin/omni-train" "${args[@]}" --seed $s --out "$run-s$s" > "$run-s$s.log" 2>&1 & done
+for s in "${seeds[@]}"; do "$bin/omni-train" "${args[@]}" --seed $s --out "$run-s$s" > "$run-s$s.log" 2>&1 & done
 wait
-for s in 0 1 2; do
+for s in "${seeds[@]}"; do
   "$bin/omni-actor" rebase "$run-s$s/actor.pt" "$run-s$s/member.pt" --residual pid --ki 0 \
     --ki-body 20 --integral-zone 0.01 --standstill-after 1 --standstill-gain 0.5
 done
-"$bin/omni-actor" ensemble "$run.pt" "$run"-s{0,1,2}/member.pt
+"$bin/omni-actor" ensemble "$run.pt" "${members[@]}"
 echo "wall $(( $(date +%s) - start )) s"
 MKL_CBWR=COMPATIBLE "$bin/omni-eval" --suite --robust --policy "$run.pt" \
   --out "experiments/general_tracker/$name-ensemble" > /dev/null

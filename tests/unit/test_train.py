@@ -152,7 +152,7 @@ def test_the_learner_settings_are_defined_once():
                'grad_clip_method': 'global-l2norm', 'policy_delay': 3, 'target_noise': 0.1,
                'target_noise_clip': 0.3, 'caps_temporal': 0.1, 'caps_spatial': 0.2,
                'caps_sigma': 0.1, 'action_penalty': 0.05, 'actor_warmup': 100,
-               'actor_zero_init': True, 'critic_extra': 6}
+               'actor_zero_init': True, 'critic_extra': 6, 'n_step': 3}
     assert set(changed) == AGENT_FIELDS
     # (a privileged critic needs a realistic plant, a run field)
     assert TrainSettings(**changed, plant_family='plausible').agent_config() == \

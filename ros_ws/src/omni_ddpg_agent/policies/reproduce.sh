@@ -74,9 +74,14 @@ declare -A DEPLOY=(
 # general_ddpg's recipe and deployment, cut to 200k steps per seed (below)
 CMD[general_ddpg_fast]=${CMD[general_ddpg]/--steps 1000000 --eval-every 50000/--steps 200000 --eval-every 25000}
 DEPLOY[general_ddpg_fast]=${DEPLOY[general_ddpg]}
+# the recipe in minutes: general_ddpg's with gamma 0.98 and 3-step returns, 150k steps per
+# seed, validated at 75k and 150k (docs/general_tracker.md, "The recipe in minutes")
+CMD[general_ddpg_nstep]=${CMD[general_ddpg]/--steps 1000000 --eval-every 50000/--gamma 0.98 --n-step 3 --steps 150000 --eval-every 75000}
+DEPLOY[general_ddpg_nstep]=${DEPLOY[general_ddpg]}
 declare -A SEEDS=(
   [general_ddpg]='0 1 2'
   [general_ddpg_fast]='0 1 2'
+  [general_ddpg_nstep]='0 1 2'
   [realistic_ddpg]='0 1 2'
 )
 eval_only=0 suite=0
@@ -91,13 +96,13 @@ if [ ${#names[@]} -eq 0 ] && [ $suite = 0 ]; then
          circle_ddpg_voltage_paper_reward point_ddpg_voltage_paper_reward
          circle_ddpg_voltage_paper_obs_reward point_ddpg_voltage_paper_obs_reward
          circle_ddpg_voltage_paper_full point_ddpg_voltage_paper_full general_ddpg general_ddpg_fast
-         realistic_ddpg)
+         general_ddpg_nstep realistic_ddpg)
 fi
 # general_ddpg_fast is the general tracker's recipe cut to 200k steps per seed, an attempt
 # at the recipe in minutes (docs/general_tracker.md, "The recipe in minutes"): it took
 # 346 s on 2 cores and its suite median is worse than its base's alone. It is judged on the
-# suite as soon as it is trained.
-SUITE_AFTER=' general_ddpg_fast '
+# suite as soon as it is trained; so is general_ddpg_nstep, the recipe in minutes.
+SUITE_AFTER=' general_ddpg_fast general_ddpg_nstep '
 # the actors the nodes and the docs' headline use are installed (policies/); the others are
 # ablations, kept in the repository (policies/ablations/)
 INSTALLED=' circle_ddpg point_ddpg general_ddpg '
@@ -129,15 +134,18 @@ for name in "${names[@]+"${names[@]}"}"; do
         exit 1
       fi
     done
-    for seed in $seeds; do
+    pids=()
+    for seed in $seeds; do  # the rebases side by side
       out=runs/policies/$name-s$seed
       if [ -n "$deploy" ]; then
         # shellcheck disable=SC2086
-        "$bin/omni-actor" rebase "$out/actor.pt" "$out/member.pt" $deploy
+        "$bin/omni-actor" rebase "$out/actor.pt" "$out/member.pt" $deploy &
+        pids+=($!)
       else
         cp "$out/actor.pt" "$out/member.pt"
       fi
     done
+    for pid in "${pids[@]+"${pids[@]}"}"; do wait "$pid"; done
     "$bin/omni-actor" ensemble "$dest/$name.pt" "${members[@]}"
     "$bin/omni-export" "$dest/$name.pt" --onnx "$dest/$name.onnx"
     wall=$("$bin/python" -c "import sys; print(round(float(sys.argv[2]) - float(sys.argv[1]), 1))" \

@@ -30,6 +30,11 @@ class AgentConfig:
     """hidden layer sizes of actor and critic."""
     gamma: float = 0.99
     """discount factor."""
+    n_step: int = 1
+    """steps of reward in each critic target: r_t + ... + gamma^(n-1) r_(t+n-1) +
+    gamma^n Q'(s_(t+n)), cut at the episode's end (1: the one-step target of DDPG and TD3).
+    The replay buffer is then `omni_ddpg_agent.learning.ddpg.NStepReplayBuffer`; the returns
+    are the exploring policy's, so n > 1 is biased off-policy (keep it small, e.g. 3)."""
     tau: float = 5e-3
     """target smoothing factor: on each actor update (every policy_delay critic updates) the
     targets move this fraction of the way to the networks."""
@@ -100,6 +105,8 @@ class AgentConfig:
             raise ValueError(f'tau must be in (0, 1], got {self.tau}')
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError(f'gamma must be in [0, 1], got {self.gamma}')
+        if not 1 <= self.n_step <= 1000:
+            raise ValueError(f'n_step must be in [1, 1000], got {self.n_step}')
         if self.critic_extra < 0:
             raise ValueError(f'critic_extra must be >= 0, got {self.critic_extra}')
         if self.actor_warmup < 0:

@@ -122,11 +122,17 @@ def make_networks(obs_size: int, act_size: int, config: AgentConfig, seed: int) 
 
 
 class Batch(NamedTuple):
+    """A minibatch. With n-step returns (`NStepReplayBuffer`) ``rewards`` are the n-step
+    discounted sums, ``boot_obs`` the observation the target bootstraps from (n steps on,
+    or the episode's last) and ``discounts`` its factor (gamma^k, 0 after a termination);
+    ``next_obs`` stays the next step's (the CAPS temporal term's)."""
     obs: torch.Tensor
     actions: torch.Tensor
     rewards: torch.Tensor
     next_obs: torch.Tensor
     dones: torch.Tensor
+    boot_obs: torch.Tensor | None = None
+    discounts: torch.Tensor | None = None
 
 
 class ReplayBuffer:
@@ -142,28 +148,35 @@ class ReplayBuffer:
         if capacity < 1:
             raise ValueError('capacity must be >= 1')
         self.capacity, self.obs_size, self.act_size = int(capacity), obs_size, act_size
-        o, a = obs_size, act_size
-        self.data = np.zeros((self.capacity, 2 * o + a + 2), dtype=np.float32)
-        self._cols = {'obs': slice(0, o), 'actions': slice(o, o + a),
-                      'rewards': o + a, 'next_obs': slice(o + a + 1, 2 * o + a + 1),
-                      'dones': 2 * o + a + 1}
+        self._cols: dict[str, slice | int] = {}
+        width = 0
+        for name, n in self._layout():  # a width of 0: one column, indexed as a vector
+            self._cols[name] = width if n == 0 else slice(width, width + n)
+            width += max(n, 1)
+        self.data = np.zeros((self.capacity, width), dtype=np.float32)
         for name, cols in self._cols.items():
             setattr(self, name, self.data[:, cols])
         self.pos = 0
         self.size = 0
         self.rng = np.random.default_rng(seed)
 
+    def _layout(self) -> list[tuple[str, int]]:
+        o, a = self.obs_size, self.act_size
+        return [('obs', o), ('actions', a), ('rewards', 0), ('next_obs', o), ('dones', 0)]
+
     @property
     def bytes_per_transition(self) -> int:
-        return 4 * (2 * self.obs_size + self.act_size + 2)
+        return self.data.itemsize * self.data.shape[1]
 
     @property
     def nbytes(self) -> int:
         return self.data.nbytes
 
     def add(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
-            next_obs: np.ndarray, dones: np.ndarray) -> None:
-        """Store a batch of transitions (leading axis = number of transitions)."""
+            next_obs: np.ndarray, dones: np.ndarray, ends: np.ndarray | None = None) -> None:
+        """Store a batch of transitions (leading axis = number of transitions; ``dones``:
+        terminated, so not bootstrapped; ``ends``, where an episode ended for any reason,
+        matters only to `NStepReplayBuffer`)."""
         n = len(obs)
         idx = (self.pos + np.arange(n)) % self.capacity
         self.obs[idx], self.actions[idx], self.rewards[idx] = obs, actions, rewards
@@ -176,9 +189,7 @@ class ReplayBuffer:
         one gathered block."""
         idx = self.rng.integers(0, self.size, size=batch_size)
         rows = torch.from_numpy(self.data.take(idx, axis=0))
-        c = self._cols
-        return Batch(rows[:, c['obs']], rows[:, c['actions']], rows[:, c['rewards']],
-                     rows[:, c['next_obs']], rows[:, c['dones']])
+        return Batch(*(rows[:, self._cols[name]] for name in self._cols))
 
     def state_dict(self) -> dict:
         n = self.size
@@ -196,6 +207,127 @@ class ReplayBuffer:
             getattr(self, name)[:n] = state[name].numpy()
         self.pos, self.size = int(state['pos']), n
         self.rng = _rng_from_state(state['rng'])
+
+
+class NStepReplayBuffer(ReplayBuffer):
+    """A `ReplayBuffer` of n-step transitions (Sutton 1988; as in D4PG and DrQ-v2): each row
+    holds the step's own ``obs``, ``actions``, ``next_obs`` and ``dones`` and, for the
+    target, ``rewards`` = sum_k gamma^k r_{t+k} over the next n steps or to the episode's
+    end, ``boot_obs`` the observation after the last of them and ``discounts`` gamma^k
+    (0 once terminated). The critic then learns r_t + ... + gamma^n Q'(s_{t+n}, mu'(s_{t+n})),
+    which carries a reward n times further per update. The returns are those of the
+    behaviour policy (exploration included), so n > 1 is biased off-policy; a small n
+    (3) with small exploration noise keeps that small.
+
+    A step is stored once its window is complete: n steps later, or when its episode ends
+    (``ends``: terminated or truncated; a truncation bootstraps from the true last
+    observation). The steps still waiting are part of `state_dict`, so a resumed run
+    continues exactly. The transitions of one `add` call are one per robot, the robots in
+    the same order every call."""
+
+    def __init__(self, capacity: int, obs_size: int, act_size: int, gamma: float,
+                 n_step: int, seed: int = 0) -> None:
+        if n_step < 1:
+            raise ValueError(f'n_step must be >= 1, got {n_step}')
+        super().__init__(capacity, obs_size, act_size, seed)
+        self.gamma, self.n_step = float(gamma), int(n_step)
+        self._powers = self.gamma ** np.arange(self.n_step + 1)
+        self._window: dict[str, np.ndarray] | None = None  # (n, robots, ...) by step % n
+        self._t = 0  # steps added
+        self._start = np.zeros(0, dtype=np.int64)  # each robot's oldest waiting step
+
+    def _layout(self) -> list[tuple[str, int]]:
+        return super()._layout() + [('boot_obs', self.obs_size), ('discounts', 0)]
+
+    def _open(self, robots: int) -> None:
+        n, o, a = self.n_step, self.obs_size, self.act_size
+        self._window = {'obs': np.zeros((n, robots, o), np.float32),
+                        'actions': np.zeros((n, robots, a), np.float32),
+                        'rewards': np.zeros((n, robots), np.float64),
+                        'next_obs': np.zeros((n, robots, o), np.float32)}
+        self._start = np.full(robots, self._t, dtype=np.int64)
+
+    def _store(self, rows: dict[str, np.ndarray]) -> None:
+        m = len(rows['obs'])
+        idx = (self.pos + np.arange(m)) % self.capacity
+        for name, values in rows.items():
+            getattr(self, name)[idx] = values
+        self.pos = int((self.pos + m) % self.capacity)
+        self.size = int(min(self.size + m, self.capacity))
+
+    def add(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+            next_obs: np.ndarray, dones: np.ndarray, ends: np.ndarray | None = None) -> None:
+        """One step of every robot; stores the steps whose windows it completes."""
+        robots = len(obs)
+        if self._window is None:
+            self._open(robots)
+        if robots != len(self._start):
+            raise ValueError(f'an n-step buffer takes one step of each of its {len(self._start)} '
+                             f'robots per call, got {robots} transitions')
+        w, n, slot = self._window, self.n_step, self._t % self.n_step
+        w['obs'][slot], w['actions'][slot], w['rewards'][slot] = obs, actions, rewards
+        w['next_obs'][slot] = next_obs
+        self._t += 1
+        terminated = np.asarray(dones, dtype=bool)
+        ended = terminated | (np.asarray(ends, dtype=bool) if ends is not None else False)
+        waiting = self._t - self._start
+        # the robots whose oldest step now has its n steps: one row each
+        full = np.flatnonzero(~ended & (waiting == n))
+        if full.size:
+            first = self._start[full]
+            slots = (first[None, :] + np.arange(n)[:, None]) % n  # (n, F), oldest first
+            returns = (self._powers[:n, None] * w['rewards'][slots, full]).sum(0)
+            s0 = first % n
+            self._store({'obs': w['obs'][s0, full], 'actions': w['actions'][s0, full],
+                         'rewards': returns, 'next_obs': w['next_obs'][s0, full],
+                         'dones': np.zeros(full.size), 'boot_obs': next_obs[full],
+                         'discounts': np.full(full.size, self._powers[n])})
+            self._start[full] += 1
+        # the robots whose episode ended: every waiting step, its returns to the end
+        for e in np.flatnonzero(ended):
+            k = int(waiting[e])
+            slots = (self._start[e] + np.arange(k)) % n
+            r = w['rewards'][slots, e]
+            returns = np.empty(k)
+            acc = 0.0
+            for j in range(k - 1, -1, -1):
+                acc = r[j] + self.gamma * acc
+                returns[j] = acc
+            last_done = np.zeros(k)
+            last_done[-1] = float(terminated[e])
+            self._store({'obs': w['obs'][slots, e], 'actions': w['actions'][slots, e],
+                         'rewards': returns, 'next_obs': w['next_obs'][slots, e],
+                         'dones': last_done, 'boot_obs': np.repeat(next_obs[e:e + 1], k, 0),
+                         'discounts': (0.0 if terminated[e] else 1.0) * self._powers[k:0:-1]})
+            self._start[e] = self._t
+
+    def state_dict(self) -> dict:
+        state = super().state_dict() | {'n_step': self.n_step, 'gamma': self.gamma,
+                                        't': self._t,
+                                        'start': torch.from_numpy(self._start.copy())}
+        if self._window is not None:  # tensors: a checkpoint holds no numpy arrays
+            state['window'] = {k: torch.from_numpy(v.copy()) for k, v in self._window.items()}
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        if int(state.get('n_step', 1)) != self.n_step or float(
+                state.get('gamma', self.gamma)) != self.gamma:
+            raise ValueError(f"the checkpoint's replay buffer has n_step "
+                             f"{state.get('n_step', 1)}, gamma {state.get('gamma')}; this run "
+                             f'{self.n_step}, {self.gamma}')
+        super().load_state_dict(state)
+        self._t, self._start = int(state['t']), state['start'].numpy().astype(np.int64)
+        window = state.get('window')
+        self._window = None if window is None else {k: v.numpy().copy()
+                                                    for k, v in window.items()}
+
+
+def replay_buffer(capacity: int, obs_size: int, act_size: int, gamma: float, n_step: int = 1,
+                  seed: int = 0) -> ReplayBuffer:
+    """The replay buffer for ``n_step`` (1: one-step transitions, `ReplayBuffer`)."""
+    if n_step == 1:
+        return ReplayBuffer(capacity, obs_size, act_size, seed)
+    return NStepReplayBuffer(capacity, obs_size, act_size, gamma, n_step, seed)
 
 
 def _rng_state(rng: np.random.Generator) -> dict:
@@ -505,22 +637,26 @@ class _Learner:
         with ``stats=False`` they are not computed (NaN; the trainer asks for them only on
         the updates whose losses it checks or logs)."""
         c = self.config
-        obs, actions, rewards, next_obs, dones = batch
+        obs, actions, rewards, next_obs, dones = batch[:5]
+        # n-step returns: the target bootstraps from boot_obs with its own discounts (a
+        # plain 5-tuple or a Batch without them: the one-step target)
+        boot_obs, discounts = tuple(batch[5:7]) + (None,) * (7 - max(len(batch), 5))
+        boot_obs = next_obs if boot_obs is None else boot_obs
         # the actor's columns (the critic also sees the privileged ones after them)
         na = self.obs_size
-        obs_a, next_obs_a = (obs, next_obs) if not c.critic_extra else (obs[..., :na],
-                                                                         next_obs[..., :na])
+        obs_a, next_obs_a, boot_obs_a = (obs, next_obs, boot_obs) if not c.critic_extra else (
+            obs[..., :na], next_obs[..., :na], boot_obs[..., :na])
         # target: r + gamma (1 - done) min_k Q'_k(s', mu'(s') [+ clipped noise])
-        next_actions = _forward(self._actor_t, next_obs_a, tanh=True)[-1]
+        next_actions = _forward(self._actor_t, boot_obs_a, tanh=True)[-1]
         if c.algo == 'td3':
             noise = self._randn(next_actions.shape)
             noise.mul_(c.target_noise).clamp_(-c.target_noise_clip, c.target_noise_clip)
             next_actions = next_actions.add_(noise).clamp_(-1.0, 1.0)
-        next_x = torch.cat([next_obs, next_actions], dim=-1)
+        next_x = torch.cat([boot_obs, next_actions], dim=-1)
         target_q = _forward(self._qfs_t[0], next_x)[-1]
         for layers in self._qfs_t[1:]:
             target_q = torch.minimum(target_q, _forward(layers, next_x)[-1])
-        not_done = torch.rsub(dones, 1.0).mul_(c.gamma)
+        not_done = torch.rsub(dones, 1.0).mul_(c.gamma) if discounts is None else discounts
         next_q_value = torch.addcmul(rewards, not_done, target_q[..., 0]).unsqueeze(-1)
         # critic(s): mean squared TD error, summed over the critics
         x = torch.cat([obs, actions], dim=-1)
@@ -914,4 +1050,5 @@ class SeedAgent:
 
 def stack_batches(batches: list[Batch]) -> Batch:
     """K seeds' minibatches as one ``(K, B, ...)`` batch for `BatchedAgent.update`."""
-    return Batch(*(torch.stack(parts) for parts in zip(*batches, strict=True)))
+    return Batch(*(None if parts[0] is None else torch.stack(parts)
+                   for parts in zip(*batches, strict=True)))

@@ -327,7 +327,7 @@ class TrainSettings(AgentConfig):
         """All fields; ``trajectory`` only when given, the residual's and the CAPS terms'
         settings only when they are on (the residual's saturation, integral zone and
         integral gains and its observation, the learning-rate schedule and the action
-        penalty, only when not their defaults),
+        penalty, and n_step, only when not their defaults),
         ``resample`` only with task 'random', ``domain_randomization`` only when on,
         ``plant_file`` only when given and ``drive`` only when 'voltage',
         so that the settings of a run without them read as they did before those fields
@@ -344,7 +344,7 @@ class TrainSettings(AgentConfig):
                              ('lr_schedule', 'constant'), ('action_penalty', 0.0),
                              ('residual_observe_integral', False), ('residual_history', 0),
                              ('init_actor', ''), ('actor_warmup', 0),
-                             ('actor_zero_init', False), ('critic_extra', 0)):
+                             ('actor_zero_init', False), ('critic_extra', 0), ('n_step', 1)):
             if d[key] == default:
                 del d[key]
         if self.caps_temporal == 0.0 and self.caps_spatial == 0.0:

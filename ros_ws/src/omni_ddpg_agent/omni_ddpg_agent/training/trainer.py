@@ -48,7 +48,7 @@ from ..actors.record import PolicyFileError
 from ..actors.torch_actor import ActorPolicy, export_actor
 from ..control.residual import Residual, wrap
 from ..evaluation.rollout import Plant, rollout
-from ..learning.ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, ReplayBuffer
+from ..learning.ddpg import Agent, GaussianNoise, OrnsteinUhlenbeckNoise, replay_buffer
 from . import checkpoint as ckpt
 from .run_log import RunLog, append_eval, host, plot_learning_curve
 from .settings import TrainSettings, base_gains
@@ -168,8 +168,9 @@ class Trainer:
         if settings.init_actor:
             self._start_from(settings.init_actor)
         # the critic's privileged columns follow the actor's observation in the buffer
-        self.buffer = ReplayBuffer(settings.buffer_size, self.env.obs_size
-                                   + settings.critic_extra, 3, seed=settings.seed + 2)
+        self.buffer = replay_buffer(settings.buffer_size, self.env.obs_size
+                                    + settings.critic_extra, 3, settings.gamma,
+                                    settings.n_step, seed=settings.seed + 2)
         shape = (settings.envs, 3)
         if settings.noise == 'ou':
             self.noise = OrnsteinUhlenbeckNoise(shape, settings.noise_sigma, settings.noise_theta,
@@ -382,7 +383,7 @@ class Trainer:
                episode_returns: np.ndarray | list[float] = ()) -> None:
         """Store transitions (``next_obs`` is the true next observation, also at episode
         ends; only termination stops bootstrapping) and count the steps."""
-        self.buffer.add(obs, action, reward, next_obs, terminated.astype(np.float32))
+        self.buffer.add(obs, action, reward, next_obs, terminated.astype(np.float32), done)
         if done.any():
             self.noise.reset(done)
         for r in episode_returns:
