@@ -3,7 +3,8 @@ validation set (never the protocol's draws).
 
     python -m studies.realistic_learners [--collect]
 
-Runs each recipe of `RECIPES` (seed 0, side by side, at most 14 minutes each) into
+Runs each recipe of `RECIPES` (seed 0, side by side, at most 14 minutes each; ``--only
+NAME ...`` runs those and keeps the others' curves from the record) into
 ``runs/realistic_learners/NAME`` and collects the validation curve of each
 (``eval.jsonl``: the median RMSE over the validation draws 800000/800001 x the 5
 validation references at every evaluation) into
@@ -54,6 +55,13 @@ RECIPES: dict[str, tuple[str, list[str]]] = {
     'history-4-penalty-privileged': ('history-4-penalty with that critic',
                                      [*SAFE_START, '--residual-history', '4',
                                       '--action-penalty', '0.2', '--critic-extra', '6']),
+    'zero-start-nstep3': ('zero-start with 3-step returns (--n-step 3: the critic sums three '
+                          'rewards before it bootstraps, as the 3-minute general recipe)',
+                          [*SAFE_START, '--n-step', '3']),
+    'history-4-penalty-privileged-nstep3': ('history-4-penalty-privileged with 3-step returns',
+                                            [*SAFE_START, '--residual-history', '4',
+                                             '--action-penalty', '0.2', '--critic-extra', '6',
+                                             '--n-step', '3']),
 }
 
 
@@ -62,11 +70,11 @@ def command(name: str) -> list[str]:
             '--no-progress']
 
 
-def train_all() -> float:
+def train_all(names: list[str]) -> float:
     RUNS.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     procs = []
-    for name in RECIPES:
+    for name in names:
         cmd = command(name)
         cmd[0] = str(Path(sys.executable).parent / cmd[0])
         progress(f'{name}: training (log {RUNS / name}.log)')
@@ -78,9 +86,10 @@ def train_all() -> float:
     return time.perf_counter() - start
 
 
-def collect() -> dict[str, Any]:
+def collect(names: list[str]) -> dict[str, Any]:
     learners = {}
-    for name, (what, _) in RECIPES.items():
+    for name in names:
+        what = RECIPES[name][0]
         path = RUNS / name / 'eval.jsonl'
         if not path.exists():
             raise SystemExit(f'{path}: missing; run without --collect first')
@@ -119,10 +128,24 @@ def markdown(r: dict[str, Any], command_line: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--collect', action='store_true', help='only collect the runs there')
+    ap.add_argument('--only', nargs='+', choices=tuple(RECIPES), default=None, metavar='NAME',
+                    help='train (or collect) these recipes only; the others keep the curves '
+                         'already in OUT/learners.json')
     ap.add_argument('--out', type=Path, default=OUT)
     args = ap.parse_args(argv)
-    wall = None if args.collect else train_all()
-    result = collect()
+    names = args.only or list(RECIPES)
+    wall = None if args.collect else train_all(names)
+    result = collect(names)
+    if args.only:
+        kept = args.out / 'learners.json'
+        if not kept.exists():
+            raise SystemExit(f'{kept}: missing; --only adds to an earlier record')
+        earlier = json.loads(kept.read_text())
+        result = {'learners': {**{k: v for k, v in earlier['learners'].items()
+                                  if k not in names}, **result['learners']}}
+        result['runs'] = {**earlier.get('runs', {}),
+                          **{k: ' '.join(argv if argv is not None else sys.argv[1:])
+                             for k in names}}
     if wall is not None:
         result['wall_s'] = round(wall, 1)
     for name, v in result['learners'].items():

@@ -17,7 +17,7 @@ def test_the_learners_study_reads_each_curve_against_its_step_0_base(tmp_path, m
     monkeypatch.setattr(realistic_learners, 'RECIPES',
                         {'tiny': ('a tiny zero-start residual', ['--actor-zero-init'])})
     with pytest.raises(SystemExit, match='missing; run without --collect'):
-        realistic_learners.collect()
+        realistic_learners.collect(['tiny'])
     Trainer(tiny(residual='pid', residual_scale=0.05, actor_zero_init=True),
             tmp_path / 'runs' / 'tiny').run()
     evals = [json.loads(line) for line in
@@ -32,6 +32,19 @@ def test_the_learners_study_reads_each_curve_against_its_step_0_base(tmp_path, m
     assert '--actor-zero-init' in got['command'] and '--plant-family both' in got['command']
     table = (tmp_path / 'out' / 'learners.md').read_text()
     assert f'| tiny | {100 * evals[0]["rmse_m"]:.3f} |' in table
+    # --only adds a recipe's curve and keeps the others' from the record
+    monkeypatch.setitem(realistic_learners.RECIPES, 'tiny-n3', ('with 3-step returns',
+                                                                ['--n-step', '3']))
+    with pytest.raises(SystemExit, match='missing; --only adds to an earlier record'):
+        realistic_learners.main(['--collect', '--only', 'tiny', '--out', str(tmp_path / 'none')])
+    Trainer(tiny(residual='pid', residual_scale=0.05, actor_zero_init=True, n_step=3),
+            tmp_path / 'runs' / 'tiny-n3').run()
+    assert realistic_learners.main(['--collect', '--only', 'tiny-n3',
+                                    '--out', str(tmp_path / 'out')]) == 0
+    both = json.loads((tmp_path / 'out' / 'learners.json').read_text())
+    assert both['learners']['tiny'] == got and '--n-step 3' in both['learners']['tiny-n3'][
+        'command']
+    assert both['learners']['tiny-n3']['curve'] != got['curve']
 
 
 def test_nodes_against_the_protocol_on_one_draw_per_base(tmp_path):
