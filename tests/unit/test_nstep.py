@@ -147,3 +147,10 @@ def test_an_n_step_run_resumes_exactly_and_batches_as_its_seeds_alone(tmp_path):
                                                  _params(group.trainers[1].agent)))
     assert all(torch.equal(x, y) for x, y in zip(_params(straight.agent),
                                                  _params(group.trainers[0].agent)))
+
+
+def test_learning_from_the_first_step_waits_for_the_first_complete_window(tmp_path):
+    t = Trainer(tiny(n_step=3, learning_starts=0, steps=400, eval_every=400,
+                     checkpoint_every=400), tmp_path / 'run')
+    t.run()
+    assert t.global_step == 400 and t.agent.updates > 0

@@ -397,8 +397,8 @@ class Trainer:
     def owed_updates(self) -> int:
         """Count the gradient updates owed for the steps so far (and set the learning
         rates of a linear schedule for this step): how many `learn` runs now."""
-        if self.global_step < self.s.learning_starts:
-            return 0
+        if self.global_step < self.s.learning_starts or self.buffer.size == 0:
+            return 0  # (an n-step buffer holds nothing for its first n - 1 steps)
         self.update_debt += self.s.updates_per_step * self.s.envs
         if self.s.lr_schedule == 'linear':  # from the step count alone: a resume continues it
             left = max(0.0, 1.0 - self.global_step / self.s.steps)
