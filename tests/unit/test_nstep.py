@@ -154,3 +154,29 @@ def test_learning_from_the_first_step_waits_for_the_first_complete_window(tmp_pa
                      checkpoint_every=400), tmp_path / 'run')
     t.run()
     assert t.global_step == 400 and t.agent.updates > 0
+
+
+@pytest.mark.parametrize('algo', ['ddpg', 'td3'])
+def test_the_n_step_update_is_the_textbook_autograd_update(algo):
+    """With its own bootstrap observations and discounts the written-out update gives what
+    autograd gives (`omni_ddpg_agent.learning.reference`), to float64 rounding."""
+    from omni_ddpg_agent.learning.reference import ReferenceLearner
+    old = torch.get_default_dtype()
+    torch.set_default_dtype(torch.float64)
+    try:
+        cfg = AgentConfig(algo=algo, hidden=(16, 8), tau=0.1, caps_temporal=0.1,
+                          caps_spatial=0.5, caps_sigma=0.3, critic_extra=2, n_step=3)
+        agent, ref = Agent(5, 3, cfg, seed=0), ReferenceLearner(5, 3, cfg, seed=0)
+        rng = np.random.default_rng(1)
+        for _ in range(4):
+            batch = Batch(*(torch.as_tensor(v) for v in (
+                rng.normal(size=(32, 7)), rng.uniform(-1, 1, (32, 3)), rng.normal(size=32),
+                rng.normal(size=(32, 7)), (rng.random(32) < 0.2).astype(float),
+                rng.normal(size=(32, 7)), rng.choice([0.0, 0.9, 0.81, 0.729], 32))))
+            assert agent.update(batch)['qf_loss'] == pytest.approx(ref.update(batch)['qf_loss'],
+                                                                   rel=1e-12)
+        for mine, theirs in ((agent.actor, ref.actor), (agent.qfs, ref.qfs)):
+            for a, b in zip(mine.parameters(), theirs.parameters()):
+                torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-12)
+    finally:
+        torch.set_default_dtype(old)

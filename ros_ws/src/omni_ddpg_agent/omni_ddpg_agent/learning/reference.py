@@ -63,18 +63,22 @@ class ReferenceLearner:
         the soft target update; returns the critic loss (summed over the critics) and, on
         an actor step, the actor loss."""
         c = self.config
-        obs, actions, rewards, next_obs, dones = batch
+        obs, actions, rewards, next_obs, dones = batch[:5]
+        # n-step returns: the target bootstraps from boot_obs with its own discounts
+        boot_obs, discounts = (tuple(batch[5:7]) + (None, None))[:2]
+        boot_obs = next_obs if boot_obs is None else boot_obs
         rewards, dones = rewards.reshape(-1), dones.reshape(-1)
+        discounts = (1 - dones) * c.gamma if discounts is None else discounts.reshape(-1)
         n = obs.shape[1] - c.critic_extra  # the actor's columns; the critic sees them all
         with torch.no_grad():
-            next_actions = self.actor_target(next_obs[:, :n])
+            next_actions = self.actor_target(boot_obs[:, :n])
             if c.algo == 'td3':
                 noise = torch.randn(next_actions.shape, generator=self.generator)
                 noise = (noise * c.target_noise).clamp(-c.target_noise_clip,
                                                        c.target_noise_clip)
                 next_actions = (next_actions + noise).clamp(-1.0, 1.0)
-            target_q = torch.stack([q(next_obs, next_actions) for q in self.qf_targets])
-            next_q_value = rewards + (1 - dones) * c.gamma * target_q.min(0).values.view(-1)
+            target_q = torch.stack([q(boot_obs, next_actions) for q in self.qf_targets])
+            next_q_value = rewards + discounts * target_q.min(0).values.view(-1)
         qf_loss = sum(nn.functional.mse_loss(q(obs, actions).view(-1), next_q_value)
                       for q in self.qfs)
         self.critic_optimizer.zero_grad()
