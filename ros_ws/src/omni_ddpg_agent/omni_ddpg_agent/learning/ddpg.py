@@ -177,12 +177,17 @@ class ReplayBuffer:
         """Store a batch of transitions (leading axis = number of transitions; ``dones``:
         terminated, so not bootstrapped; ``ends``, where an episode ended for any reason,
         matters only to `NStepReplayBuffer`)."""
-        n = len(obs)
-        idx = (self.pos + np.arange(n)) % self.capacity
-        self.obs[idx], self.actions[idx], self.rewards[idx] = obs, actions, rewards
-        self.next_obs[idx], self.dones[idx] = next_obs, dones
-        self.pos = int((self.pos + n) % self.capacity)
-        self.size = int(min(self.size + n, self.capacity))
+        self._store({'obs': obs, 'actions': actions, 'rewards': rewards, 'next_obs': next_obs,
+                     'dones': dones})
+
+    def _store(self, rows: dict[str, np.ndarray]) -> None:
+        """Write rows (one array per column, the same length) at the ring's position."""
+        m = len(rows['obs'])
+        idx = (self.pos + np.arange(m)) % self.capacity
+        for name, values in rows.items():
+            getattr(self, name)[idx] = values
+        self.pos = int((self.pos + m) % self.capacity)
+        self.size = int(min(self.size + m, self.capacity))
 
     def sample(self, batch_size: int) -> Batch:
         """A minibatch drawn uniformly with replacement; the tensors are column views of
@@ -246,14 +251,6 @@ class NStepReplayBuffer(ReplayBuffer):
                         'rewards': np.zeros((n, robots), np.float64),
                         'next_obs': np.zeros((n, robots, o), np.float32)}
         self._start = np.full(robots, self._t, dtype=np.int64)
-
-    def _store(self, rows: dict[str, np.ndarray]) -> None:
-        m = len(rows['obs'])
-        idx = (self.pos + np.arange(m)) % self.capacity
-        for name, values in rows.items():
-            getattr(self, name)[idx] = values
-        self.pos = int((self.pos + m) % self.capacity)
-        self.size = int(min(self.size + m, self.capacity))
 
     def add(self, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
             next_obs: np.ndarray, dones: np.ndarray, ends: np.ndarray | None = None) -> None:
@@ -320,6 +317,15 @@ class NStepReplayBuffer(ReplayBuffer):
         window = state.get('window')
         self._window = None if window is None else {k: v.numpy().copy()
                                                     for k, v in window.items()}
+
+
+def bootstrap(batch: Batch | tuple) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """What a batch's critic target bootstraps from: ``boot_obs`` and ``discounts`` where it
+    has them (n-step returns), else ``next_obs`` and None (the one-step target, gamma (1 -
+    done)); a plain 5-tuple is a one-step batch."""
+    boot_obs = batch[5] if len(batch) > 5 else None
+    discounts = batch[6] if len(batch) > 6 else None
+    return (batch[3] if boot_obs is None else boot_obs), discounts
 
 
 def replay_buffer(capacity: int, obs_size: int, act_size: int, gamma: float, n_step: int = 1,
@@ -638,10 +644,7 @@ class _Learner:
         the updates whose losses it checks or logs)."""
         c = self.config
         obs, actions, rewards, next_obs, dones = batch[:5]
-        # n-step returns: the target bootstraps from boot_obs with its own discounts (a
-        # plain 5-tuple or a Batch without them: the one-step target)
-        boot_obs, discounts = tuple(batch[5:7]) + (None,) * (7 - max(len(batch), 5))
-        boot_obs = next_obs if boot_obs is None else boot_obs
+        boot_obs, discounts = bootstrap(batch)  # n-step returns: their own discounts
         # the actor's columns (the critic also sees the privileged ones after them)
         na = self.obs_size
         obs_a, next_obs_a, boot_obs_a = (obs, next_obs, boot_obs) if not c.critic_extra else (

@@ -15,7 +15,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .ddpg import AgentConfig, Batch, make_networks
+from .ddpg import AgentConfig, Batch, bootstrap, make_networks
 
 
 def _adam(module: nn.Module, lr: float, weight_decay: float) -> torch.optim.Adam:
@@ -64,9 +64,7 @@ class ReferenceLearner:
         an actor step, the actor loss."""
         c = self.config
         obs, actions, rewards, next_obs, dones = batch[:5]
-        # n-step returns: the target bootstraps from boot_obs with its own discounts
-        boot_obs, discounts = (tuple(batch[5:7]) + (None, None))[:2]
-        boot_obs = next_obs if boot_obs is None else boot_obs
+        boot_obs, discounts = bootstrap(batch)  # n-step returns: their own discounts
         rewards, dones = rewards.reshape(-1), dones.reshape(-1)
         discounts = (1 - dones) * c.gamma if discounts is None else discounts.reshape(-1)
         n = obs.shape[1] - c.critic_extra  # the actor's columns; the critic sees them all
