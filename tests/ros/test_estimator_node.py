@@ -242,6 +242,8 @@ def test_the_shipped_parameter_file_loads_under_a_namespace(runner):
     assert node.filter.ekf.history_steps == 25
     assert node.odom_pub.topic_name == '/robot1/odometry/filtered'
     assert node.tf_pub.frame_id == 'map' and node.tf_pub.child_frame_id == 'odom'
+    # the file states the core's tuned noises (the filter runs with them)
+    assert node.filter.ekf.config == EkfConfig()
 
 
 def test_the_executable_runs_with_the_parameter_file_and_refuses_a_bad_value():

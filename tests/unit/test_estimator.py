@@ -107,7 +107,8 @@ def test_noise_free_twist_and_gyro_integrate_constant_twists_exactly():
                        [0.4, 0.2, 1e-7]])
     poses = np.array([[0.0, 0.0, 0.0], [1.0, -2.0, 0.5], [-1.0, 0.5, -3.0], [0.2, 0.2, 3.1],
                       [0.0, 1.0, 1.0]])
-    ekf = PlanarEkf(5, DT)
+    # measurements stated exact: no model error on top of odometry's stated variance
+    ekf = PlanarEkf(5, DT, EkfConfig(twist_linear_noise=0.0, twist_angular_noise=0.0))
     ekf.reset(poses)
     ekf.step(predict=False, twist=twists, twist_var=0.0, gyro=twists[:, 2], gyro_var=0.0)
     for _ in range(500):
@@ -245,6 +246,29 @@ def test_the_gate_rejects_an_outlier_and_counts_it():
     assert ekf.rejected['pose'] == 1 and ekf.state[0, 0] > 0.001
 
 
+def test_odometrys_model_error_adds_to_each_twists_own_variance():
+    """A twist fused with the configured model error is the same update as one fused with
+    that error already added to its variance; ``model_error=False`` leaves it out."""
+    lin, ang = 0.02, 0.3
+    var = np.array([[1e-4, 2e-4, 3e-4]])
+    z = np.array([[0.3, -0.1, 0.8]])
+    none = EkfConfig(twist_linear_noise=0.0, twist_angular_noise=0.0)
+    with_error = PlanarEkf(1, DT, EkfConfig(twist_linear_noise=lin, twist_angular_noise=ang))
+    by_hand = PlanarEkf(1, DT, none)
+    exact = PlanarEkf(1, DT, EkfConfig(twist_linear_noise=lin, twist_angular_noise=ang))
+    with_error.update_twist(z, var)
+    by_hand.update_twist(z, var + np.array([lin ** 2, lin ** 2, ang ** 2]))
+    exact.update_twist(z, var, model_error=False)
+    plain = PlanarEkf(1, DT, none)
+    plain.update_twist(z, var)
+    assert np.allclose(with_error.state, by_hand.state, rtol=1e-12, atol=1e-15)
+    assert np.allclose(with_error.covariance, by_hand.covariance, rtol=1e-12, atol=1e-18)
+    assert np.array_equal(exact.state, plain.state)
+    # the yaw rate's large model error leaves omega to the prior, vx to the measurement
+    assert abs(with_error.state[0, 5]) < 0.1 * abs(plain.state[0, 5])
+    assert with_error.state[0, 3] > 0.5 * plain.state[0, 3] > 0.0
+
+
 def test_the_covariance_stays_symmetric_positive_definite_over_a_long_random_run():
     rng = np.random.default_rng(5)
     n, steps = 8, 3000
@@ -288,7 +312,10 @@ def test_the_error_is_consistent_with_the_covariance_nees():
         if pending and k - pending[0][0] == 3:
             s, z = pending.pop(0)
             fixes = PoseFixes(np.arange(n), s, z, np.tile(fix_var, (n, 1)))
-        ekf.step(twist=truth[:, 3:6] + rng.normal(scale=np.sqrt(tw_var), size=(n, 3)),
+        # odometry's error: the stated variance and the filter's own model error on top
+        tw_sd = np.sqrt(tw_var + np.array([cfg.twist_linear_noise ** 2] * 2
+                                          + [cfg.twist_angular_noise ** 2]))
+        ekf.step(twist=truth[:, 3:6] + rng.normal(scale=tw_sd, size=(n, 3)),
                  twist_var=tw_var,
                  gyro=truth[:, 5] + truth[:, 6] + rng.normal(scale=math.sqrt(g_var), size=n),
                  gyro_var=g_var, fixes=fixes)

@@ -125,3 +125,29 @@ def test_plants_evaluated_as_a_batch_score_what_each_scores_alone():
     assert alone[0]['rmse_m'] != pytest.approx(alone[1]['rmse_m'], rel=1e-3)
     with pytest.raises(ValueError, match='one controller per plant'):
         rollout_plants([make_classical('pid')], task, plants, config)
+
+
+def test_the_estimators_config_reaches_the_filter_of_every_rollout():
+    from omni_sim.realistic.estimator import EkfConfig
+
+    jumpy = EkfConfig(position_noise=1.0, heading_noise=1.0)  # follows every pose fix
+    env = TrackingVecEnv(2, TaskConfig(task='circle'), plant=draw_plant(31), ekf=jumpy)
+    assert env.robots.ekf.config is jumpy
+    with pytest.raises(ValueError, match='ekf'):
+        TrackingVecEnv(1, TaskConfig(task='circle'), ekf=jumpy)
+    # on the circle from its first pose (from the origin, the start's slip would dominate)
+    task = TaskConfig(task='circle', episode_length=6.0, start='reference')
+    plants = [draw_plant(31), draw_plant(32, 'plausible')]
+    config = realistic_config()
+    est = {}
+    for name, ekf in (('default', None), ('jumpy', jumpy)):
+        batch = rollout_plants([make_classical('pid'), make_classical('pid')], task, plants,
+                               config, settle=1.0, ekf=ekf)
+        alone = rollout(make_classical('pid'), task, Plant(sim_config=config,
+                                                           realistic=plants[0], ekf=ekf),
+                        settle=1.0)
+        est[name] = [b['metrics']['estimate_rmse_m'] for b in batch]
+        est[name + ' alone'] = alone['metrics']['estimate_rmse_m']
+    # a filter that jumps to every noisy fix is off the truth by more, batched or alone
+    assert min(est['jumpy']) > 1.5 * max(est['default'])
+    assert est['jumpy alone'] > 1.5 * est['default alone']

@@ -22,6 +22,9 @@
     accel_noise: 0.5              # white acceleration of vx and vy, m/s^2/sqrt(Hz)
     angular_accel_noise: 1.0      # white angular acceleration, rad/s^2/sqrt(Hz)
     bias_walk: 0.0001             # random walk of the gyro's bias, rad/s/sqrt(s)
+    # Odometry's model error (slip), added to each twist's own variance (1 sigma)
+    twist_linear_noise: 0.0       # on vx and vy, m/s
+    twist_angular_noise: 0.0      # on the yaw rate, rad/s (large: the gyro gives the yaw rate)
     # Uncertainty at a start or set_pose (standard deviations)
     initial_position_std: 0.01    # x and y, m
     initial_heading_std: 0.01     # yaw, rad

@@ -286,12 +286,14 @@ class TrackingVecEnv:
         ``drive_params`` must then be None (the plant holds both), and ``sim_config``
         defaults to `omni_sim.realistic.plant.realistic_config`.
     :param engine: with ``plant``: ``'analytic'`` (`RealisticSim`) or ``'mujoco'``.
+    :param ekf: with ``plant``: the estimator's noises
+        (`omni_sim.realistic.estimator.EkfConfig`; None: its defaults).
     """
 
     def __init__(self, num_envs: int = 1, task: TaskConfig | None = None,
                  params: RobotParams | None = None, sim_config: SimConfig | None = None,
                  drive_params: RobotParams | None = None, seed: int | None = None,
-                 plant: Any = None, engine: str = 'analytic') -> None:
+                 plant: Any = None, engine: str = 'analytic', ekf: Any = None) -> None:
         self.task = task or TaskConfig()
         self.robots = None
         if plant is not None:
@@ -302,9 +304,12 @@ class TrackingVecEnv:
                 raise ValueError("randomize perturbs the paper's plant: with a realistic "
                                  'plant, draw the plants instead')
             self.robots = RealisticRobots(plant, sim_config or realistic_config(), num_envs,
-                                          engine, seed=0 if seed is None else seed)
+                                          engine, seed=0 if seed is None else seed, ekf=ekf)
             self.sim = self.robots.sim
         else:
+            if ekf is not None:
+                raise ValueError("ekf configures the realistic plant's estimator: give it "
+                                 'with plant')
             self.sim = OmniSim(params, sim_config, num_robots=num_envs,
                                drive_params=drive_params)
         self.num_envs = num_envs

@@ -27,6 +27,7 @@ from omni_sim.realistic.effects import (
     read_plant_file,
     typical_plant,
 )
+from omni_sim.realistic.estimator import EkfConfig
 from omni_sim.realistic.plant import realistic_config
 from omni_sim.realistic.robot import ENGINES, PLANTS
 from omni_sim.tracking import TaskConfig
@@ -123,7 +124,8 @@ def _controllers(factory, n: int) -> list | None:
 
 
 def evaluate_plants(controller_factory, task: TaskConfig, drive_mode: str, spec: PlantSpec,
-                    settle: float = 5.0, seed: int = 0) -> dict[str, Any]:
+                    settle: float = 5.0, seed: int = 0,
+                    ekf: EkfConfig | None = None) -> dict[str, Any]:
     """One episode on each of ``spec``'s plants; per plant its metrics, and the summary of
     the position RMSE (and of the heading RMSE and the estimator's error).
 
@@ -133,6 +135,7 @@ def evaluate_plants(controller_factory, task: TaskConfig, drive_mode: str, spec:
 
     :param controller_factory: a function giving a controller (its state is reset for
         every episode anyway).
+    :param ekf: the estimator's noises (None: `EkfConfig`'s defaults).
     """
     config = realistic_config(drive_mode=drive_mode)
     plants = spec.plants()
@@ -144,10 +147,12 @@ def evaluate_plants(controller_factory, task: TaskConfig, drive_mode: str, spec:
     if controllers is None or len(plants) == 1:  # one plant after the other
         controller = controller_factory() if controllers is None else controllers[0]
         outs = [rollout(controller, task, Plant(sim_config=config, realistic=plant,
-                                                engine=spec.engine, seed=seed + k), settle)
+                                                engine=spec.engine, seed=seed + k, ekf=ekf),
+                        settle)
                 for k, plant in enumerate(plants)]
     else:
-        outs = rollout_plants(controllers, task, plants, config, spec.engine, seed, settle)
+        outs = rollout_plants(controllers, task, plants, config, spec.engine, seed, settle,
+                              ekf)
     per_plant = []
     for plant, out in zip(plants, outs, strict=True):
         m = out['metrics']

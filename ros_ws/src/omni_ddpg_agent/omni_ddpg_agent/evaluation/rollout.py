@@ -19,6 +19,7 @@ import numpy as np
 from omni_msgs_util.metrics import tracking_metrics
 from omni_sim.params import RobotParams, SimConfig
 from omni_sim.realistic.effects import PlantDraw
+from omni_sim.realistic.estimator import EkfConfig
 from omni_sim.tracking import TaskConfig, TrackingVecEnv, observe
 from omni_sim.trajectories import RefSample
 
@@ -38,6 +39,8 @@ class Plant:
         sensors (``params``, ``drive_params`` and ``odom_noise`` do not apply), and the
         metrics are on the ground truth.
     :param engine: with ``realistic``: ``'analytic'`` or ``'mujoco'``.
+    :param ekf: with ``realistic``: the estimator's noises
+        (`omni_sim.realistic.estimator.EkfConfig`; None: its defaults).
     """
 
     params: RobotParams | None = None
@@ -47,6 +50,7 @@ class Plant:
     seed: int = 0
     realistic: PlantDraw | None = None
     engine: str = 'analytic'
+    ekf: EkfConfig | None = None
 
 
 def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None,
@@ -57,7 +61,7 @@ def rollout(controller: Controller, task: TaskConfig, plant: Plant | None = None
     task = dataclasses.replace(task, init_pose_noise=0.0)
     if plant.realistic is not None:
         env = TrackingVecEnv(1, task, None, plant.sim_config, None, seed=plant.seed,
-                             plant=plant.realistic, engine=plant.engine)
+                             plant=plant.realistic, engine=plant.engine, ekf=plant.ekf)
     else:
         env = TrackingVecEnv(1, task, plant.params, plant.sim_config, plant.drive_params)
     rng = np.random.default_rng(plant.seed)
@@ -133,21 +137,22 @@ def _estimate_metrics(metrics: dict[str, Any], t: np.ndarray, pose: np.ndarray,
 
 def rollout_plants(controllers: Sequence[Controller], task: TaskConfig,
                    plants: Sequence[PlantDraw], sim_config: SimConfig | None = None,
-                   engine: str = 'analytic', seed: int = 0,
-                   settle: float = 5.0) -> list[dict[str, Any]]:
+                   engine: str = 'analytic', seed: int = 0, settle: float = 5.0,
+                   ekf: EkfConfig | None = None) -> list[dict[str, Any]]:
     """`rollout` on each realistic plant at once: one environment of ``len(plants)``
     robots (one episode each, the k-th robot on ``plants[k]`` driven by
     ``controllers[k]``, which must not share state), so the per-step work of the
     environment, the sensors and the estimator is done once for all. Each robot's figures
     are those `rollout` gives on its plant, but for the sensors' noise: the batch draws it
-    from one stream seeded with ``seed``."""
+    from one stream seeded with ``seed``. ``ekf``: the estimator's noises (None: its
+    defaults)."""
     if len(controllers) != len(plants) or not plants:
         raise ValueError(f'give one controller per plant, got {len(controllers)} for '
                          f'{len(plants)}')
     task = dataclasses.replace(task, init_pose_noise=0.0)
     n = len(plants)
     env = TrackingVecEnv(n, task, None, sim_config, None, seed=seed, plant=list(plants),
-                         engine=engine)
+                         engine=engine, ekf=ekf)
     env.reset()
     for c in controllers:
         c.reset()

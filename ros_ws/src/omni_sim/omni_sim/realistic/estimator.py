@@ -78,6 +78,12 @@ def _doc(default: float, doc: str) -> Any:
 class EkfConfig:
     """The filter's noises, initial uncertainty and gates (each field's ``doc`` metadata is
     its one-line description, with its unit; the node declares its parameters from them).
+
+    The defaults are the first values, set by hand from the sensors' figures, with no
+    model error. A setting tuned on training draws (``python -m studies.tune_estimator``,
+    ``studies/results/tune_estimator/``) is off the truth by less with the tuned PID in the
+    loop, and makes the default MPC unstable on the paper base: it is not the default
+    (docs/realism.md, "The estimator").
     """
 
     position_noise: float = _doc(
@@ -88,6 +94,14 @@ class EkfConfig:
     angular_accel_noise: float = _doc(
         1.0, 'white angular acceleration, rad/s^2/sqrt(Hz) (= rad/s/sqrt(s))')
     bias_walk: float = _doc(1e-4, "random walk of the gyro's bias, rad/s/sqrt(s)")
+    twist_linear_noise: float = _doc(
+        0.0, "odometry's model error on vx and vy, m/s (1 sigma): added in quadrature to "
+             "each twist's own variance, which knows the encoders' quantisation but not the "
+             "wheels' slip")
+    twist_angular_noise: float = _doc(
+        0.0, "odometry's model error on omega, rad/s (1 sigma), as twist_linear_noise "
+             "(large: the yaw rate comes from the gyro, as robot_localization's "
+             'odom0_config without vyaw)')
     initial_position_std: float = _doc(0.01, 'standard deviation of x and y at a reset, m')
     initial_heading_std: float = _doc(0.01, 'standard deviation of phi at a reset, rad')
     initial_velocity_std: float = _doc(
@@ -500,19 +514,27 @@ class PlanarEkf:
         self._ops[k + 1] = []
         _predict_kernel(self._x, self._P, self.dt, self._q)
 
-    def update_twist(self, twist: Any, variance: Any, mask: Any = None) -> None:
+    def update_twist(self, twist: Any, variance: Any, mask: Any = None,
+                     model_error: bool = True) -> None:
         """Fuse wheel odometry's body twist.
 
         :param twist: (N, 3) ``vx, vy, omega`` (m/s, m/s, rad/s), robot frame.
         :param variance: (N, 3) their variances (broadcast: (3,) or a scalar).
         :param mask: (N,) bool, the robots that have a measurement (None: all); the values
             of the others are not read.
+        :param model_error: add odometry's model error (`EkfConfig.twist_linear_noise`
+            and ``twist_angular_noise``) to ``variance``; False for a twist known as given
+            (a start at a stated velocity).
         :raises ValueError: bad shapes, non-finite values or negative variances.
         """
         robots = self._mask('mask', mask)
         z = _floats('twist', twist, (self.n_robots, 3), where=robots)
         var = _floats('variance', variance, (self.n_robots, 3), variance=True, where=robots)
-        self._live(_Op('twist', robots, z[robots].copy(), var[robots].copy()))
+        var = var[robots].copy()
+        if model_error:
+            lin, ang = self.config.twist_linear_noise, self.config.twist_angular_noise
+            var += np.array([lin * lin, lin * lin, ang * ang])
+        self._live(_Op('twist', robots, z[robots].copy(), var))
 
     def update_gyro(self, rate: Any, variance: Any, mask: Any = None,
                     step: int | None = None) -> None:
@@ -886,7 +908,8 @@ class StampedEkf:
         self.epoch_ns = int(stamp_ns) - self.ekf.step_index * self.period_ns
         self.ekf.reset(pose, pose_variance=variance)
         if twist is not None:
-            self.ekf.update_twist(twist[None], self.ekf.config.min_variance)
+            self.ekf.update_twist(twist[None], self.ekf.config.min_variance,
+                                  model_error=False)
         self.counts['pending_dropped'] += sum(len(v) for v in self._pending.values())
         self._pending.clear()
         self._last_odom_step = self.ekf.step_index - 1
