@@ -16,8 +16,8 @@ best setting is then checked on a **check set** of other training draws and refe
 (`CHECK_SEED_START` on) against `START` and the first, hand-set values (`HAND_SET`); the
 evaluation protocol's plants and references (seeds from 900000) are never touched.
 
-Last, the three settings with another controller in the loop (`robustness`: the MPC with
-its default weights on the paper base). Writes ``candidates.jsonl`` (every setting's
+Last, the three settings with other controllers in the loop (`robustness`: the MPC and
+the PID with their default gains, on the paper base). Writes ``candidates.jsonl`` (every setting's
 score, kept as it comes: an interrupted search goes on), ``tune_estimator.json`` and
 ``tune_estimator.md``. `EkfConfig`'s defaults are not the winner (docs/realism.md, "The
 estimator", says why).
@@ -75,14 +75,15 @@ HAND_SET: dict[str, float] = {'position_noise': 0.01, 'heading_noise': 0.01,
                               'bias_walk': 1e-4, 'twist_linear_noise': 0.0,
                               'twist_angular_noise': 0.0}
 #: where the search starts: the best of an earlier search of the five process noises alone
-#: (48 settings, the same tuning set; from 0.549 to 0.385 cm on it, and on the check set
-#: from the hand-set values' 0.510 to 0.391 cm)
+#: (48 settings, the same tuning set and scoring; its record is not kept: this search's
+#: first row and the check set's rows give its figures)
 START: dict[str, float] = {'position_noise': 0.00312, 'heading_noise': 0.00887,
                            'accel_noise': 4.12, 'angular_accel_noise': 0.700,
                            'bias_walk': 2.65e-6, 'twist_linear_noise': 0.0,
                            'twist_angular_noise': 0.0}
-#: draws of the robustness check (`robustness`)
+#: draws and controllers (default gains) of the robustness check (`robustness`)
 ROBUST_DRAWS = 8
+ROBUST_CONTROLLERS = ('mpc', 'pid')
 #: the local search's step: each noise times exp(N(0, this))
 LOCAL_SIGMA = 0.5
 
@@ -145,23 +146,26 @@ def check(noises: dict[str, float]) -> dict[str, Any]:
 
 
 def robustness(noises: dict[str, float]) -> dict[str, Any]:
-    """Another controller in the loop: the MPC with its default weights (``omni-eval
-    --policy mpc``) on the paper's circle from its first pose (10 s), on the check set's
-    first `ROBUST_DRAWS` draws of the paper base; the tracking RMSE of each."""
+    """Other controllers in the loop: each of `ROBUST_CONTROLLERS` with its default gains
+    (``omni-eval --policy NAME``) on the paper's circle from its first pose (10 s), on the
+    check set's first `ROBUST_DRAWS` draws of the paper base; the tracking RMSE of each."""
     from omni_ddpg_agent.evaluation.evaluate import make_controller
     from omni_ddpg_agent.evaluation.realistic import PlantSpec, evaluate_plants
     from omni_sim.realistic.estimator import EkfConfig
     from omni_sim.tracking import TaskConfig
 
-    task = TaskConfig(task='circle', start='reference', episode_length=10.0)
-    ctrl, drive, task = make_controller('mpc', task)
+    out: dict[str, Any] = {'noises': noises}
     spec = PlantSpec('realistic', 'paper', ROBUST_DRAWS, CHECK_SEED_START,
                      allow_training_seeds=True)
-    res = evaluate_plants(lambda: ctrl, task, drive, spec, seed=CHECK_NOISE_SEED,
-                          ekf=dataclasses.replace(EkfConfig(), **noises))
-    rmse = [m['rmse_m'] for m in res['per_plant']]
-    return {'noises': noises, 'rmse_m': rmse, 'median_m': float(np.median(rmse)),
-            'max_m': float(max(rmse))}
+    for name in ROBUST_CONTROLLERS:
+        task = TaskConfig(task='circle', start='reference', episode_length=10.0)
+        ctrl, drive, task = make_controller(name, task)
+        res = evaluate_plants(lambda c=ctrl: c, task, drive, spec, seed=CHECK_NOISE_SEED,
+                              ekf=dataclasses.replace(EkfConfig(), **noises))
+        rmse = [m['rmse_m'] for m in res['per_plant']]
+        out[name] = {'rmse_m': rmse, 'median_m': float(np.median(rmse)),
+                     'max_m': float(max(rmse))}
+    return out
 
 
 def _markdown(result: dict[str, Any], command: str) -> str:
@@ -186,13 +190,18 @@ def _markdown(result: dict[str, Any], command: str) -> str:
                       ('best (check set)', result['check']['best'])):
         lines.append(f'| {name} | ' + ' | '.join(f'{row["noises"][k]:.3g}' for k in SPACE)
                      + f' | {cm(row, "estimate")} | {cm(row, "tracking")} |')
-    lines += ['', "**Another controller in the loop** (`robustness`): the MPC with its default "
-              "weights on the paper's circle from its first pose, on the paper base's first "
-              f'{ROBUST_DRAWS} check draws; its tracking RMSE (cm) per draw:', '',
-              '| setting | RMSE per draw | median | worst |', '|---|---|---|---|']
+    lines += ['', '**Other controllers in the loop** (`robustness`): '
+              + ' and '.join(f'`--policy {c}`' for c in ROBUST_CONTROLLERS)
+              + " with their default gains on the paper's circle from its first pose, on the "
+              f"paper base's first {ROBUST_DRAWS} check draws; the tracking RMSE (cm) per "
+              'draw:', '',
+              '| setting | controller | RMSE per draw | median | worst |',
+              '|---|---|---|---|---|']
     for name, row in result['robustness'].items():
-        lines.append(f'| {name} | ' + ', '.join(f'{100 * v:.2f}' for v in row['rmse_m'])
-                     + f' | {100 * row["median_m"]:.2f} | {100 * row["max_m"]:.2f} |')
+        for c in ROBUST_CONTROLLERS:
+            r = row[c]
+            lines.append(f'| {name} | {c} | ' + ', '.join(f'{100 * v:.2f}' for v in r['rmse_m'])
+                         + f' | {100 * r["median_m"]:.2f} | {100 * r["max_m"]:.2f} |')
     lines += ['', 'Every setting, best first:', '',
               '| ' + ' | '.join(SPACE) + ' | estimator | tracking |',
               '|' + '---|' * (len(SPACE) + 2)]

@@ -48,3 +48,11 @@ def test_the_score_is_the_estimators_error_and_a_worse_filter_scores_worse():
     assert good['episodes'] == bad['episodes'] == 2  # one draw of each base
     assert 0.0 < good['estimate_median_m'] < bad['estimate_median_m']
     assert good['tracking_median_m'] > 0.0
+
+
+def test_the_robustness_check_runs_each_controller_on_its_draws(monkeypatch):
+    monkeypatch.setattr(study, 'ROBUST_DRAWS', 1)
+    row = study.robustness(dict(study.HAND_SET))
+    for name in study.ROBUST_CONTROLLERS:
+        assert len(row[name]['rmse_m']) == 1
+        assert 0.0 < row[name]['median_m'] == row[name]['max_m'] < 0.05  # tracking
