@@ -28,3 +28,17 @@ def write_study(out: Path, stem: str, script: str, argv: list[str] | None,
                                       + '\n')
     (out / f'{stem}.md').write_text(markdown(result, command))
     print(f'wrote {out / f"{stem}.json"}, {out / f"{stem}.md"}')
+
+
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """The rows of a log a study appends to as results come (``.jsonl``), without a line
+    cut short by a crash; none if the file is not there."""
+    rows = []
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except ValueError:
+                continue
+    return rows
+

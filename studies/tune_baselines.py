@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.study_output import progress
+from studies.study_output import progress, read_jsonl
 
 DEFAULT_OUT = Path('ros_ws/src/omni_ddpg_agent/policies/baselines')
 #: the MPC's variants that share its tuned weights: the identified model, the oracle, and
@@ -148,14 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     # every candidate's score is kept as it comes: an interrupted search goes on
     log = args.log / 'candidates.jsonl'
     args.log.mkdir(parents=True, exist_ok=True)
-    seen = {}
-    if log.exists():
-        for line in log.read_text().splitlines():
-            try:
-                row = json.loads(line)
-            except ValueError:
-                continue
-            seen[(row['controller'], json.dumps(row['gains'], sort_keys=True))] = row
+    seen = {(row['controller'], json.dumps(row['gains'], sort_keys=True)): row
+            for row in read_jsonl(log)}
     def key(job):
         return (job[0], json.dumps(job[1], sort_keys=True))
     todo = [j for j in jobs if key(j) not in seen]

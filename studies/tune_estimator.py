@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.study_output import progress, write_study
+from studies.study_output import progress, read_jsonl, write_study
 from studies.tune_baselines import (
     TUNE_DRAWS,
     TUNE_EPISODE_S,
@@ -223,14 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     settings = candidates(args.budget, args.seed)
     log = args.out / 'candidates.jsonl'
-    seen: dict[str, dict[str, Any]] = {}
-    if log.exists():
-        for line in log.read_text().splitlines():
-            try:
-                row = json.loads(line)
-            except ValueError:  # a line cut short by a crash
-                continue
-            seen[json.dumps(row['noises'], sort_keys=True)] = row
+    seen = {json.dumps(row['noises'], sort_keys=True): row for row in read_jsonl(log)}
 
     def key(noises):
         return json.dumps(noises, sort_keys=True)

@@ -141,6 +141,12 @@ class EkfConfig:
                          self.accel_noise, self.accel_noise, self.angular_accel_noise,
                          self.bias_walk]) ** 2
 
+    def twist_model_variance(self) -> np.ndarray:
+        """Odometry's model error (3,): the variance added to each twist's ``vx, vy,
+        omega``."""
+        return np.array([self.twist_linear_noise, self.twist_linear_noise,
+                         self.twist_angular_noise]) ** 2
+
     def initial_variance(self) -> np.ndarray:
         """The diagonal of ``P`` (7,) at a reset."""
         return np.array([self.initial_position_std, self.initial_position_std,
@@ -459,6 +465,7 @@ class PlanarEkf:
         self.n_robots, self.dt, self.history_steps = int(n_robots), float(dt), int(history_steps)
         self.config = config if config is not None else EkfConfig()
         self._q = self.config.process_noise()
+        self._twist_var = self.config.twist_model_variance()
         n, h = self.n_robots, self.history_steps
         self.step_index = 0
         self._x = np.zeros((n, N_STATES))
@@ -530,10 +537,7 @@ class PlanarEkf:
         robots = self._mask('mask', mask)
         z = _floats('twist', twist, (self.n_robots, 3), where=robots)
         var = _floats('variance', variance, (self.n_robots, 3), variance=True, where=robots)
-        var = var[robots].copy()
-        if model_error:
-            lin, ang = self.config.twist_linear_noise, self.config.twist_angular_noise
-            var += np.array([lin * lin, lin * lin, ang * ang])
+        var = var[robots] + self._twist_var if model_error else var[robots].copy()
         self._live(_Op('twist', robots, z[robots].copy(), var))
 
     def update_gyro(self, rate: Any, variance: Any, mask: Any = None,
@@ -670,6 +674,7 @@ class PlanarEkf:
         state = copy.deepcopy(state)
         self.config = EkfConfig(**state['config'])
         self._q = self.config.process_noise()
+        self._twist_var = self.config.twist_model_variance()
         self.step_index = int(state['step_index'])
         self._x, self._P = state['x'], state['P']
         self._hist_x, self._hist_P = state['hist_x'], state['hist_P']
